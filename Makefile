@@ -5,6 +5,7 @@ PYTHON ?= python3.11
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+LINT_PATHS := rehab_gym tests $(wildcard agents)
 
 .PHONY: venv demo test test-slow lint format clean
 
@@ -20,19 +21,19 @@ demo: $(STAMP)
 	MUJOCO_GL=egl $(BIN)/rehab-gym track --trajectory circle --plot out/track_circle.png
 
 test: $(STAMP)
-	$(BIN)/ruff check rehab_gym agents tests
-	$(BIN)/ruff format --check rehab_gym agents tests
+	$(BIN)/ruff check $(LINT_PATHS)
+	$(BIN)/ruff format --check $(LINT_PATHS)
 	MUJOCO_GL=egl $(BIN)/python -m pytest -q -m "not slow"
 
 test-slow: $(STAMP)
 	MUJOCO_GL=egl $(BIN)/python -m pytest -q -m slow
 
 lint: $(STAMP)
-	$(BIN)/ruff check rehab_gym agents tests
+	$(BIN)/ruff check $(LINT_PATHS)
 
 format: $(STAMP)
-	$(BIN)/ruff format rehab_gym agents tests
-	$(BIN)/ruff check --fix rehab_gym agents tests
+	$(BIN)/ruff format $(LINT_PATHS)
+	$(BIN)/ruff check --fix $(LINT_PATHS)
 
 clean:
 	rm -rf $(VENV) out build *.egg-info

@@ -1,0 +1,65 @@
+"""Helpers shared by the subcommands: JSON output, tables, plot paths."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+from typing import Any
+
+
+class UserError(Exception):
+    """A problem with what the user asked for; reported in one line, exit status 2."""
+
+
+def add_output_arguments(parser: argparse.ArgumentParser, *, plot: bool = True) -> None:
+    parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    if plot:
+        parser.add_argument("--plot", type=Path, metavar="PATH", help="write a figure (PNG)")
+
+
+def positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from exc
+    if not math.isfinite(value) or value <= 0:
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}")
+    return value
+
+
+def nonnegative_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from exc
+    if not math.isfinite(value) or value < 0:
+        raise argparse.ArgumentTypeError(f"must be a non-negative number, got {text!r}")
+    return value
+
+
+def emit_json(obj: dict[str, Any]) -> None:
+    json.dump(obj, sys.stdout, indent=2, allow_nan=False)
+    sys.stdout.write("\n")
+
+
+def warn(message: str) -> None:
+    print(f"warning: {message}", file=sys.stderr)
+
+
+def check_plot_path(path: Path | None) -> None:
+    """Fail before the work starts if the plot cannot be written where asked."""
+    if path is None:
+        return
+    if path.suffix.lower() not in (".png", ".pdf", ".svg"):
+        raise UserError(f"--plot {path}: use a .png, .pdf or .svg file name")
+    parent = path.parent if str(path.parent) else Path(".")
+    if parent.exists() and not parent.is_dir():
+        raise UserError(f"--plot {path}: {parent} is not a folder")
+
+
+def table(rows: list[tuple[str, str]]) -> str:
+    width = max(len(k) for k, _ in rows)
+    return "\n".join(f"{k:<{width}}  {v}" for k, v in rows)

@@ -1,0 +1,125 @@
+"""Analytic kinematics of the 3-DOF device in the device frame.
+
+Coordinates ``q = (q1, q2, q3)`` (rad) are the device's own: ``q1`` turret rotation
+about the vertical (+y), ``q2`` upper-arm elevation above the horizontal, ``q3`` the
+forearm's absolute angle from the downward vertical (the parallelogram drive makes it
+the actuated coordinate). At ``q = 0`` the upper arm points toward the patient, the
+forearm hangs down and the tip is at the origin (home).
+
+Positions are ``(x, y, z)`` in metres: x right, y up, z toward the patient.
+
+With the shoulder pivot ``s = (0, l2, -l1)`` and the arm's reach in its vertical plane
+``r = l1 cos q2 + l2 sin q3``, ``h = l1 sin q2 - l2 cos q3``::
+
+    p = s + (r sin q1, h, r cos q1)
+
+All functions are vectorised: ``q`` and ``p`` may have shape ``(3,)`` or ``(n, 3)``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from rehab_gym import paper
+
+Array = NDArray[np.float64]
+
+
+class UnreachableError(ValueError):
+    """A Cartesian target the device's arm cannot reach."""
+
+
+@dataclass(frozen=True)
+class DeviceKinematics:
+    """Link lengths (m) of the two-link arm; defaults are the paper's 0.135 m links."""
+
+    l1: float = paper.LINK_LENGTHS_M[0]
+    l2: float = paper.LINK_LENGTHS_M[1]
+
+    @property
+    def shoulder(self) -> Array:
+        """Shoulder pivot in the device frame (m)."""
+        return np.array([0.0, self.l2, -self.l1])
+
+    def forward(self, q: ArrayLike) -> Array:
+        """Tip position(s) ``(x, y, z)`` for joint coordinates ``q``."""
+        q = np.asarray(q, dtype=float)
+        q1, q2, q3 = q[..., 0], q[..., 1], q[..., 2]
+        r = self.l1 * np.cos(q2) + self.l2 * np.sin(q3)
+        h = self.l1 * np.sin(q2) - self.l2 * np.cos(q3)
+        return self.shoulder + np.stack([r * np.sin(q1), h, r * np.cos(q1)], axis=-1)
+
+    def inverse(self, p: ArrayLike, *, check: bool = True) -> Array:
+        """Joint coordinates of the elbow-up branch that put the tip at ``p``.
+
+        Args:
+            p: target(s) ``(x, y, z)`` in metres.
+            check: raise :class:`UnreachableError` for targets out of reach. With
+                ``check=False`` those entries are NaN.
+        """
+        p = np.asarray(p, dtype=float)
+        d = p - self.shoulder
+        r = np.hypot(d[..., 0], d[..., 2])
+        h = d[..., 1]
+        reach2 = r**2 + h**2
+        reach = np.sqrt(reach2)
+        cos_beta = (self.l1**2 + reach2 - self.l2**2) / (2.0 * self.l1 * np.maximum(reach, 1e-300))
+        bad = (reach > self.l1 + self.l2) | (reach < abs(self.l1 - self.l2) + 1e-9) | (r < 1e-9)
+        bad |= ~np.isfinite(reach)
+        if check and np.any(bad):
+            first = np.atleast_2d(p)[np.flatnonzero(np.atleast_1d(bad))[0]]
+            target = tuple(round(float(v), 4) for v in first)
+            shoulder = tuple(float(v) for v in self.shoulder)
+            raise UnreachableError(
+                f"target (x, y, z) = {target} m is out of the device's reach "
+                f"(shoulder at {shoulder}, links {self.l1} m + {self.l2} m)"
+            )
+        with np.errstate(invalid="ignore"):
+            beta = np.arccos(np.clip(cos_beta, -1.0, 1.0))
+            q1 = np.arctan2(d[..., 0], d[..., 2])
+            q2 = np.arctan2(h, r) + beta
+            fr = r - self.l1 * np.cos(q2)
+            fh = h - self.l1 * np.sin(q2)
+            q3 = np.arctan2(fr, -fh)
+        q = np.stack([q1, q2, q3], axis=-1)
+        if not check:
+            q = np.where(np.asarray(bad)[..., None], np.nan, q)
+        return q
+
+    def jacobian(self, q: ArrayLike) -> Array:
+        """Geometric Jacobian ``dp/dq`` of shape ``(..., 3, 3)``: rows x, y, z."""
+        q = np.asarray(q, dtype=float)
+        q1, q2, q3 = q[..., 0], q[..., 1], q[..., 2]
+        s1, c1 = np.sin(q1), np.cos(q1)
+        r = self.l1 * np.cos(q2) + self.l2 * np.sin(q3)
+        dr2, dr3 = -self.l1 * np.sin(q2), self.l2 * np.cos(q3)
+        dh2, dh3 = self.l1 * np.cos(q2), self.l2 * np.sin(q3)
+        zero = np.zeros_like(q1)
+        rows = [
+            [r * c1, dr2 * s1, dr3 * s1],
+            [zero, dh2, dh3],
+            [-r * s1, dr2 * c1, dr3 * c1],
+        ]
+        return np.stack([np.stack(row, axis=-1) for row in rows], axis=-2)
+
+    def manipulability(self, q: ArrayLike) -> Array:
+        """Yoshikawa's manipulability ``sqrt(det(J J^T))`` (paper eq. 42), in m^3.
+
+        For this arm it equals ``|r| l1 l2 |cos(q2 - q3)|``: zero with the tip on the
+        turret axis or with the arm stretched or folded.
+        """
+        jac = self.jacobian(q)
+        det = np.linalg.det(jac @ np.swapaxes(jac, -1, -2))
+        return np.sqrt(np.maximum(det, 0.0))
+
+    def joint_velocity(self, q: ArrayLike, v: ArrayLike) -> Array:
+        """Joint velocities ``J(q)^{-1} v`` for a tip velocity ``v`` (m/s)."""
+        return np.linalg.solve(self.jacobian(q), np.asarray(v, dtype=float)[..., None])[..., 0]
+
+    def tip_force(self, q: ArrayLike, tau: ArrayLike) -> Array:
+        """Cartesian tip force ``F = J^{-T} tau`` (paper eq. 26), N."""
+        jt = np.swapaxes(self.jacobian(q), -1, -2)
+        return np.linalg.solve(jt, np.asarray(tau, dtype=float)[..., None])[..., 0]

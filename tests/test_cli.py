@@ -1,0 +1,62 @@
+"""The rehab-gym command line: --help, --json, plots and user errors."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from rehab_gym.cli import SUBCOMMANDS, main
+
+
+def run_cli(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "rehab_gym.cli", *args], capture_output=True, text=True, check=False
+    )
+
+
+@pytest.mark.parametrize("name", [m.NAME for m in SUBCOMMANDS])
+def test_every_subcommand_has_help(name, capsys) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main([name, "--help"])
+    assert exc.value.code == 0
+    assert "--json" in capsys.readouterr().out
+
+
+def test_track_json_is_one_object_with_units(tmp_path) -> None:
+    plot = tmp_path / "t.png"
+    proc = run_cli("track", "--duration", "2", "--json", "--plot", str(plot))
+    assert proc.returncode == 0, proc.stderr
+    out = json.loads(proc.stdout)
+    assert out["trajectory"] == "circle"
+    assert set(out["rmse_mm"]) == {"x", "y", "z", "total"}
+    assert out["rmse_mm"]["total"] < 1.0
+    assert {"peak_force_n", "rms_force_n", "saturation_fraction", "duration_s"} <= set(out)
+    assert plot.stat().st_size > 10_000
+
+
+def test_workspace_json(tmp_path) -> None:
+    proc = run_cli("workspace", "--resolution", "0.01", "--json")
+    assert proc.returncode == 0, proc.stderr
+    out = json.loads(proc.stdout)
+    assert 0.9 < out["box_admissible_fraction"] <= 1.0
+    assert out["table4_box_m"]["z"] == [-0.07, 0.065]
+
+
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (("track", "--duration", "-3"), "must be a positive number"),
+        (("track", "--trajectory", "square"), "invalid choice"),
+        (("track", "--duration", "1", "--plot", "out.txt"), "use a .png"),
+        (("workspace", "--min-relative-manipulability", "2"), "min_relative"),
+    ],
+)
+def test_user_errors_exit_2_with_one_line(args, needle) -> None:
+    proc = run_cli(*args)
+    assert proc.returncode == 2
+    assert needle in proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert proc.stdout == ""

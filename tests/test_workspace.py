@@ -1,0 +1,37 @@
+"""Manipulability map of the model and its comparison with the paper's box."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from rehab_gym import paper
+from rehab_gym.workspace import manipulability_map
+
+
+def test_home_manipulability_and_box_coverage() -> None:
+    wmap = manipulability_map(resolution=0.01)
+    assert wmap.home_manipulability == pytest.approx(0.135**3)
+    cmp = wmap.compare_with_box(paper.admissible_box())
+    assert cmp["box_admissible_fraction"] > 0.9
+    assert cmp["box_reachable_fraction"] >= cmp["box_admissible_fraction"]
+    # the two far lower corners toward the patient are out of the 0.27 m reach
+    assert cmp["box_corners_reachable"] == 6
+    ext = cmp["admissible_extent_through_origin_m"]
+    for axis, (lo, hi) in ext.items():
+        assert lo < 0 < hi, axis
+
+
+def test_unreachable_points_are_nan_and_not_admissible() -> None:
+    wmap = manipulability_map(resolution=0.02)
+    nan = np.isnan(wmap.manipulability)
+    assert nan.any()
+    assert not wmap.admissible[nan].any()
+
+
+@pytest.mark.parametrize(
+    "kwargs", [{"resolution": 0.0}, {"half_width": -1.0}, {"min_relative": 1.5}]
+)
+def test_bad_arguments(kwargs) -> None:
+    with pytest.raises(ValueError):
+        manipulability_map(**kwargs)
