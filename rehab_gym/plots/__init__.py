@@ -2,31 +2,29 @@
 
 from __future__ import annotations
 
+import io
 from pathlib import Path
 
 import matplotlib
 
 matplotlib.use("Agg")
 
+from matplotlib.figure import Figure  # noqa: E402
 
-def save_figure(fig, path: Path) -> None:  # type: ignore[no-untyped-def]
+from rehab_gym.io_utils import atomic_write_bytes  # noqa: E402
+
+
+def save_figure(fig: Figure, path: Path) -> None:
     """Write ``fig`` to ``path`` atomically (parent folders created) and close it."""
-    import os
-    import tempfile
-
     import matplotlib.pyplot as plt
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=path.suffix)
-    os.close(fd)
+    buf = io.BytesIO()
     try:
-        fig.savefig(tmp, dpi=110, bbox_inches="tight")
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp's 0600 is too private for a figure
-        os.replace(tmp, path)
+        fig.savefig(
+            buf, format=path.suffix.lstrip(".").lower() or "png", dpi=110, bbox_inches="tight"
+        )
     finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
         plt.close(fig)
+    atomic_write_bytes(path, buf.getvalue())

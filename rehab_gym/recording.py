@@ -1,0 +1,403 @@
+"""One recording format for simulated and real sessions (tip positions + 8 raw EMG channels).
+
+A recording is a NumPy ``.npz`` archive (a zip of ``.npy`` arrays, readable without
+pickle) holding exactly these members (format version 1):
+
+=================  ===========  ===============================  ====  ====================
+member             shape        dtype                            unit  meaning
+=================  ===========  ===============================  ====  ====================
+format             ()           str                              --    ``"rehab_gym.recording"``
+format_version     ()           int64                            --    ``1``
+device_rate_hz     ()           float64                          Hz    nominal device rate
+device_time_s      (N,)         float64                          s     device sample times
+tip_position_m     (N, 3)       float64                          m     tip (x, y, z), device frame
+emg_rate_hz        ()           float64                          Hz    nominal EMG rate (200)
+emg_time_s         (M,)         float64                          s     EMG sample times
+emg_raw            (M, 8)       any int or float (kept as is)    *     raw armband channels
+emg_unit           ()           str                              --    unit of ``emg_raw``
+metadata_json      ()           str                              --    JSON object, see below
+=================  ===========  ===============================  ====  ====================
+
+Positions are in the device frame (x right, y up, z toward the patient, origin at the
+tip's home), in the order (x, y, z) -- not the paper's (x, z, y). Both streams' times
+are on one clock (seconds, any origin), strictly increasing, at least 2 samples per
+stream. Each stream's median sample interval must match its rate within
+:data:`RATE_REL_TOL` (dropped samples are tolerated; for armbands that deliver samples
+in packets, give each sample its own time, e.g. ``t0 + k / rate``). ``emg_raw`` is
+stored unfiltered and un-rectified in the armband's own units (``emg_unit``, e.g.
+``"counts"`` for a Myo's int8 values). Every tip position must lie within
+:data:`REACH_RADIUS_M` + :data:`REACH_TOL_M` of the device shoulder
+:data:`REACH_CENTER_M`, a conservative bound on the device's reach.
+
+``metadata_json`` is a JSON object. ``"source"`` (``"simulated"`` or ``"real"``) is
+required; recommended keys are ``patient_id``, ``device``, ``trajectory``, ``seed`` and
+``software_version``; any other JSON-serialisable keys are kept.
+
+:meth:`Recording.load` validates everything above and raises :class:`RecordingError`
+with a one-line message naming the file and the problem. :meth:`Recording.save` writes
+atomically (see :mod:`rehab_gym.io_utils`); a save/load round trip is bit-exact.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from rehab_gym.io_utils import atomic_open
+from rehab_gym.paper import EMG_CHANNELS, EMG_SAMPLE_RATE_HZ
+from rehab_gym.physiology.emg_filter import DEFAULT_TS_SAMPLES, emg_norm, kernel_filter_streaming
+
+FORMAT_NAME = "rehab_gym.recording"
+FORMAT_VERSION = 1
+REACH_CENTER_M: tuple[float, float, float] = (0.0, 0.135, -0.135)
+"""Device shoulder (x, y, z) in metres: the centre of the reach sphere."""
+REACH_RADIUS_M = 0.27
+"""Reach of the two 0.135 m links: no tip position can be farther from the shoulder."""
+REACH_TOL_M = 0.03
+"""Allowance beyond :data:`REACH_RADIUS_M`. The paper's admissible box (Table 4), which
+the real device reaches, has corners 0.288 m from this model shoulder, so the real
+device's frame differs from the model's by centimetres; 0.03 m accepts the whole box
+while still rejecting unit or frame mistakes (millimetres stored as metres, etc.)."""
+RATE_REL_TOL = 0.05
+"""Allowed relative mismatch between a stated rate and the median time-stamp interval."""
+SOURCES = ("simulated", "real")
+TRAINING_COLUMNS = ("x", "z", "y", "n_emg")
+"""Column order of :func:`training_matrix` (the paper's MC, eq. 37)."""
+
+_MEMBERS = (
+    "format",
+    "format_version",
+    "device_rate_hz",
+    "device_time_s",
+    "tip_position_m",
+    "emg_rate_hz",
+    "emg_time_s",
+    "emg_raw",
+    "emg_unit",
+    "metadata_json",
+)
+
+
+class RecordingError(ValueError):
+    """A recording is malformed; the message names the problem in one line."""
+
+
+def _numeric(name: str, value: Any, shape: tuple[int | None, ...]) -> NDArray[Any]:
+    a = np.asarray(value)
+    if a.dtype.kind not in "iuf":
+        raise RecordingError(f"{name} must be a real numeric array, got dtype {a.dtype}")
+    if a.ndim != len(shape) or any(
+        s is not None and s != n for s, n in zip(shape, a.shape, strict=True)
+    ):
+        dims = ["n" if s is None else str(s) for s in shape]
+        want = f"({', '.join(dims)}{',' if len(dims) == 1 else ''})"
+        raise RecordingError(f"{name} must have shape {want}, got {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise RecordingError(f"{name} contains NaN or inf")
+    return a
+
+
+def _rate(name: str, value: Any) -> float:
+    a = np.asarray(value)
+    if a.shape != () or a.dtype.kind not in "iuf":
+        raise RecordingError(f"{name} must be a number (Hz), got {value!r}")
+    rate = float(a)
+    if not np.isfinite(rate) or rate <= 0:
+        raise RecordingError(f"{name} must be a positive finite rate (Hz), got {rate}")
+    return rate
+
+
+def _check_times(name: str, t: NDArray[np.float64], rate: float, rate_name: str) -> None:
+    if t.size < 2:
+        raise RecordingError(f"{name} needs at least 2 samples, got {t.size}")
+    dt = np.diff(t)
+    bad = np.flatnonzero(dt <= 0)
+    if bad.size:
+        i = int(bad[0])
+        a, b = float(t[i]), float(t[i + 1])
+        raise RecordingError(
+            f"{name} is not strictly increasing (samples {i}, {i + 1}: {a!r} -> {b!r})"
+        )
+    implied = 1.0 / float(np.median(dt))
+    if abs(implied / rate - 1.0) > RATE_REL_TOL:
+        raise RecordingError(
+            f"{rate_name} is {rate:g} Hz but the median interval of {name} implies "
+            f"{implied:.6g} Hz (tolerance {RATE_REL_TOL:.0%})"
+        )
+
+
+def _frozen(a: NDArray[Any]) -> NDArray[Any]:
+    out = np.array(a, copy=True)
+    out.setflags(write=False)
+    return out
+
+
+@dataclass(frozen=True, eq=False, kw_only=True)
+class Recording:
+    """A session: device-rate tip positions and armband-rate raw EMG (see module doc).
+
+    Construction validates and copies the data (arrays become read-only); invalid data
+    raise :class:`RecordingError`.
+
+    Attributes:
+        device_time_s: Device sample times (s), shape ``(N,)``.
+        tip_position_m: Tip positions (x, y, z) in the device frame (m), shape ``(N, 3)``.
+        device_rate_hz: Nominal device sample rate (Hz), e.g. 1000.
+        emg_time_s: EMG sample times (s, same clock), shape ``(M,)``.
+        emg_raw: Raw EMG, shape ``(M, 8)``, in ``emg_unit``; its dtype is kept.
+        metadata: JSON object; ``"source"`` is ``"simulated"`` or ``"real"``.
+        emg_rate_hz: Nominal EMG sample rate (Hz).
+        emg_unit: Unit of ``emg_raw`` (e.g. ``"counts"``).
+    """
+
+    device_time_s: NDArray[np.float64]
+    tip_position_m: NDArray[np.float64]
+    device_rate_hz: float
+    emg_time_s: NDArray[np.float64]
+    emg_raw: NDArray[Any]
+    metadata: dict[str, Any]
+    emg_rate_hz: float = EMG_SAMPLE_RATE_HZ
+    emg_unit: str = "counts"
+
+    def __post_init__(self) -> None:
+        def put(name: str, value: Any) -> None:
+            object.__setattr__(self, name, value)
+
+        put("device_rate_hz", _rate("device_rate_hz", self.device_rate_hz))
+        put("emg_rate_hz", _rate("emg_rate_hz", self.emg_rate_hz))
+        t = _numeric("device_time_s", self.device_time_s, (None,)).astype(np.float64)
+        _check_times("device_time_s", t, self.device_rate_hz, "device_rate_hz")
+        p = _numeric("tip_position_m", self.tip_position_m, (None, 3)).astype(np.float64)
+        if p.shape[0] != t.size:
+            raise RecordingError(
+                f"tip_position_m has {p.shape[0]} rows but device_time_s has {t.size}"
+            )
+        dist = np.linalg.norm(p - np.asarray(REACH_CENTER_M), axis=1)
+        i = int(np.argmax(dist))
+        if dist[i] > REACH_RADIUS_M + REACH_TOL_M:
+            raise RecordingError(
+                f"tip_position_m sample {i} (x, y, z) = {tuple(np.round(p[i], 4).tolist())} m "
+                f"is {dist[i]:.4f} m from the device shoulder, beyond its reach "
+                f"{REACH_RADIUS_M} m (+{REACH_TOL_M} m)"
+            )
+        te = _numeric("emg_time_s", self.emg_time_s, (None,)).astype(np.float64)
+        _check_times("emg_time_s", te, self.emg_rate_hz, "emg_rate_hz")
+        e = np.asarray(self.emg_raw)
+        if e.ndim == 2 and e.shape[1] != EMG_CHANNELS:
+            raise RecordingError(f"emg_raw has {e.shape[1]} channels, expected {EMG_CHANNELS}")
+        e = _numeric("emg_raw", e, (None, EMG_CHANNELS))
+        if e.shape[0] != te.size:
+            raise RecordingError(f"emg_raw has {e.shape[0]} rows but emg_time_s has {te.size}")
+        if not isinstance(self.emg_unit, str) or not self.emg_unit or "\n" in self.emg_unit:
+            raise RecordingError(
+                f"emg_unit must be a non-empty one-line string, got {self.emg_unit!r}"
+            )
+        put("device_time_s", _frozen(t))
+        put("tip_position_m", _frozen(p))
+        put("emg_time_s", _frozen(te))
+        put("emg_raw", _frozen(e))
+        put("metadata", _parse_metadata(_dump_metadata(self.metadata)))
+
+    def __eq__(self, other: object) -> bool:
+        """Exact equality: same values, dtypes, rates, unit and metadata."""
+        if not isinstance(other, Recording):
+            return NotImplemented
+        arrays = ("device_time_s", "tip_position_m", "emg_time_s", "emg_raw")
+        return all(
+            getattr(self, n).dtype == getattr(other, n).dtype
+            and np.array_equal(getattr(self, n), getattr(other, n))
+            for n in arrays
+        ) and (self.device_rate_hz, self.emg_rate_hz, self.emg_unit, self.metadata) == (
+            other.device_rate_hz,
+            other.emg_rate_hz,
+            other.emg_unit,
+            other.metadata,
+        )
+
+    __hash__ = None  # type: ignore[assignment]
+
+    @property
+    def units(self) -> dict[str, str]:
+        """The unit of each data field."""
+        return {
+            "device_time_s": "s",
+            "tip_position_m": "m",
+            "device_rate_hz": "Hz",
+            "emg_time_s": "s",
+            "emg_raw": self.emg_unit,
+            "emg_rate_hz": "Hz",
+        }
+
+    def save(self, path: str | os.PathLike[str]) -> None:
+        """Write atomically to exactly ``path`` (``.npz`` by convention; no suffix is added)."""
+        members: dict[str, Any] = {
+            "format": np.array(FORMAT_NAME),
+            "format_version": np.array(FORMAT_VERSION, dtype=np.int64),
+            "device_rate_hz": np.array(self.device_rate_hz, dtype=np.float64),
+            "device_time_s": self.device_time_s,
+            "tip_position_m": self.tip_position_m,
+            "emg_rate_hz": np.array(self.emg_rate_hz, dtype=np.float64),
+            "emg_time_s": self.emg_time_s,
+            "emg_raw": self.emg_raw,
+            "emg_unit": np.array(self.emg_unit),
+            "metadata_json": np.array(_dump_metadata(self.metadata)),
+        }
+        with atomic_open(path) as fh:
+            np.savez_compressed(fh, **members)
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str]) -> Recording:
+        """Read and validate a recording.
+
+        Raises:
+            FileNotFoundError: ``path`` does not exist.
+            RecordingError: The file is not a valid recording (message names the problem).
+        """
+        p = Path(path)
+        try:
+            m = _read_members(p)
+            return cls(
+                device_time_s=m["device_time_s"],
+                tip_position_m=m["tip_position_m"],
+                device_rate_hz=m["device_rate_hz"],
+                emg_time_s=m["emg_time_s"],
+                emg_raw=m["emg_raw"],
+                metadata=_parse_metadata(_string(m, "metadata_json")),
+                emg_rate_hz=m["emg_rate_hz"],
+                emg_unit=_string(m, "emg_unit"),
+            )
+        except RecordingError as exc:
+            raise RecordingError(f"{p}: {exc}") from None
+
+    def emg_positions(self) -> NDArray[np.float64]:
+        """Tip positions (x, y, z) at the EMG sample times, by linear interpolation.
+
+        EMG times up to one device sample outside the device time span take the end
+        position; farther out they raise :class:`RecordingError`.
+
+        Returns:
+            Shape ``(M, 3)``, metres, device frame, order (x, y, z).
+        """
+        t, te = self.device_time_s, self.emg_time_s
+        slack = (1.0 + 1e-9) / self.device_rate_hz
+        if te[0] < t[0] - slack or te[-1] > t[-1] + slack:
+            raise RecordingError(
+                f"EMG times [{te[0]:.6g}, {te[-1]:.6g}] s extend more than one device sample "
+                f"beyond the device times [{t[0]:.6g}, {t[-1]:.6g}] s"
+            )
+        p = self.tip_position_m
+        return np.column_stack([np.interp(te, t, p[:, j]) for j in range(3)])
+
+
+def training_matrix(
+    recording: Recording, ts: float = DEFAULT_TS_SAMPLES, *, normalize: bool = False
+) -> NDArray[np.float64]:
+    """The paper's training matrix MC = [x, z, y, N_EMG] (eq. 37), one row per EMG sample.
+
+    Args:
+        recording: The session.
+        ts: Kernel time constant Ts in EMG samples (see :mod:`rehab_gym.physiology`).
+        normalize: Use the unit-DC-gain kernel.
+
+    Returns:
+        Shape ``(M, 4)``, columns :data:`TRAINING_COLUMNS`: positions in metres in the
+        paper's order (x, z, y), then N_EMG (eq. 33) of the raw channels filtered by
+        eq. (1-4) (recursive form, from a zero state at the first EMG sample, so the
+        first few ``Ts`` samples ramp up; the raw channels' offset is not removed).
+    """
+    pos = recording.emg_positions()
+    n_emg = emg_norm(kernel_filter_streaming(recording.emg_raw, ts, normalize=normalize))
+    return np.column_stack([pos[:, 0], pos[:, 2], pos[:, 1], n_emg])
+
+
+def _dump_metadata(metadata: Any) -> str:
+    if not isinstance(metadata, dict) or not all(isinstance(k, str) for k in metadata):
+        raise RecordingError("metadata must be a dict with string keys")
+    try:
+        text = json.dumps(metadata, allow_nan=False, ensure_ascii=False)
+    except (TypeError, ValueError) as exc:
+        raise RecordingError(f"metadata is not JSON-serialisable ({exc})") from None
+    return text
+
+
+def _parse_metadata(text: str) -> dict[str, Any]:
+    try:
+        md = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise RecordingError(f"metadata_json is not valid JSON ({exc})") from None
+    if not isinstance(md, dict):
+        raise RecordingError("metadata_json must hold a JSON object")
+    if md.get("source") not in SOURCES:
+        raise RecordingError(
+            f"metadata 'source' must be one of {SOURCES}, got {md.get('source')!r}"
+        )
+    return md
+
+
+def _string(members: dict[str, Any], name: str) -> str:
+    a = members[name]
+    if not isinstance(a, np.ndarray) or a.shape != () or a.dtype.kind != "U":
+        raise RecordingError(f"{name} must be a string")
+    return str(a[()])
+
+
+def _read_members(path: Path) -> dict[str, Any]:
+    with path.open("rb") as fh:
+        head = fh.read(8)
+    if not head:
+        raise RecordingError("file is empty, not a recording")
+    if head.startswith(b"\x93NUMPY"):
+        raise RecordingError("file is a single .npy array, not a recording (.npz archive)")
+    if not head.startswith(b"PK"):
+        raise RecordingError("not a recording: the file is not an .npz (zip) archive")
+    members: dict[str, Any] = {}
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            names = set(z.files)
+            if "format" not in names:
+                raise RecordingError(
+                    f"not a recording: the {FORMAT_NAME!r} format marker is missing"
+                )
+            for name in sorted(names & set(_MEMBERS)):
+                try:
+                    members[name] = z[name]
+                except Exception as exc:
+                    msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+                    raise RecordingError(f"field {name!r} cannot be read ({msg})") from None
+    except RecordingError:
+        raise
+    except Exception as exc:  # zipfile.BadZipFile, zlib.error, EOFError, OSError, ...
+        msg = str(exc).splitlines()[0] if str(exc) else ""
+        raise RecordingError(
+            f"corrupt or truncated archive ({type(exc).__name__}: {msg})"
+        ) from None
+    marker = members["format"]
+    ok = isinstance(marker, np.ndarray) and marker.shape == () and marker.dtype.kind == "U"
+    if not ok:
+        raise RecordingError("not a recording: the format marker is not a string")
+    if str(marker[()]) != FORMAT_NAME:
+        shown = str(marker[()])
+        raise RecordingError(f"not a recording: format marker is {shown!r}, not {FORMAT_NAME!r}")
+    version = members.get("format_version")
+    if version is None:
+        raise RecordingError("missing field: format_version")
+    if not (isinstance(version, np.ndarray) and version.shape == () and version.dtype.kind in "iu"):
+        raise RecordingError(f"format_version must be an integer, got {version!r}")
+    if int(version) != FORMAT_VERSION:
+        raise RecordingError(
+            f"unsupported format version {int(version)} "
+            f"(this software reads version {FORMAT_VERSION})"
+        )
+    missing = [n for n in _MEMBERS if n not in names]
+    if missing:
+        raise RecordingError(f"missing field(s): {', '.join(missing)}")
+    extra = sorted(names - set(_MEMBERS))
+    if extra:
+        raise RecordingError(f"unexpected field(s): {', '.join(extra)}")
+    return members
