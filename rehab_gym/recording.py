@@ -49,21 +49,21 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from rehab_gym.device.kinematics import SHOULDER_M
 from rehab_gym.io_utils import atomic_open
-from rehab_gym.paper import EMG_CHANNELS, EMG_SAMPLE_RATE_HZ
+from rehab_gym.paper import EMG_CHANNELS, EMG_SAMPLE_RATE_HZ, LINK_LENGTHS_M
 from rehab_gym.physiology.emg_filter import DEFAULT_TS_SAMPLES, emg_norm, kernel_filter_streaming
 
 FORMAT_NAME = "rehab_gym.recording"
 FORMAT_VERSION = 1
-REACH_CENTER_M: tuple[float, float, float] = (0.0, 0.135, -0.135)
+REACH_CENTER_M: tuple[float, float, float] = SHOULDER_M
 """Device shoulder (x, y, z) in metres: the centre of the reach sphere."""
-REACH_RADIUS_M = 0.27
+REACH_RADIUS_M = sum(LINK_LENGTHS_M)
 """Reach of the two 0.135 m links: no tip position can be farther from the shoulder."""
-REACH_TOL_M = 0.03
-"""Allowance beyond :data:`REACH_RADIUS_M`. The paper's admissible box (Table 4), which
-the real device reaches, has corners 0.288 m from this model shoulder, so the real
-device's frame differs from the model's by centimetres; 0.03 m accepts the whole box
-while still rejecting unit or frame mistakes (millimetres stored as metres, etc.)."""
+REACH_TOL_M = 0.01
+"""Allowance beyond :data:`REACH_RADIUS_M` for a real device whose frame differs slightly
+from the model's; it still rejects unit or frame mistakes (millimetres stored as
+metres, a missing offset)."""
 RATE_REL_TOL = 0.05
 """Allowed relative mismatch between a stated rate and the median time-stamp interval."""
 SOURCES = ("simulated", "real")

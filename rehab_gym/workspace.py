@@ -121,7 +121,7 @@ def manipulability_map(
     q0 = np.where(reach[..., None], q, 0.0)
     in_limits = physics.within_limits(q0) & reach
     m = np.where(in_limits, kin.manipulability(q0), np.nan)
-    m_home = float(kin.manipulability(np.zeros(3)))
+    m_home = float(kin.manipulability(kin.home))
     admissible = (
         physics.within_limits(q0, joint_margin)
         & reach

@@ -21,16 +21,21 @@ def box_grid(n: int = 9) -> np.ndarray:
 
 def test_home_is_origin_with_the_paper_links() -> None:
     assert KIN.l1 == KIN.l2 == 0.135
-    np.testing.assert_allclose(KIN.forward([0, 0, 0]), [0, 0, 0], atol=1e-15)
-    np.testing.assert_allclose(KIN.inverse([0, 0, 0]), [0, 0, 0], atol=1e-12)
+    np.testing.assert_allclose(KIN.forward(KIN.home), [0, 0, 0], atol=1e-15)
+    # at q = 0 the upper arm is horizontal and the forearm hangs down
+    np.testing.assert_allclose(KIN.forward([0, 0, 0]), KIN.shoulder + np.array([0, -0.135, 0.135]))
+
+
+def test_the_whole_table4_box_is_reachable() -> None:
+    pts = box_grid()
+    assert np.isfinite(KIN.inverse(pts, check=False)).all()
+    assert np.linalg.norm(pts - KIN.shoulder, axis=1).max() < KIN.l1 + KIN.l2 - 0.01
 
 
 def test_fk_of_ik_is_identity_over_the_workspace() -> None:
     pts = box_grid()
-    q = KIN.inverse(pts, check=False)
-    reach = np.isfinite(q[:, 0])
-    assert reach.mean() > 0.95
-    np.testing.assert_allclose(KIN.forward(q[reach]), pts[reach], atol=1e-12)
+    q = KIN.inverse(pts)
+    np.testing.assert_allclose(KIN.forward(q), pts, atol=1e-12)
 
 
 def test_ik_of_fk_recovers_elbow_up_configurations(physics, rng) -> None:
@@ -91,7 +96,7 @@ def test_tip_force_is_inverse_transpose(physics, rng) -> None:
 
 @pytest.mark.parametrize(
     "target",
-    [(0.0, 0.0, 0.3), (0.0, -0.3, 0.0), (0.0, 0.135, -0.135), (np.nan, 0.0, 0.0)],
+    [(0.0, 0.0, 0.3), (0.0, -0.3, 0.0), (0.0, 0.0, -0.14), (np.nan, 0.0, 0.0)],
     ids=["too-far", "too-low", "on-the-turret-axis", "nan"],
 )
 def test_out_of_reach_raises_a_clear_error(target) -> None:

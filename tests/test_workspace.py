@@ -11,12 +11,14 @@ from rehab_gym.workspace import manipulability_map
 
 def test_home_manipulability_and_box_coverage() -> None:
     wmap = manipulability_map(resolution=0.01)
-    assert wmap.home_manipulability == pytest.approx(0.135**3)
+    kin = wmap.physics.kinematics
+    home = kin.home
+    expected = 0.14 * 0.135**2 * abs(np.cos(home[1] - home[2]))  # |r| l1 l2 |cos(q2 - q3)|
+    assert wmap.home_manipulability == pytest.approx(expected)
     cmp = wmap.compare_with_box(paper.admissible_box())
-    assert cmp["box_admissible_fraction"] > 0.9
-    assert cmp["box_reachable_fraction"] >= cmp["box_admissible_fraction"]
-    # the two far lower corners toward the patient are out of the 0.27 m reach
-    assert cmp["box_corners_reachable"] == 6
+    assert cmp["box_admissible_fraction"] == 1.0
+    assert cmp["box_reachable_fraction"] == 1.0
+    assert cmp["box_corners_reachable"] == 8
     ext = cmp["admissible_extent_through_origin_m"]
     for axis, (lo, hi) in ext.items():
         assert lo < 0 < hi, axis

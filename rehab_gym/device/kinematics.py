@@ -3,12 +3,12 @@
 Coordinates ``q = (q1, q2, q3)`` (rad) are the device's own: ``q1`` turret rotation
 about the vertical (+y), ``q2`` upper-arm elevation above the horizontal, ``q3`` the
 forearm's absolute angle from the downward vertical (the parallelogram drive makes it
-the actuated coordinate). At ``q = 0`` the upper arm points toward the patient, the
-forearm hangs down and the tip is at the origin (home).
+the actuated coordinate). At ``q = 0`` the upper arm points toward the patient and the
+forearm hangs down; the home position (the origin) is reached at :attr:`home`.
 
 Positions are ``(x, y, z)`` in metres: x right, y up, z toward the patient.
 
-With the shoulder pivot ``s = (0, l2, -l1)`` and the arm's reach in its vertical plane
+With the shoulder pivot ``s`` (:data:`SHOULDER_M`) and the arm's reach in its vertical plane
 ``r = l1 cos q2 + l2 sin q3``, ``h = l1 sin q2 - l2 cos q3``::
 
     p = s + (r sin q1, h, r cos q1)
@@ -28,6 +28,10 @@ from rehab_gym import paper
 Array = NDArray[np.float64]
 
 
+#: shoulder pivot in the device frame (m); must match ``assets/dhgt.xml``
+SHOULDER_M: tuple[float, float, float] = (0.0, 0.065, -0.14)
+
+
 class UnreachableError(ValueError):
     """A Cartesian target the device's arm cannot reach."""
 
@@ -38,11 +42,17 @@ class DeviceKinematics:
 
     l1: float = paper.LINK_LENGTHS_M[0]
     l2: float = paper.LINK_LENGTHS_M[1]
+    shoulder_m: tuple[float, float, float] = SHOULDER_M
 
     @property
     def shoulder(self) -> Array:
         """Shoulder pivot in the device frame (m)."""
-        return np.array([0.0, self.l2, -self.l1])
+        return np.asarray(self.shoulder_m, dtype=float)
+
+    @property
+    def home(self) -> Array:
+        """Joint coordinates of the home position, the origin of the device frame."""
+        return self.inverse(np.zeros(3))
 
     def forward(self, q: ArrayLike) -> Array:
         """Tip position(s) ``(x, y, z)`` for joint coordinates ``q``."""

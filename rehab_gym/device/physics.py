@@ -70,7 +70,7 @@ class GravityModel:
 
     @classmethod
     def from_model(cls, model: mujoco.MjModel) -> GravityModel:
-        """Read masses and centres of mass from ``model`` at the home configuration."""
+        """Read masses and centres of mass from ``model`` at ``q = 0`` (links along the axes)."""
         data = mujoco.MjData(model)
         mujoco.mj_kinematics(model, data)
         mujoco.mj_comPos(model, data)
@@ -105,11 +105,13 @@ class GravityModel:
 class DevicePhysics:
     """The device's MuJoCo model, state read-outs and torque input (device coordinates)."""
 
-    def __init__(self, model: mujoco.MjModel | None = None) -> None:
+    def __init__(
+        self, model: mujoco.MjModel | None = None, data: mujoco.MjData | None = None
+    ) -> None:
         self.model = (
             model if model is not None else mujoco.MjModel.from_xml_path(str(device_xml_path()))
         )
-        self.data = mujoco.MjData(self.model)
+        self.data = data if data is not None else mujoco.MjData(self.model)
         self.kinematics = DeviceKinematics()
         self.gravity = GravityModel.from_model(self.model)
         self._qadr = np.array([self.model.joint(j).qposadr[0] for j in JOINTS])
@@ -122,10 +124,11 @@ class DevicePhysics:
         self.dt = float(self.model.opt.timestep)
 
     # -- state ------------------------------------------------------------------
-    def reset(self, q: ArrayLike = (0.0, 0.0, 0.0)) -> None:
-        """Put the device at rest at joint coordinates ``q`` (default home)."""
+    def reset(self, q: ArrayLike | None = None) -> None:
+        """Put the device at rest at joint coordinates ``q`` (default: home, the origin)."""
         mujoco.mj_resetData(self.model, self.data)
-        self.data.qpos[self._qadr] = T_MJ_FROM_DEVICE @ np.asarray(q, dtype=float)
+        q = self.kinematics.home if q is None else np.asarray(q, dtype=float)
+        self.data.qpos[self._qadr] = T_MJ_FROM_DEVICE @ q
         mujoco.mj_forward(self.model, self.data)
 
     @property

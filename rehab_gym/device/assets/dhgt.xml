@@ -7,7 +7,9 @@
 
   Kinematics (rehab_gym/device/kinematics.py is the analytic twin of this model):
     * q1 (turret): rotation about +y through the shoulder pivot, which sits
-      0.135 m above and 0.135 m behind the home tip position.
+      0.065 m above and 0.14 m behind the home tip position. Public specifications
+      do not give this placement; it is chosen so that the whole admissible box of
+      the paper's Table 4 is within the arm's reach, as it is for the real device.
     * q2 (shoulder): upper-arm elevation above the horizontal, rotation about -x.
     * elbow_rel: the forearm's angle relative to the upper arm, rotation about -x.
       The device's third coordinate q3 is the forearm's ABSOLUTE angle from the
@@ -49,20 +51,20 @@
     <camera name="side" pos="0.55 0.12 0.05" xyaxes="0 0 -1 0.22 1 0" fovy="45"/>
     <camera name="front" pos="0 0.2 0.55" xyaxes="1 0 0 0 0.93 -0.37" fovy="45"/>
     <geom name="table" type="box" pos="0 -0.16 -0.12" size="0.25 0.005 0.25" rgba="0.35 0.33 0.3 1"/>
-    <geom name="pedestal" type="cylinder" fromto="0 -0.155 -0.135 0 0.1 -0.135" size="0.02" rgba="0.2 0.2 0.22 1"/>
+    <geom name="pedestal" type="cylinder" fromto="0 -0.155 -0.14 0 0.035 -0.14" size="0.02" rgba="0.2 0.2 0.22 1"/>
 
-    <body name="turret" pos="0 0.135 -0.135">
+    <body name="turret" pos="0 0.065 -0.14">
       <joint name="q1" axis="0 1 0" range="-1.05 1.05"/>
       <inertial pos="0 0 0" mass="0.15" diaginertia="6.8e-5 6.8e-5 6.8e-5"/>
       <geom name="turret" type="cylinder" fromto="0 -0.03 0 0 0.01 0" size="0.03" rgba="0.2 0.2 0.22 1"/>
 
       <body name="upper_arm">
-        <joint name="q2" axis="-1 0 0" range="-0.85 1.45"/>
+        <joint name="q2" axis="-1 0 0" range="-0.6 1.75"/>
         <inertial pos="0 0 0.0675" mass="0.03" diaginertia="4.6e-5 4.6e-5 1e-6"/>
         <geom name="upper_arm" type="capsule" fromto="0 0 0 0 0 0.135" size="0.006"/>
 
         <body name="forearm" pos="0 0 0.135">
-          <joint name="elbow_rel" axis="-1 0 0" range="-1.35 1.45"/>
+          <joint name="elbow_rel" axis="-1 0 0" range="-1.45 1.45"/>
           <inertial pos="0 -0.0675 0" mass="0.015" diaginertia="2.3e-5 1e-6 2.3e-5"/>
           <geom name="forearm" type="capsule" fromto="0 0 0 0 -0.135 0" size="0.005"/>
 
