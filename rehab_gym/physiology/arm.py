@@ -1,0 +1,220 @@
+"""The patient's right arm: analytic kinematics and its MuJoCo bodies and muscles.
+
+Three joints: ``sh_yaw`` (horizontal adduction, about the vertical +y through the
+shoulder), ``sh_pitch`` (flexion / forward elevation) and ``elbow`` (flexion), both
+about the arm's lateral axis. At zero the upper arm hangs straight down and the
+forearm continues it. The arm moves in a vertical plane through the shoulder turned by
+``sh_yaw``; with the hand at a distance ``f`` forward and ``v`` below the shoulder in
+that plane::
+
+    f = L1 sin(p) + L2 sin(p + e),   v = L1 cos(p) + L2 cos(p + e)
+
+with ``L1`` the upper arm and ``L2`` the elbow-to-grip distance. The trunk is fixed
+(the patient is seated); the shoulder is a joint centre at ``Patient.shoulder_m``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from rehab_gym.physiology.anthropometry import ArmSegments
+from rehab_gym.physiology.muscles import (
+    ACTIVATION_TIME_CONSTANTS,
+    ARM_JOINTS,
+    MUSCLES,
+    OPERATING_RANGE_WIDTH,
+)
+from rehab_gym.physiology.patient import Patient
+
+Array = NDArray[np.float64]
+
+#: joint ranges (rad) of sh_yaw, sh_pitch, elbow
+ARM_JOINT_RANGES = ((-0.8, 1.4), (-0.6, 2.2), (0.0, 2.6))
+#: joint damping (N m s/rad): passive viscosity of the shoulder and elbow
+ARM_JOINT_DAMPING = 0.3
+#: MuJoCo muscle normalised-length range mapped to the lengthrange
+MUSCLE_RANGE = (0.7, 1.3)
+
+
+class ArmReachError(ValueError):
+    """A hand position the patient's arm cannot reach."""
+
+
+@dataclass(frozen=True)
+class ArmKinematics:
+    """Analytic kinematics of the 3-joint arm (device frame, m and rad)."""
+
+    shoulder: tuple[float, float, float]
+    upper: float
+    lower: float
+
+    @classmethod
+    def for_patient(cls, patient: Patient) -> ArmKinematics:
+        seg = ArmSegments.from_body(patient.height_m, patient.mass_kg)
+        return cls(patient.shoulder_m, seg.upper_arm.length, seg.grip_distance)
+
+    def forward(self, q: ArrayLike) -> Array:
+        q = np.asarray(q, dtype=float)
+        yaw, p, e = q[..., 0], q[..., 1], q[..., 2]
+        f = self.upper * np.sin(p) + self.lower * np.sin(p + e)
+        v = self.upper * np.cos(p) + self.lower * np.cos(p + e)
+        d = np.stack([-f * np.sin(yaw), -v, -f * np.cos(yaw)], axis=-1)
+        return np.asarray(self.shoulder) + d
+
+    def inverse(self, hand: ArrayLike) -> Array:
+        """Joint angles (elbow flexed, ``e > 0``) that put the grip at ``hand``."""
+        d = np.asarray(hand, dtype=float) - np.asarray(self.shoulder)
+        yaw = np.arctan2(-d[..., 0], -d[..., 2])
+        f = np.hypot(d[..., 0], d[..., 2])
+        v = -d[..., 1]
+        c = (f**2 + v**2 - self.upper**2 - self.lower**2) / (2 * self.upper * self.lower)
+        if np.any(c >= 1.0) or np.any(c <= -1.0) or not np.all(np.isfinite(c)):
+            raise ArmReachError(
+                f"hand position {np.round(np.atleast_2d(hand)[0], 3).tolist()} m is out of the "
+                f"arm's reach ({self.upper:.3f} + {self.lower:.3f} m from the shoulder)"
+            )
+        e = np.arccos(c)
+        p = np.arctan2(f, v) - np.arctan2(
+            self.lower * np.sin(e), self.upper + self.lower * np.cos(e)
+        )
+        return np.stack([yaw, p, e], axis=-1)
+
+    def jacobian(self, q: ArrayLike, eps: float = 1e-7) -> Array:
+        """``d hand / d q`` (3 x 3) by central differences of :meth:`forward`."""
+        q = np.asarray(q, dtype=float)
+        cols = [
+            (self.forward(q + eps * u) - self.forward(q - eps * u)) / (2 * eps) for u in np.eye(3)
+        ]
+        return np.stack(cols, axis=-1)
+
+
+def tendon_length_range(coefs: Array) -> tuple[float, float]:
+    """Extremes of ``sum_j c_j q_j`` over the joint ranges."""
+    lo = np.array([r[0] for r in ARM_JOINT_RANGES])
+    hi = np.array([r[1] for r in ARM_JOINT_RANGES])
+    return float(np.sum(np.minimum(coefs * lo, coefs * hi))), float(
+        np.sum(np.maximum(coefs * lo, coefs * hi))
+    )
+
+
+def add_arm(spec: mujoco.MjSpec, patient: Patient, *, muscles: bool = True) -> None:
+    """Add the patient's arm (bodies, joints, tendons, muscles) to ``spec``'s world.
+
+    The grip site ``hand_grip`` is where the stylus is held. With ``muscles=False`` only
+    the skeleton is added (the patient controller's inverse-dynamics model).
+    """
+    seg = ArmSegments.from_body(patient.height_m, patient.mass_kg)
+    kin = ArmKinematics.for_patient(patient)
+    skin = (0.85, 0.68, 0.58, 1.0)
+    shoulder = spec.worldbody.add_body(name="shoulder", pos=list(patient.shoulder_m))
+    shoulder.add_geom(
+        type=mujoco.mjtGeom.mjGEOM_SPHERE,
+        size=[0.03, 0, 0],
+        rgba=skin,
+        contype=0,
+        conaffinity=0,
+        mass=0,
+    )
+    upper = shoulder.add_body(name="upper_arm_h")
+    for name, axis, rng in zip(
+        ARM_JOINTS[:2], ([0, 1, 0], [1, 0, 0]), ARM_JOINT_RANGES[:2], strict=True
+    ):
+        upper.add_joint(
+            name=name,
+            axis=axis,
+            range=list(rng),
+            limited=mujoco.mjtLimited.mjLIMITED_TRUE,
+            damping=ARM_JOINT_DAMPING,
+        )
+    ua = seg.upper_arm
+    upper.mass = ua.mass
+    upper.ipos = [0, -ua.com, 0]
+    upper.inertia = [ua.inertia_transverse, 0.25 * ua.inertia_transverse, ua.inertia_transverse]
+    upper.explicitinertial = True
+    upper.add_geom(
+        type=mujoco.mjtGeom.mjGEOM_CAPSULE,
+        fromto=[0, 0, 0, 0, -ua.length, 0],
+        size=[0.035, 0, 0],
+        rgba=skin,
+        contype=0,
+        conaffinity=0,
+        mass=0,
+    )
+
+    fore = upper.add_body(name="forearm_h", pos=[0, -ua.length, 0])
+    fore.add_joint(
+        name="elbow",
+        axis=[1, 0, 0],
+        range=list(ARM_JOINT_RANGES[2]),
+        limited=mujoco.mjtLimited.mjLIMITED_TRUE,
+        damping=ARM_JOINT_DAMPING,
+    )
+    fa, hd = seg.forearm, seg.hand
+    grip = kin.lower
+    # forearm and hand as one rigid body (the wrist is held still on the stylus)
+    m = fa.mass + hd.mass
+    com = (fa.mass * fa.com + hd.mass * (fa.length + hd.com)) / m
+    inertia = (
+        fa.inertia_transverse
+        + fa.mass * (fa.com - com) ** 2
+        + hd.inertia_transverse
+        + hd.mass * (fa.length + hd.com - com) ** 2
+    )
+    fore.mass = m
+    fore.ipos = [0, -com, 0]
+    fore.inertia = [inertia, 0.2 * inertia, inertia]
+    fore.explicitinertial = True
+    fore.add_geom(
+        type=mujoco.mjtGeom.mjGEOM_CAPSULE,
+        fromto=[0, 0, 0, 0, -fa.length, 0],
+        size=[0.028, 0, 0],
+        rgba=skin,
+        contype=0,
+        conaffinity=0,
+        mass=0,
+    )
+    fore.add_geom(
+        type=mujoco.mjtGeom.mjGEOM_ELLIPSOID,
+        pos=[0, -fa.length - 0.5 * hd.length, 0],
+        size=[0.045, 0.5 * hd.length, 0.02],
+        rgba=skin,
+        contype=0,
+        conaffinity=0,
+        mass=0,
+    )
+    fore.add_site(name="hand_grip", pos=[0, -grip, 0], size=[0.006, 0, 0])
+    if not muscles:
+        return
+
+    q_comfort = kin.inverse(patient.comfort_hand_m)
+    for spec_m, strength in zip(MUSCLES, patient.strength, strict=True):
+        coefs = -np.asarray(spec_m.moment_arms)
+        tendon = spec.add_tendon(name=f"{spec_m.name}_tendon")
+        for joint, c in zip(ARM_JOINTS, coefs, strict=True):
+            if c != 0.0:
+                tendon.wrap_joint(joint, float(c))
+        lmin, lmax = tendon_length_range(coefs)
+        opt_len = (lmax - lmin) / OPERATING_RANGE_WIDTH  # tendon units per unit of norm. length
+        l_star = float(coefs @ q_comfort)  # optimal length at the comfort posture
+        lengthrange = [
+            l_star - (1.0 - MUSCLE_RANGE[0]) * opt_len,
+            l_star + (MUSCLE_RANGE[1] - 1.0) * opt_len,
+        ]
+        act = spec.add_actuator(
+            name=spec_m.name, target=f"{spec_m.name}_tendon", trntype=mujoco.mjtTrn.mjTRN_TENDON
+        )
+        tone = patient.flexor_tone if spec_m.flexor else patient.extensor_tone
+        act.set_to_muscle(
+            timeconst=list(ACTIVATION_TIME_CONSTANTS),
+            tausmooth=0.0,
+            range=list(MUSCLE_RANGE),
+            force=spec_m.max_force * strength,
+            fpmax=tone,
+        )
+        act.lengthrange = lengthrange
+        act.ctrlrange = [0.0, 1.0]
+        act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE

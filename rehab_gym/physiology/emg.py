@@ -1,0 +1,107 @@
+"""A simulated 8-channel EMG armband (Myo class, 200 Hz, int8 counts).
+
+Each muscle's surface signal is band-limited Gaussian noise (4th-order Butterworth,
+20-90 Hz) whose standard deviation is proportional to its activation -- the classical
+amplitude-modulated noise model of surface EMG (Shwedyk et al. 1977; Hogan & Mann
+1980). The armband is worn round the upper arm: electrode ``c`` sits at angle
+``2 pi c / 8 + rotation`` and picks up muscle ``m`` with weight::
+
+    W[c, m] = depth[m] * exp(-wrap(angle_c - angle_m)^2 / (2 * SPREAD^2))
+
+(crosstalk falls with angular distance; deep or remote muscles are seen weakly).
+Channel ``c`` records ``gain_c * sum_m W[c, m] * AMPLITUDE * a_m * n_m + offset_c +
+noise``, rounded and clipped to the int8 range like the real armband's raw stream.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy import signal
+
+from rehab_gym.paper import EMG_CHANNELS, EMG_SAMPLE_RATE_HZ
+from rehab_gym.physiology.muscles import MUSCLE_NAMES
+from rehab_gym.physiology.patient import Patient
+
+#: angular position (rad, 0 = anterior, increasing laterally) and depth weight per muscle
+MUSCLE_SITES: dict[str, tuple[float, float]] = {
+    "deltoid_anterior": (5.9, 0.45),
+    "deltoid_posterior": (2.9, 0.40),
+    "pectoralis_major": (5.3, 0.30),
+    "infraspinatus": (3.3, 0.25),
+    "biceps": (0.0, 1.00),
+    "triceps_long": (3.6, 0.90),
+    "brachialis": (0.6, 0.60),
+    "triceps_lateral": (2.3, 0.85),
+}
+SPREAD_RAD = 0.6
+#: signal std (counts) of a unit-weight channel at full activation
+AMPLITUDE_COUNTS = 60.0
+BAND_HZ = (20.0, 90.0)
+COUNT_RANGE = (-128, 127)
+#: noise is generated in blocks of this many samples (1 s at 200 Hz)
+BLOCK = 200
+
+
+def mixing_matrix(rotation_rad: float = 0.0) -> NDArray[np.float64]:
+    """``W`` of shape (8 channels, 8 muscles) for an armband turned by ``rotation_rad``."""
+    angles = 2 * np.pi * np.arange(EMG_CHANNELS) / EMG_CHANNELS + rotation_rad
+    site = np.array([MUSCLE_SITES[m][0] for m in MUSCLE_NAMES])
+    depth = np.array([MUSCLE_SITES[m][1] for m in MUSCLE_NAMES])
+    diff = np.angle(np.exp(1j * (angles[:, None] - site[None, :])))
+    return depth[None, :] * np.exp(-(diff**2) / (2 * SPREAD_RAD**2))
+
+
+class Armband:
+    """Turns muscle activations into raw armband counts, one 200 Hz sample at a time.
+
+    Args:
+        patient: supplies the armband's rotation, gains, offsets and sensor noise.
+        rng: the episode's generator; every random draw of the armband comes from it.
+    """
+
+    def __init__(self, patient: Patient, rng: np.random.Generator) -> None:
+        self.rate_hz = EMG_SAMPLE_RATE_HZ
+        self.mixing = mixing_matrix(patient.emg_rotation_rad)
+        self.gain = np.asarray(patient.emg_gain, dtype=float)
+        self.offset = np.asarray(patient.emg_offset_counts, dtype=float)
+        self.noise_std = float(patient.emg_noise_counts)
+        self.rng = rng
+        self._sos = signal.butter(4, BAND_HZ, btype="bandpass", fs=self.rate_hz, output="sos")
+        impulse = signal.sosfilt(self._sos, np.r_[1.0, np.zeros(4095)])
+        self._unit = 1.0 / float(np.sqrt(np.sum(impulse**2)))  # unit-variance output
+        self.reset()
+
+    def reset(self) -> None:
+        self._zi = np.zeros((self._sos.shape[0], 2, len(MUSCLE_NAMES)))
+        self._block = np.empty((0, len(MUSCLE_NAMES)))
+        self._pos = 0
+        # settle the band-pass filter so the first samples already have full variance
+        self._carriers(BLOCK)
+        self._pos = len(self._block)
+
+    def _carriers(self, n: int) -> None:
+        white = self.rng.standard_normal((n, len(MUSCLE_NAMES)))
+        out, self._zi = signal.sosfilt(self._sos, white, axis=0, zi=self._zi)
+        self._block = out * self._unit
+        self._pos = 0
+
+    def sample(self, activation: NDArray[np.float64]) -> NDArray[np.int8]:
+        """One raw sample (8 counts) for the muscles' current activations."""
+        if self._pos >= len(self._block):
+            self._carriers(BLOCK)
+        carrier = self._block[self._pos]
+        self._pos += 1
+        muscle_signal = AMPLITUDE_COUNTS * np.asarray(activation) * carrier
+        noise = self.noise_std * self.rng.standard_normal(EMG_CHANNELS)
+        raw = self.gain * (self.mixing @ muscle_signal) + self.offset + noise
+        return np.clip(np.rint(raw), *COUNT_RANGE).astype(np.int8)
+
+    def mvc_amplitude(self) -> NDArray[np.float64]:
+        """Expected rectified amplitude (counts) per channel with every muscle fully active.
+
+        ``E|x| = sqrt(2/pi) * std`` for a Gaussian; used to normalise EMG to the maximal
+        voluntary contraction.
+        """
+        std = self.gain * AMPLITUDE_COUNTS * np.sqrt(np.sum(self.mixing**2, axis=1))
+        return np.sqrt(2.0 / np.pi) * std

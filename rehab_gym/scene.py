@@ -1,0 +1,117 @@
+"""The MuJoCo scene: the device and, optionally, a patient's arm holding its stylus.
+
+:func:`build_scene` compiles one ``MjModel`` from the device's MJCF and the patient's
+arm (:mod:`rehab_gym.physiology.arm`), coupling the hand's grip site to the stylus tip
+with a ``connect`` equality (a ball joint whose softness models the grip's compliance).
+:class:`SceneIndex` resolves every name the simulation needs once, so nothing else uses
+magic indices.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+from numpy.typing import NDArray
+
+from rehab_gym.device.physics import JOINTS as DEVICE_JOINTS
+from rehab_gym.device.physics import MOTORS, device_xml_path
+from rehab_gym.physiology.arm import ArmKinematics, add_arm
+from rehab_gym.physiology.muscles import ARM_JOINTS, MUSCLE_NAMES
+from rehab_gym.physiology.patient import Patient
+
+#: grip coupling: MuJoCo solref (time constant s, damping ratio) of the connect equality
+GRIP_SOLREF = (0.01, 1.0)
+
+
+def build_scene(patient: Patient | None = None) -> mujoco.MjModel:
+    """Compile the device alone (``patient=None``) or with ``patient``'s arm attached."""
+    spec = mujoco.MjSpec.from_file(str(device_xml_path()))
+    if patient is not None:
+        add_arm(spec, patient)
+        eq = spec.add_equality(
+            name="grip",
+            type=mujoco.mjtEq.mjEQ_CONNECT,
+            objtype=mujoco.mjtObj.mjOBJ_SITE,
+            name1="hand_grip",
+            name2="tip",
+        )
+        eq.solref = list(GRIP_SOLREF)
+    return spec.compile()
+
+
+#: effective mass (kg) of the stylus the patient has learnt to carry (the device's
+#: moving links plus reflected rotor inertia, roughly), added to the patient's internal model
+TOOL_MASS_KG = 0.09
+
+
+def build_arm_model(patient: Patient) -> mujoco.MjModel:
+    """The patient's arm alone, without muscles, holding a point mass for the stylus.
+
+    It is the patient controller's internal model for inverse dynamics: people learn a
+    tool's inertia, so the handle's effective mass (:data:`TOOL_MASS_KG`) is included,
+    weightless because the device's PD+G compensates its own gravity.
+    """
+    spec = mujoco.MjSpec.from_file(str(device_xml_path()))
+    # keep the option block (timestep, gravity along -y) but not the device's bodies
+    for body in list(spec.worldbody.bodies):
+        spec.delete(body)
+    for obj in list(spec.actuators) + list(spec.tendons) + list(spec.sensors):
+        spec.delete(obj)
+    add_arm(spec, patient, muscles=False)
+    fore = spec.body("forearm_h")
+    grip = spec.site("hand_grip")
+    tool = fore.add_body(name="tool", pos=list(grip.pos))
+    tool.mass = TOOL_MASS_KG
+    tool.inertia = [1e-6, 1e-6, 1e-6]
+    tool.explicitinertial = True
+    tool.gravcomp = 1.0  # the device compensates its own weight: the tool has inertia only
+    return spec.compile()
+
+
+@dataclass(frozen=True)
+class SceneIndex:
+    """Addresses of the scene's named elements."""
+
+    device_qpos: NDArray[np.int64]
+    device_dof: NDArray[np.int64]
+    motors: NDArray[np.int64]
+    arm_qpos: NDArray[np.int64]
+    arm_dof: NDArray[np.int64]
+    muscles: NDArray[np.int64]
+    muscle_act: NDArray[np.int64]
+    tip_site: int
+    grip_site: int
+
+    @classmethod
+    def of(cls, model: mujoco.MjModel) -> SceneIndex:
+        has_arm = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, ARM_JOINTS[0]) >= 0
+        arm_joints = ARM_JOINTS if has_arm else ()
+        names = MUSCLE_NAMES if has_arm else ()
+        muscles = np.array([model.actuator(m).id for m in names], dtype=np.int64)
+        return cls(
+            device_qpos=np.array([model.joint(j).qposadr[0] for j in DEVICE_JOINTS]),
+            device_dof=np.array([model.joint(j).dofadr[0] for j in DEVICE_JOINTS]),
+            motors=np.array([model.actuator(a).id for a in MOTORS]),
+            arm_qpos=np.array([model.joint(j).qposadr[0] for j in arm_joints], dtype=np.int64),
+            arm_dof=np.array([model.joint(j).dofadr[0] for j in arm_joints], dtype=np.int64),
+            muscles=muscles,
+            muscle_act=model.actuator_actadr[muscles].astype(np.int64),
+            tip_site=model.site("tip").id,
+            grip_site=model.site("hand_grip").id if has_arm else -1,
+        )
+
+    @property
+    def has_patient(self) -> bool:
+        return self.muscles.size > 0
+
+
+def place_arm_at_tip(
+    model: mujoco.MjModel, data: mujoco.MjData, patient: Patient, index: SceneIndex
+) -> None:
+    """Set the arm's joints so the grip is at the stylus tip (call after the device is set)."""
+    mujoco.mj_kinematics(model, data)
+    q_arm = ArmKinematics.for_patient(patient).inverse(data.site_xpos[index.tip_site])
+    data.qpos[index.arm_qpos] = q_arm
+    mujoco.mj_forward(model, data)
