@@ -1,0 +1,120 @@
+"""Plain JSON format for nested polynomials.
+
+A document is one JSON object::
+
+    {
+      "format": "rehab_gym.nested_polynomial",
+      "version": 1,
+      "variables": ["x", "z", "y"],
+      "degrees": [2, 2, 2],
+      "coefficients": [[[c000, c001, c002], ...], ...],
+      "terms": [{"exponents": [0, 0, 0], "coefficient": c000}, ...],
+      "fit_report": null
+    }
+
+``coefficients[i][j][k]`` multiplies ``x^i z^j y^k`` (axis order = ``variables``); ``terms``
+lists the same numbers once more with explicit exponents, for readers that do not want to
+index nested lists, and must agree exactly with ``coefficients`` (a reader may use either).
+``fit_report`` is ``null`` or the fields of :class:`~rehab_gym.effort.fitting.FitReport`.
+Floats are written by :func:`repr` (shortest round-trip form), so a save/load round trip
+is exact; NaN and infinity are not allowed in coefficients.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from os import PathLike
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rehab_gym.effort.nested_polynomial import NestedPolynomial
+
+FORMAT_NAME = "rehab_gym.nested_polynomial"
+FORMAT_VERSION = 1
+
+
+def to_document(poly: NestedPolynomial) -> dict[str, Any]:
+    """The polynomial as a JSON-ready dict (see the module docstring)."""
+    report = poly.fit_report
+    return {
+        "format": FORMAT_NAME,
+        "version": FORMAT_VERSION,
+        "variables": list(poly.variables),
+        "degrees": list(poly.degrees),
+        "coefficients": poly.coefficients.tolist(),
+        "terms": [{"exponents": list(e), "coefficient": c} for e, c in poly.terms()],
+        "fit_report": None if report is None else report.to_dict(),
+    }
+
+
+def from_document(doc: dict[str, Any]) -> NestedPolynomial:
+    """Build a polynomial from a document, checking format, version, shapes and terms."""
+    from rehab_gym.effort.fitting import FitReport
+
+    if not isinstance(doc, dict) or doc.get("format") != FORMAT_NAME:
+        raise ValueError(f"not a {FORMAT_NAME!r} document")
+    if doc.get("version") != FORMAT_VERSION:
+        raise ValueError(f"unsupported version {doc.get('version')!r}; expected {FORMAT_VERSION}")
+    try:
+        degrees = tuple(int(n) for n in doc["degrees"])
+        variables = doc["variables"]
+        c = np.array(doc["coefficients"], dtype=float)
+    except (KeyError, TypeError, ValueError) as err:
+        raise ValueError(f"malformed {FORMAT_NAME} document: {err}") from err
+    if c.shape != tuple(n + 1 for n in degrees):
+        raise ValueError(f"coefficients have shape {c.shape}, degrees {degrees} imply otherwise")
+    if "terms" in doc:
+        seen = set()
+        for term in doc["terms"]:
+            e = tuple(int(i) for i in term["exponents"])
+            if len(e) != c.ndim or any(not 0 <= i <= n for i, n in zip(e, degrees, strict=True)):
+                raise ValueError(f"term exponents {e} do not fit degrees {degrees}")
+            if float(term["coefficient"]) != c[e]:
+                raise ValueError(f"term {e} disagrees with coefficients{list(e)}")
+            seen.add(e)
+        if len(seen) != c.size:
+            raise ValueError(f"terms list {len(seen)} distinct terms, expected {c.size}")
+    report = doc.get("fit_report")
+    return NestedPolynomial(
+        c, variables, fit_report=None if report is None else FitReport.from_dict(report)
+    )
+
+
+def dumps(poly: NestedPolynomial, *, indent: int | None = 2) -> str:
+    """JSON text of :func:`to_document`."""
+    return json.dumps(to_document(poly), indent=indent, allow_nan=False) + "\n"
+
+
+def loads(text: str) -> NestedPolynomial:
+    """Parse JSON text written by :func:`dumps`."""
+    try:
+        doc = json.loads(text)
+    except json.JSONDecodeError as err:
+        raise ValueError(f"invalid JSON: {err}") from err
+    return from_document(doc)
+
+
+def save(poly: NestedPolynomial, path: str | PathLike[str]) -> None:
+    """Write atomically: a temporary file in the same directory, then :func:`os.replace`."""
+    target = Path(path)
+    text = dumps(poly)
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
+    try:
+        os.chmod(tmp, target.stat().st_mode & 0o777 if target.exists() else 0o644)
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, target)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def load(path: str | PathLike[str]) -> NestedPolynomial:
+    """Read a file written by :func:`save`."""
+    return loads(Path(path).read_text(encoding="utf-8"))
