@@ -50,6 +50,9 @@ class EffortMap:
     omega: float
     region: Box
     circles: list[CircleEffort] = field(default_factory=list)
+    #: the coarse grid's axes (x, y, z) and its efforts ``[ix, iy, iz]``
+    grid_axes: tuple[Array, Array, Array] | None = None
+    grid_effort: Array | None = None
 
     @property
     def oracle(self) -> CircleEffort:
@@ -140,12 +143,17 @@ def effort_map(
     axes = [
         np.linspace(lo, hi, n) for lo, hi, n in zip(region.lower, region.upper, grid, strict=True)
     ]
-    emap = EffortMap(patient.patient_id, radius, omega, region)
-    for x in axes[0]:
-        for y in axes[1]:
-            for z in axes[2]:
-                emap.circles.append(ev((x, y, z)))
-    emap.circles.append(ev((0.0, 0.0, 0.0)))
+    emap = EffortMap(patient.patient_id, radius, omega, region, grid_axes=tuple(axes))  # type: ignore[arg-type]
+    emap.grid_effort = np.empty(tuple(grid))
+    for i, x in enumerate(axes[0]):
+        for j, y in enumerate(axes[1]):
+            for k, z in enumerate(axes[2]):
+                result = ev((x, y, z))
+                emap.circles.append(result)
+                emap.grid_effort[i, j, k] = result.effort_truth
+    origin = ev((0.0, 0.0, 0.0))
+    if origin not in emap.circles:
+        emap.circles.append(origin)
     step = np.array([a[1] - a[0] for a in axes]) / 2
     best = np.asarray(emap.oracle.center)
     for _ in range(refine_levels):

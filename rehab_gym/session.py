@@ -40,8 +40,11 @@ class SessionLog:
     time: list[float] = field(default_factory=list)  # device rate (s)
     tip: list[Array] = field(default_factory=list)  # (x, y, z) m
     desired: list[Array] = field(default_factory=list)
+    q: list[Array] = field(default_factory=list)  # device joints (rad)
+    q_desired: list[Array] = field(default_factory=list)
+    torque_command: list[Array] = field(default_factory=list)  # eq. (24) before saturation
     torque: list[Array] = field(default_factory=list)  # applied device torque (N m)
-    saturated: list[bool] = field(default_factory=list)
+    saturated: list[NDArray[np.bool_]] = field(default_factory=list)  # per joint
     tick_time: list[float] = field(default_factory=list)  # 200 Hz (s)
     activation: list[Array] = field(default_factory=list)  # 8 muscles
     emg_raw: list[NDArray[np.int8]] = field(default_factory=list)  # 8 channels (counts)
@@ -137,15 +140,19 @@ class CoupledSession:
             if self.controller is not None:
                 d.ctrl[self.index.muscles] = self.controller.excitation(d, trajectory, t0)
             for i in range(STEPS_PER_TICK):
-                cmd = self.pdg.command(self.device.q, self.device.qdot, q_des[i], qd_des[i])
+                q = self.device.q
+                cmd = self.pdg.command(q, self.device.qdot, q_des[i], qd_des[i])
                 self.device.set_torque(cmd)
                 if log is not None:
                     tau, sat = self.pdg.saturate(cmd)
                     log.time.append(float(d.time))
                     log.tip.append(d.site_xpos[self.index.tip_site].copy())
                     log.desired.append(des.position[i])
+                    log.q.append(q)
+                    log.q_desired.append(q_des[i])
+                    log.torque_command.append(cmd)
                     log.torque.append(tau)
-                    log.saturated.append(bool(sat.any()))
+                    log.saturated.append(sat)
                 mujoco.mj_step(self.model, d)
             if self.armband is not None:
                 act = d.act[self.index.muscle_act].copy()

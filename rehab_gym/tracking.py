@@ -1,4 +1,4 @@
-"""Simulate the free device tracking a desired trajectory under PD+G, and score it.
+"""Simulate the device (alone or held by a patient) tracking a trajectory under PD+G.
 
 The control law is recomputed at every 1 ms physics step from the measured state and
 the desired joint state obtained by inverse kinematics of the desired Cartesian
@@ -7,14 +7,15 @@ trajectory (``q_d = IK(x_d)``, ``qdot_d = J(q_d)^{-1} xdot_d``).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
 
 from rehab_gym import paper
-from rehab_gym.device.controller import PDGController
-from rehab_gym.device.physics import CONTINUOUS_TORQUE_NM, DevicePhysics
+from rehab_gym.device.physics import CONTINUOUS_TORQUE_NM
+from rehab_gym.physiology.patient import Patient
+from rehab_gym.session import CoupledSession, SessionLog
 from rehab_gym.trajectories import Trajectory
 
 Array = NDArray[np.float64]
@@ -38,6 +39,9 @@ class TrackingResult:
     force: Array  # (n, 3) N, F = J^{-T} tau (eq. 26) of the applied torque
     saturated: NDArray[np.bool_]  # (n, 3)
     desired_outside_limits: NDArray[np.bool_]  # (n,)
+    patient_id: str | None = None
+    #: with a patient: ``activation`` (m, 8), ``n_emg`` (m,), ``tick_time`` (m,) at 200 Hz
+    patient_series: dict[str, Array] = field(default_factory=dict)
 
     @property
     def error(self) -> Array:
@@ -71,6 +75,20 @@ class TrackingResult:
                 np.mean(np.any(np.abs(self.torque[keep]) > CONTINUOUS_TORQUE_NM, axis=1))
             ),
             "desired_outside_joint_limits_fraction": float(np.mean(self.desired_outside_limits)),
+            **self._patient_metrics(settle_time),
+        }
+
+    def _patient_metrics(self, settle_time: float) -> dict[str, float | str]:
+        if self.patient_id is None:
+            return {}
+        ps = self.patient_series
+        keep = ps["tick_time"] >= settle_time
+        act = ps["effort_truth"][keep]
+        return {
+            "patient": self.patient_id,
+            "effort_truth": float(np.mean(np.mean(act**2, axis=1))),
+            "mean_activation": float(np.mean(act)),
+            "n_emg_mean": float(np.mean(ps["n_emg"][keep])),
         }
 
 
@@ -78,57 +96,48 @@ def track(
     trajectory: Trajectory,
     duration: float | None = None,
     gains: paper.PDGains | None = None,
-    physics: DevicePhysics | None = None,
+    patient: Patient | None = None,
+    seed: int = 0,
 ) -> TrackingResult:
     """Run PD+G tracking of ``trajectory`` from the home position at rest.
 
     Args:
         trajectory: the desired trajectory.
-        duration: simulated time (s); defaults to the trajectory's own duration.
+        duration: simulated time (s), rounded to 5 ms ticks; default: the trajectory's.
         gains: PD gains; default Table 1's for the trajectory (circle gains otherwise).
-        physics: the device model; a fresh default one if omitted.
+        patient: a patient holding the stylus, or ``None`` for the free device.
+        seed: seeds the episode's generator (the patient's motor noise and EMG).
 
     Raises:
         ValueError: for a non-positive duration.
         rehab_gym.device.kinematics.UnreachableError: if the trajectory leaves the reach.
     """
-    physics = physics or DevicePhysics()
     duration = trajectory.duration if duration is None else float(duration)
     if not (np.isfinite(duration) and duration > 0):
         raise ValueError(f"duration must be a positive number of seconds, got {duration}")
     if gains is None:
         gains = paper.pdg_gains(GAINS_FOR_TRAJECTORY.get(trajectory.name, "circle"))
-    ctrl = PDGController(gains, physics.gravity, tuple(physics.torque_limit))
-    kin = physics.kinematics
-    dt = physics.dt
-    n = round(duration / dt)
-    t = np.arange(n) * dt
-    des = trajectory(t)
-    q_des = kin.inverse(des.position)
-    qdot_des = kin.joint_velocity(q_des, des.velocity)
-
-    physics.reset()
-    q_log = np.empty((n, 3))
-    p_log = np.empty((n, 3))
-    cmd_log = np.empty((n, 3))
-    for k in range(n):
-        q, qdot = physics.q, physics.qdot
-        cmd = ctrl.command(q, qdot, q_des[k], qdot_des[k])
-        physics.set_torque(cmd)
-        q_log[k], p_log[k], cmd_log[k] = q, physics.tip_position, cmd
-        physics.step()
-    tau, sat = ctrl.saturate(cmd_log)
-    force = kin.tip_force(q_log, tau)
+    session = CoupledSession(patient, np.random.default_rng(seed), gains=gains)
+    n_ticks = max(1, round(duration / session.tick))
+    log = SessionLog()
+    session.run(trajectory, n_ticks, log)
+    a = log.arrays()
+    kin = session.device.kinematics
+    extra = {}
+    if patient is not None:
+        extra = {"effort_truth": a["activation"], "n_emg": a["n_emg"], "tick_time": a["tick_time"]}
     return TrackingResult(
         trajectory=trajectory.name,
-        time=t,
-        desired=des.position,
-        position=p_log,
-        q=q_log,
-        q_desired=q_des,
-        torque_command=cmd_log,
-        torque=tau,
-        force=force,
-        saturated=sat,
-        desired_outside_limits=~physics.within_limits(q_des),
+        time=a["time"],
+        desired=a["desired"],
+        position=a["tip"],
+        q=a["q"],
+        q_desired=a["q_desired"],
+        torque_command=a["torque_command"],
+        torque=a["torque"],
+        force=kin.tip_force(a["q"], a["torque"]),
+        saturated=a["saturated"],
+        desired_outside_limits=~session.device.within_limits(a["q_desired"]),
+        patient_id=None if patient is None else patient.patient_id,
+        patient_series=extra,
     )

@@ -14,11 +14,11 @@ from collections.abc import Sequence
 from typing import NoReturn
 
 from rehab_gym import __version__
-from rehab_gym.cli import track, workspace
+from rehab_gym.cli import assess, effort_map, track, workspace
 from rehab_gym.cli.common import UserError
 
 #: subcommand modules; each has ``NAME``, ``HELP``, ``add_arguments`` and ``run``
-SUBCOMMANDS = (track, workspace)
+SUBCOMMANDS = (track, workspace, effort_map, assess)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -47,6 +47,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return int(args._run(args) or 0)
+    except BrokenPipeError:  # e.g. piped into `head`: stop quietly
+        sys.stderr.close()
+        return 141
     except (UserError, ValueError, OSError) as exc:  # user errors: one line, status 2
         message = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         print(f"rehab-gym {args.command}: error: {message}", file=sys.stderr)

@@ -32,6 +32,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="simulated seconds (default: the trajectory's own: 10, 3.5, 56)",
     )
     p.add_argument(
+        "--patient",
+        metavar="ID",
+        help="a simulated patient holding the stylus (default, train-NNN, test-NNN, ...)",
+    )
+    p.add_argument("--seed", type=int, default=0, help="episode seed (patient noise, EMG)")
+    p.add_argument(
         "--settle",
         type=nonnegative_float,
         default=1.0,
@@ -42,11 +48,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from rehab_gym.physiology.patient import get_patient
     from rehab_gym.tracking import track
     from rehab_gym.trajectories import make_trajectory
 
     check_plot_path(args.plot)
-    result = track(make_trajectory(args.trajectory), duration=args.duration)
+    patient = None if args.patient is None else get_patient(args.patient)
+    result = track(
+        make_trajectory(args.trajectory), duration=args.duration, patient=patient, seed=args.seed
+    )
     metrics = result.metrics(args.settle)
     if args.plot is not None:
         from rehab_gym.plots.tracking import plot_tracking
@@ -60,6 +70,7 @@ def run(args: argparse.Namespace) -> int:
     assert isinstance(rmse, dict)
     rows = [
         ("trajectory", args.trajectory),
+        ("patient", args.patient or "none (free device)"),
         ("duration", f"{metrics['duration_s']:.1f} s (scores after {args.settle:g} s)"),
         (
             "RMSE x / y / z",
@@ -73,6 +84,9 @@ def run(args: argparse.Namespace) -> int:
         ("time saturated incl. settle", f"{100 * metrics['saturation_fraction_all']:.2f} %"),
         ("time above continuous rating", f"{100 * metrics['above_continuous_fraction']:.2f} %"),
     ]
+    if patient is not None:
+        rows.append(("effort (mean squared activation)", f"{metrics['effort_truth']:.4f}"))
+        rows.append(("N_EMG mean", f"{metrics['n_emg_mean']:.1f}"))
     if "plot" in metrics:
         rows.append(("plot", str(metrics["plot"])))
     print(table(rows))

@@ -9,9 +9,9 @@ import matplotlib
 
 matplotlib.use("Agg")
 
-from matplotlib.figure import Figure  # noqa: E402
+from matplotlib.figure import Figure
 
-from rehab_gym.io_utils import atomic_write_bytes  # noqa: E402
+from rehab_gym.io_utils import atomic_write_bytes
 
 
 def save_figure(fig: Figure, path: Path) -> None:

@@ -1,0 +1,51 @@
+"""Run the paper's vertical-spiral assessment with a simulated patient and record it.
+
+The device guides the patient round the exploratory spiral (seven 8 s levels) while
+the simulated armband records 8 raw EMG channels at 200 Hz; the tip position is kept
+at the device's 1 kHz. The file has the format a real session would have
+(``rehab_gym.recording``), so ``rehab-gym characterize`` reads either.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from rehab_gym.cli.common import add_output_arguments, emit_json, positive_float, table
+
+NAME = "assess"
+HELP = "record the vertical-spiral assessment of a simulated patient"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--patient", default="default", metavar="ID", help="default, train-NNN, ...")
+    p.add_argument("--out", type=Path, required=True, metavar="FILE", help="recording (.npz)")
+    p.add_argument("--seed", type=int, default=0, help="episode seed (noise, EMG)")
+    p.add_argument("--duration", type=positive_float, metavar="S", help="default: 56 s")
+    add_output_arguments(p, plot=False)
+
+
+def run(args: argparse.Namespace) -> int:
+    from rehab_gym.assessment import run_assessment
+    from rehab_gym.physiology.patient import get_patient
+
+    if args.out.suffix != ".npz":
+        raise ValueError(f"--out {args.out}: recordings are .npz files")
+    patient = get_patient(args.patient)
+    rec = run_assessment(patient, seed=args.seed, duration=args.duration)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    rec.save(args.out)
+    out = {
+        "patient": patient.patient_id,
+        "out": str(args.out),
+        "duration_s": float(rec.device_time_s[-1] - rec.device_time_s[0]),
+        "device_samples": int(rec.device_time_s.size),
+        "emg_samples": int(rec.emg_time_s.size),
+        "seed": args.seed,
+        "effort_truth": rec.metadata["effort_truth_mean"],
+    }
+    if args.json:
+        emit_json(out)
+    else:
+        print(table([(k, str(v)) for k, v in out.items()]))
+    return 0
