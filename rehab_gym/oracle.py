@@ -175,3 +175,48 @@ def effort_map(
                         best, improved = np.asarray(result.center), True
         step = step / 2
     return emap
+
+
+def _oracle_of(args: tuple[Patient, dict[str, object]]) -> EffortMap:
+    patient, kwargs = args
+    return effort_map(patient, **kwargs)  # type: ignore[arg-type]
+
+
+def effort_maps(patients: list[Patient], jobs: int = 1, **kwargs: object) -> list[EffortMap]:
+    """:func:`effort_map` of several patients, in ``jobs`` processes (same results)."""
+    if jobs <= 1 or len(patients) <= 1:
+        return [effort_map(p, **kwargs) for p in patients]  # type: ignore[arg-type]
+    from concurrent.futures import ProcessPoolExecutor
+
+    with ProcessPoolExecutor(max_workers=jobs) as pool:
+        return list(pool.map(_oracle_of, [(p, kwargs) for p in patients]))
+
+
+@dataclass(frozen=True)
+class OracleSpread:
+    """How the oracle centres of a set of patients differ."""
+
+    mean_center: tuple[float, float, float]
+    mean_distance_mm: float
+    distinct_corners: int
+    at_a_corner: int
+
+
+def oracle_spread(maps: list[EffortMap]) -> OracleSpread:
+    """Mean distance of the oracle centres from their mean, and how many sit at corners."""
+    centers = np.array([m.oracle.center for m in maps])
+    mean = centers.mean(axis=0)
+    corners = set()
+    at_corner = 0
+    for m, c in zip(maps, centers, strict=True):
+        lo, hi = m.region.lo, m.region.hi
+        on_lo, on_hi = np.isclose(c, lo, atol=1e-6), np.isclose(c, hi, atol=1e-6)
+        if np.all(on_lo | on_hi):
+            at_corner += 1
+            corners.add(tuple(on_hi.tolist()))
+    return OracleSpread(
+        mean_center=tuple(float(v) for v in mean),  # type: ignore[arg-type]
+        mean_distance_mm=float(np.mean(np.linalg.norm(centers - mean, axis=1)) * 1e3),
+        distinct_corners=len(corners),
+        at_a_corner=at_corner,
+    )

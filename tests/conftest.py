@@ -25,3 +25,14 @@ def random_joint_configs(physics: DevicePhysics, rng: np.random.Generator, n: in
     q = q_mj.copy()
     q[:, 2] = q_mj[:, 1] + q_mj[:, 2]  # q3 = q2 + elbow_rel
     return q
+
+
+@pytest.fixture
+def report(capsys):
+    """Print a measured number to the terminal, uncaptured, so test logs show it."""
+
+    def _print(*args: object) -> None:
+        with capsys.disabled():
+            print(*args)
+
+    return _print

@@ -13,8 +13,9 @@ Every 5 ms (200 Hz) the patient chooses muscle excitations to follow the guided 
    with ``w = 2 pi * stiffness_hz`` and ``z = damping_ratio`` (human-like, limited gains).
 3. Joint torques by MuJoCo's inverse dynamics (``mj_inverse``) of the arm alone.
 4. Muscle activations by static optimisation (minimum squared activation, see
-   :mod:`rehab_gym.physiology.static_optimization`) with the muscles' current
-   force-length-velocity gains and passive forces from MuJoCo's own muscle model.
+   :mod:`rehab_gym.physiology.static_optimization`) with the muscles'
+   force-length-velocity gains and passive forces at the planned state, from MuJoCo's
+   own muscle model.
 5. Co-contraction is added, signal-dependent motor noise multiplies each activation,
    and the excitation that brings MuJoCo's activation dynamics to it in one period is sent.
 
@@ -41,8 +42,8 @@ Array = NDArray[np.float64]
 
 #: finite-difference step (s) for target velocities and accelerations
 FD_STEP = 0.002
-#: how far ahead (s) the feedforward plans: one period plus the activation time constant
-FEEDFORWARD_LEAD_S = 0.005
+#: how far ahead (s) the feedforward plans: one control period plus the activation rise time
+FEEDFORWARD_LEAD_S = 0.01
 
 
 class PatientController:
@@ -96,13 +97,18 @@ class PatientController:
         qdd = (q[2] - 2 * q[1] + q[0]) / h**2
         return q[1], qd, qdd
 
-    def muscle_gains(self, data: mujoco.MjData) -> tuple[Array, Array]:
-        """Active gain and passive bias (N) of each muscle at its current length/velocity."""
+    def muscle_gains(self, q: Array, qd: Array) -> tuple[Array, Array]:
+        """Active gain and passive bias (N) of each muscle at arm posture ``q``, ``qd``.
+
+        The tendons are fixed (``L = C q``), so the muscles' lengths and velocities at the
+        planned state follow exactly; MuJoCo's own muscle functions give the forces.
+        """
         m = self.model
+        lengths, vels = self.coef @ q, self.coef @ qd
         gains = np.empty(len(self._act_ids))
         bias = np.empty(len(self._act_ids))
         for k, a in enumerate(self._act_ids):
-            length, vel = data.actuator_length[a], data.actuator_velocity[a]
+            length, vel = lengths[k], vels[k]
             lr, acc0, prm = m.actuator_lengthrange[a], m.actuator_acc0[a], m.actuator_gainprm[a, :9]
             gains[k] = mujoco.mju_muscleGain(length, vel, lr, acc0, prm)
             bias[k] = mujoco.mju_muscleBias(length, lr, acc0, m.actuator_biasprm[a, :9])
@@ -129,7 +135,7 @@ class PatientController:
         torque = ad.qfrc_inverse.copy()
         self.last_torque[:] = torque
 
-        gains, bias = self.muscle_gains(data)
+        gains, bias = self.muscle_gains(q_t, qd_t)  # the state the plan is for
         a_mat = self.coef.T * gains[None, :]
         residual = torque - self.coef.T @ bias
         a_star = min_activation(
