@@ -50,5 +50,8 @@ def run_assessment(
             "duration_s": duration,
             "software_version": __version__,
             "effort_truth_mean": float(np.mean(np.mean(a["activation"] ** 2, axis=1))),
+            # the armband's expected rectified amplitude at maximal voluntary contraction,
+            # per channel (counts): what an MVC trial measures, for normalising the EMG
+            "emg_mvc_counts": [float(v) for v in session.armband.mvc_amplitude()],
         },
     )

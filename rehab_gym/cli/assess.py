@@ -38,7 +38,7 @@ def run(args: argparse.Namespace) -> int:
     out = {
         "patient": patient.patient_id,
         "out": str(args.out),
-        "duration_s": float(rec.device_time_s[-1] - rec.device_time_s[0]),
+        "duration_s": rec.device_time_s.size / rec.device_rate_hz,
         "device_samples": int(rec.device_time_s.size),
         "emg_samples": int(rec.emg_time_s.size),
         "seed": args.seed,
