@@ -18,11 +18,15 @@
    and, beside it, the improved variant :func:`adapt_circle_largest_fit`. In 2-D the
    circle's height is the mean recorded height.
 
-Fit quality is judged by the cross-validated R² over :data:`CV_FOLDS` contiguous folds
-in time order (each held-out fold is a stretch of the trajectory, an honest test for a
-time series). Below :data:`POOR_FIT_CV_R2` the result carries a warning, as it does when
-the minimum is not interior, lies on the explored box's boundary, or the critical-point
-search could not prove itself complete.
+Fit quality is judged by the cross-validated R² over :data:`CV_FOLDS` folds of
+interleaved :data:`CV_BLOCK_S` time blocks: each fold spans the whole trajectory
+(contiguous folds would hold out whole heights of a spiral and test extrapolation), and
+whole blocks keep the filter's correlated neighbours on one side (random rows would leak
+them). :attr:`Characterization.warnings` says, in plain words, when the cross-validated
+R² is below :data:`POOR_FIT_CV_R2`, the design is ill-conditioned, the critical-point
+search is not proved complete, there is no interior minimum, the minimum lies on the
+explored box's boundary, more than :data:`EXTRAPOLATION_M` from every recorded position,
+or where the polynomial predicts a negative N_EMG.
 
 Limitation of the paper's pipeline (kept as is): the kernel delays N_EMG by about
 ``2 * ts`` samples (its centroid; 100 ms at the default), so on a fast trajectory each
@@ -35,8 +39,7 @@ from __future__ import annotations
 
 import math
 import warnings
-from dataclasses import dataclass
-from typing import Any
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -60,12 +63,19 @@ WARMUP_TS = 5.0
 """Rows dropped at the start, in units of ``ts``: the filter's step response reaches
 ``1 - 6 e^-5`` (96 %) of its final value after ``5 ts``."""
 CV_FOLDS = 5
+CV_BLOCK_S = 2.0
+"""Cross-validation block length (s): long against the filter's memory (``5 ts``, 0.25 s
+at the default), so filter-correlated neighbours rarely straddle training and test."""
 POOR_FIT_CV_R2 = 0.3
 """Below this cross-validated R² the polynomial explains less than 30 % of N_EMG's
 variance out of sample, too little to trust its minimum (our threshold; the paper gives
 none). The simulated default patient's 56 s assessment scores about 0.9."""
 ILL_CONDITIONED = 1e6
 """Condition number of the scaled design above which the fit is called ill-conditioned."""
+EXTRAPOLATION_M = 0.02
+"""A least-effort point farther than this (20 mm) from every training position is
+called an extrapolation: the bounding box includes corners the trajectory never
+visited (a spiral explores a cylinder, not a box)."""
 MIN_SPREAD_M = 0.01
 """A fitted dimension must span at least this (10 mm, the paper's smallest exploration
 step) or the polynomial would extrapolate across it."""
@@ -96,6 +106,7 @@ class Characterization:
         critical_points: every critical point in the box, sorted by value.
         search_complete: whether the search proved the list complete.
         minimum: the least-effort point (interior or box-constrained, see ``source``).
+        nearest_sample_m: distance from the minimum to the nearest training position (m).
         circle_height_m: height y of the circle (the minimum's, or the mean in 2-D).
         circle: the paper's section 6 adapted circle.
         circle_improved: the improved variant (largest circle that fits).
@@ -118,6 +129,7 @@ class Characterization:
     critical_points: tuple[CriticalPoint, ...]
     search_complete: bool
     minimum: BoxMinimum
+    nearest_sample_m: float
     circle_height_m: float
     circle: AdaptedCircle
     circle_improved: AdaptedCircle
@@ -129,90 +141,18 @@ class Characterization:
         m = self.minimum.named()
         return (m["x"], self.circle_height_m, m["z"])
 
-    def to_dict(self) -> dict[str, Any]:
-        """JSON-ready summary: snake_case keys with units, points named by variable."""
-        report = self.polynomial.fit_report
-        assert report is not None
 
-        def named(p: NDArray[np.float64]) -> dict[str, float]:
-            return {v: float(c) for v, c in zip(self.variables, p, strict=True)}
+def _cv_order(n: int, rate_hz: float) -> NDArray[np.intp]:
+    """Row order whose :data:`CV_FOLDS` contiguous chunks are interleaved time blocks.
 
-        return {
-            "dims": self.dims,
-            "variables": list(self.variables),
-            "degrees": list(self.degrees),
-            "ts_samples": self.ts,
-            "ts_s": self.ts / self.emg_rate_hz,
-            "warmup_samples": self.warmup,
-            "emg_samples": self.emg_samples,
-            "training_samples": int(self.training.shape[0]),
-            "n_emg_unit": self.n_emg_unit,
-            "n_emg_range": [float(self.training[:, 3].min()), float(self.training[:, 3].max())],
-            "explored_box_m": {
-                v: [float(a), float(b)]
-                for v, a, b in zip(self.variables, self.box_lower, self.box_upper, strict=True)
-            },
-            "fit": {
-                "r2": report.to_dict()["r2"],
-                "cv_r2": None if math.isnan(self.cv_r2) else self.cv_r2,
-                "cv_folds": CV_FOLDS,
-                "cv_folds_scheme": "contiguous in time",
-                "poor_fit_cv_r2_threshold": POOR_FIT_CV_R2,
-                "residual_rms_n_emg": report.residual_rms,
-                "condition_number": report.condition_number,
-                "n_coefficients": report.n_coefficients,
-            },
-            "polynomial": self.polynomial.to_dict(),
-            "critical_point_search_complete": self.search_complete,
-            "critical_points": [
-                {
-                    "kind": p.kind,
-                    "point_m": named(p.point),
-                    "n_emg": p.value,
-                    "hessian_eigenvalues_n_emg_per_m2": p.eigenvalues.tolist(),
-                    "leading_principal_minors": list(p.minors),
-                    "certified": p.certified,
-                }
-                for p in self.critical_points
-            ],
-            "minimum": {
-                "point_m": named(self.minimum.point),
-                "n_emg": self.minimum.value,
-                "interior": self.minimum.interior,
-                "source": self.minimum.source,
-                "on_boundary": self.minimum.on_boundary,
-            },
-            "circle_height_m": self.circle_height_m,
-            "circle_height_from": "minimum" if "y" in self.variables else "mean recorded y",
-            "circles": {
-                "paper_section6": _circle_dict(self.circle),
-                "largest_fit_improved": _circle_dict(self.circle_improved),
-            },
-            "warnings": list(self.warnings),
-        }
-
-
-def _circle_dict(c: AdaptedCircle) -> dict[str, Any]:
-    return {
-        "method": c.method,
-        "center_m": list(c.center),
-        "center_xzy_m": list(c.center_xzy),
-        "radius_m": c.radius,
-        "fits": c.fits,
-        "requested_center_m": list(c.requested_center),
-        "steps": [
-            {
-                "rule": s.rule,
-                "axis": s.axis,
-                "count": s.count,
-                "delta_m": s.delta,
-                "center_m": list(s.center),
-                "radius_m": s.radius,
-                "description": s.description,
-            }
-            for s in c.steps
-        ],
-    }
+    The rows are cut into ``CV_FOLDS * m`` consecutive blocks of about
+    :data:`CV_BLOCK_S`; block ``b`` goes to fold ``b mod CV_FOLDS``. Sorting by fold
+    makes :func:`~rehab_gym.effort.cross_validated_r2`'s contiguous folds these folds, to
+    within ``m`` rows at each fold boundary (its chunks are equal to one row).
+    """
+    m = max(1, round(n / (CV_FOLDS * CV_BLOCK_S * rate_hz)))
+    blocks = np.array_split(np.arange(n), CV_FOLDS * m)
+    return np.concatenate([np.concatenate(blocks[k::CV_FOLDS]) for k in range(CV_FOLDS)])
 
 
 def _check_spread(x: NDArray[np.float64], names: tuple[str, ...]) -> None:
@@ -298,7 +238,8 @@ def characterize(
         ) from None
     notes: list[str] = []
     try:
-        cv = cross_validated_r2(x, n_emg, degree, CV_FOLDS)
+        order = _cv_order(x.shape[0], recording.emg_rate_hz)
+        cv = cross_validated_r2(x[order], n_emg[order], degree, CV_FOLDS)
     except ValueError as err:
         cv = float("nan")
         notes.append(f"cross-validation failed ({err}); fit quality unknown")
@@ -327,13 +268,13 @@ def characterize(
         critical_points=search.points,
         search_complete=search.complete,
         minimum=minimum,
+        nearest_sample_m=float(np.min(np.linalg.norm(x - minimum.point, axis=1))),
         circle_height_m=float(height),
         circle=adapt_circle(center),
         circle_improved=adapt_circle_largest_fit(center),
         warnings=(),
     )
-    object.__setattr__(result, "warnings", tuple(notes + _assess(result)))
-    return result
+    return replace(result, warnings=tuple(notes + _assess(result)))
 
 
 def _assess(c: Characterization) -> list[str]:
@@ -361,6 +302,17 @@ def _assess(c: Characterization) -> list[str]:
         out.append(
             "no interior minimum in the explored box: the least-effort point is the "
             "box-constrained minimum"
+        )
+    if c.nearest_sample_m > EXTRAPOLATION_M:
+        out.append(
+            f"the least-effort point is {c.nearest_sample_m * 1e3:.0f} mm from the nearest "
+            f"recorded position (> {EXTRAPOLATION_M * 1e3:.0f} mm): the polynomial is "
+            "extrapolating there"
+        )
+    if c.minimum.value < 0:
+        out.append(
+            f"the polynomial predicts a negative N_EMG ({c.minimum.value:.4g} {c.n_emg_unit}) "
+            "at the least-effort point, which no EMG can give: an artefact of the fit"
         )
     faces = _boundary_faces(c)
     if faces:
