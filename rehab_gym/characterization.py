@@ -210,7 +210,6 @@ def characterize(
     """
     if dims not in DIMS:
         raise CharacterizationError(f"dims must be one of {sorted(DIMS)}, got {dims!r}")
-    names = DIMS[dims]
     try:
         mc_all = training_matrix(recording, ts)
     except ValueError as err:
@@ -218,7 +217,42 @@ def characterize(
     w = math.ceil(WARMUP_TS * ts) if warmup is None else int(warmup)
     if w < 0:
         raise CharacterizationError(f"warmup must be >= 0 rows, got {warmup!r}")
-    mc = mc_all[w:]
+    return characterize_matrix(
+        mc_all[w:],
+        degree,
+        dims,
+        rate_hz=recording.emg_rate_hz,
+        ts=ts,
+        warmup=w,
+        emg_samples=int(mc_all.shape[0]),
+        n_emg_unit=recording.emg_unit,
+    )
+
+
+def characterize_matrix(
+    mc: NDArray[np.float64],
+    degree: int | tuple[int, ...] = 2,
+    dims: str = "xzy",
+    *,
+    rate_hz: float,
+    ts: float = DEFAULT_TS_SAMPLES,
+    warmup: int = 0,
+    emg_samples: int | None = None,
+    n_emg_unit: str = "counts",
+) -> Characterization:
+    """The workflow from the training matrix ``MC = [x, z, y, N_EMG]`` (eq. 37) on.
+
+    ``rate_hz`` is the rows' sample rate (it sets the cross-validation blocks). Used by
+    :func:`characterize` and by policies that collect ``MC`` rows during a session.
+    """
+    if dims not in DIMS:
+        raise CharacterizationError(f"dims must be one of {sorted(DIMS)}, got {dims!r}")
+    names = DIMS[dims]
+    mc = np.asarray(mc, dtype=float)
+    if mc.ndim != 2 or mc.shape[1] != 4:
+        raise CharacterizationError(f"MC must have 4 columns (x, z, y, N_EMG), got {mc.shape}")
+    w = warmup
+    mc_all = mc
     x, n_emg = mc[:, : len(names)], mc[:, 3]
     try:
         n_coef = math.prod(d + 1 for d in normalize_degrees(degree, len(names)))
@@ -232,13 +266,16 @@ def characterize(
     except CharacterizationError:
         raise
     except ValueError as err:
+        origin = (
+            "" if emg_samples is None
+            else f" ({emg_samples} EMG samples less {w} of filter warm-up)"
+        )  # fmt: skip
         raise CharacterizationError(
-            f"cannot fit the polynomial to {x.shape[0]} training rows ({mc_all.shape[0]} EMG "
-            f"samples less {min(w, mc_all.shape[0])} of filter warm-up): {err}"
+            f"cannot fit the polynomial to {x.shape[0]} training rows{origin}: {err}"
         ) from None
     notes: list[str] = []
     try:
-        order = _cv_order(x.shape[0], recording.emg_rate_hz)
+        order = _cv_order(x.shape[0], rate_hz)
         cv = cross_validated_r2(x[order], n_emg[order], degree, CV_FOLDS)
     except ValueError as err:
         cv = float("nan")
@@ -257,9 +294,9 @@ def characterize(
         degrees=poly.degrees,
         ts=float(ts),
         warmup=w,
-        emg_samples=int(mc_all.shape[0]),
-        emg_rate_hz=recording.emg_rate_hz,
-        n_emg_unit=recording.emg_unit,
+        emg_samples=int(mc_all.shape[0] + w) if emg_samples is None else emg_samples,
+        emg_rate_hz=float(rate_hz),
+        n_emg_unit=n_emg_unit,
         training=mc,
         polynomial=poly,
         cv_r2=float(cv),

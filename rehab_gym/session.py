@@ -49,6 +49,7 @@ class SessionLog:
     activation: list[Array] = field(default_factory=list)  # 8 muscles
     emg_raw: list[NDArray[np.int8]] = field(default_factory=list)  # 8 channels (counts)
     n_emg: list[float] = field(default_factory=list)  # eq. (33) of the filtered channels
+    emg_filtered: list[Array] = field(default_factory=list)  # 8 channels, eq. (2-4)
 
     def arrays(self) -> dict[str, NDArray]:
         return {k: np.asarray(v) for k, v in self.__dict__.items()}
@@ -163,3 +164,4 @@ class CoupledSession:
                     log.activation.append(act)
                     log.emg_raw.append(raw)
                     log.n_emg.append(float(np.sqrt(np.sum(s**2))))
+                    log.emg_filtered.append(s.copy())

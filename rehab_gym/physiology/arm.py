@@ -110,6 +110,28 @@ def add_arm(spec: mujoco.MjSpec, patient: Patient, *, muscles: bool = True) -> N
     seg = ArmSegments.from_body(patient.height_m, patient.mass_kg)
     kin = ArmKinematics.for_patient(patient)
     skin = (0.85, 0.68, 0.58, 1.0)
+    # the seated trunk and head, for rendering only (fixed; no mass, no contacts)
+    sx, sy, sz = patient.shoulder_m
+    spec.worldbody.add_geom(
+        name="trunk",
+        type=mujoco.mjtGeom.mjGEOM_BOX,
+        pos=[sx - 0.17, sy - 0.25, sz + 0.05],
+        size=[0.16, 0.27, 0.09],
+        rgba=(0.3, 0.45, 0.7, 1.0),
+        contype=0,
+        conaffinity=0,
+        mass=0,
+    )
+    spec.worldbody.add_geom(
+        name="head",
+        type=mujoco.mjtGeom.mjGEOM_SPHERE,
+        pos=[sx - 0.17, sy + 0.17, sz + 0.05],
+        size=[0.09, 0, 0],
+        rgba=skin,
+        contype=0,
+        conaffinity=0,
+        mass=0,
+    )
     shoulder = spec.worldbody.add_body(name="shoulder", pos=list(patient.shoulder_m))
     shoulder.add_geom(
         type=mujoco.mjtGeom.mjGEOM_SPHERE,

@@ -38,6 +38,7 @@
   <option timestep="0.001" gravity="0 -9.81 0" integrator="implicitfast"/>
   <visual>
     <global offwidth="1280" offheight="720"/>
+    <headlight ambient="0.35 0.35 0.35" diffuse="0.5 0.5 0.5"/>
   </visual>
 
   <default>
@@ -48,8 +49,8 @@
 
   <worldbody>
     <light name="key" pos="0.3 0.6 0.5" dir="-0.4 -0.7 -0.6" directional="true"/>
-    <camera name="side" pos="0.55 0.12 0.05" xyaxes="0 0 -1 0.22 1 0" fovy="45"/>
-    <camera name="front" pos="0 0.2 0.55" xyaxes="1 0 0 0 0.93 -0.37" fovy="45"/>
+    <camera name="side" pos="1.0 0.08 0.1" xyaxes="0 0 -1 0 1 0" fovy="40"/>
+    <camera name="oblique" pos="0.95 0.65 0.9" xyaxes="0.707 0 -0.707 -0.32 0.89 -0.32" fovy="40"/>
     <geom name="table" type="box" pos="0 -0.16 -0.12" size="0.25 0.005 0.25" rgba="0.35 0.33 0.3 1"/>
     <geom name="pedestal" type="cylinder" fromto="0 -0.155 -0.14 0 0.035 -0.14" size="0.02" rgba="0.2 0.2 0.22 1"/>
 

@@ -1,0 +1,139 @@
+"""The paper's method as a policy: assess with the spiral, fit, find the minimum, adapt.
+
+:class:`NestedPolynomialBaseline` runs, inside the session and through the same action
+interface as any agent:
+
+1. **Assessment**: the exploratory vertical spiral -- ``levels`` circles of radius
+   ``0.02 + 0.01 a`` (capped at the largest commandable radius) at heights stepping
+   evenly through the admissible box, ``level_s`` seconds each (the paper's is 8 s;
+   the rate limits smooth the jumps between levels). At every decision it records the
+   tip position (the midpoint of the last two observed positions, the arc the interval's
+   mean EMG belongs to) and the interval's N_EMG: the rows of the paper's MC (eq. 37).
+2. **Characterisation**: the nested polynomial (degree 2 per axis, eq. 38) is fitted
+   to MC, its critical points classified by Sylvester's criterion, and the least-effort
+   point taken (:func:`rehab_gym.characterization.characterize_matrix`).
+3. **Adaptation**: the paper's section 6 rules turn that point into the therapy circle
+   (:func:`rehab_gym.adaptation.adapt_circle`), held for the rest of the session.
+
+If the fit fails (too few rows, no spread) the prescription at the origin is held and
+the reason kept in :attr:`notes`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from rehab_gym.adaptation import adapt_circle
+from rehab_gym.characterization import CharacterizationError, characterize_matrix
+from rehab_gym.task.action_map import ActionMap
+
+#: observation indices used (see RehabCircleEnv's Observation Space)
+TIP = slice(0, 3)
+TIP_SCALE = 0.1
+N_EMG = 21
+TIME = 23
+
+
+@dataclass
+class _EpisodeState:
+    rows: list[tuple[float, float, float, float]] = field(default_factory=list)
+    last_tip: NDArray[np.float64] | None = None
+    held: NDArray[np.float32] | None = None
+    result: Any = None
+
+
+class NestedPolynomialBaseline:
+    """The paper's pipeline (see module docstring) as an SB3-style ``predict`` policy.
+
+    Args:
+        action_map: the environment's :class:`~rehab_gym.task.action_map.ActionMap`.
+        levels: number of spiral levels (the paper's 7).
+        level_s: seconds per level (the paper's 8 s; default 3 s inside a session).
+        degree: polynomial degree per axis (the paper's 2).
+    """
+
+    name = "NestedPolynomialBaseline"
+
+    def __init__(
+        self, action_map: ActionMap, levels: int = 7, level_s: float = 3.0, degree: int = 2
+    ) -> None:
+        if levels < 2 or level_s <= 0:
+            raise ValueError("the assessment needs at least 2 levels of positive length")
+        self.action_map = action_map
+        self.levels = int(levels)
+        self.level_s = float(level_s)
+        self.degree = degree
+        self.assessment_s = self.levels * self.level_s
+        if self.assessment_s >= action_map.session_s:
+            raise ValueError(
+                f"the assessment ({self.assessment_s} s) must be shorter than the session "
+                f"({action_map.session_s} s)"
+            )
+        box = action_map.box
+        self.heights = np.linspace(box.lower[1], box.upper[1], self.levels)
+        self._episodes: list[_EpisodeState] = []
+        self.notes: list[str] = []
+
+    def spiral_circle(self, t: float) -> tuple[tuple[float, float, float], float]:
+        """The assessment circle (centre, radius) at session time ``t``."""
+        a = min(int(t // self.level_s), self.levels - 1)
+        radius = min(0.02 + 0.01 * a, self.action_map.max_radius)
+        return (0.0, float(self.heights[a]), 0.0), radius
+
+    def predict(
+        self,
+        observation: NDArray[np.floating],
+        state: Any = None,
+        episode_start: Any = None,
+        deterministic: bool = True,
+    ) -> tuple[NDArray[np.float32], Any]:
+        obs = np.asarray(observation, dtype=float)
+        single = obs.ndim == 1
+        obs = np.atleast_2d(obs)
+        n = obs.shape[0]
+        starts = np.ones(n, bool) if episode_start is None else np.atleast_1d(episode_start)
+        if len(self._episodes) != n:
+            self._episodes = [_EpisodeState() for _ in range(n)]
+        actions = np.empty((n, 4), np.float32)
+        for i in range(n):
+            t = float(obs[i, TIME]) * self.action_map.session_s
+            if bool(starts[i]) or t <= 1e-9:
+                self._episodes[i] = _EpisodeState()
+            actions[i] = self._act(self._episodes[i], obs[i], t)
+        return (actions[0] if single else actions), state
+
+    def _act(self, ep: _EpisodeState, obs: NDArray[np.float64], t: float) -> NDArray[np.float32]:
+        tip = obs[TIP] * TIP_SCALE
+        if t > 0 and ep.held is None:  # the interval just ended belongs to the arc last_tip..tip
+            mid = tip if ep.last_tip is None else 0.5 * (tip + ep.last_tip)
+            ep.rows.append((mid[0], mid[2], mid[1], float(obs[N_EMG])))
+        ep.last_tip = tip
+        if ep.held is not None:
+            return ep.held
+        if t < self.assessment_s - 1e-9:
+            center, radius = self.spiral_circle(t)
+            return self.action_map.circle_to_action(center, radius)
+        ep.held = self._adapt(ep)
+        return ep.held
+
+    def _adapt(self, ep: _EpisodeState) -> NDArray[np.float32]:
+        mc = np.asarray(ep.rows[2:])  # the first rows are the move onto the spiral
+        try:
+            c = characterize_matrix(
+                mc, self.degree, "xzy", rate_hz=1.0 / self.action_map.decision_s
+            )
+        except CharacterizationError as err:
+            self.notes.append(f"characterisation failed ({err}); holding the prescription")
+            return self.action_map.circle_to_action((0, 0, 0), self.action_map.prescribed_radius)
+        ep.result = c
+        circle = adapt_circle(c.minimum_xyz, self.action_map.box)
+        return self.action_map.circle_to_action(circle.center, circle.radius)
+
+    @property
+    def last_result(self) -> Any:
+        """The characterisation of the most recent episode (first environment)."""
+        return self._episodes[0].result if self._episodes else None
