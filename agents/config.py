@@ -1,0 +1,93 @@
+"""Training configurations: a YAML file, validated before anything runs."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+import yaml
+from rehab_gym.agents.registry import ALGORITHMS
+
+from rehab_gym.physiology.patient import PATIENT_SETS
+
+#: environment keyword arguments a config may set, with their types
+ENV_KEYS: dict[str, type | tuple[type, ...]] = {
+    "session_s": (int, float),
+    "decision_s": (int, float),
+    "prescribed_radius": (int, float),
+    "omega": (int, float),
+    "max_center_speed": (int, float),
+    "max_radius_rate": (int, float),
+}
+
+
+@dataclass
+class TrainConfig:
+    """One training run (see ``configs/ppo.yaml`` for a documented example)."""
+
+    name: str
+    algo: str
+    total_timesteps: int
+    n_envs: int = 2
+    seed: int = 0
+    train_patients: str = "train"
+    eval_patients: str = "validation"
+    eval_freq: int = 10_000
+    n_eval_episodes: int = 4
+    checkpoint_freq: int = 20_000
+    normalize: bool = True
+    env: dict[str, Any] = field(default_factory=dict)
+    hyperparameters: dict[str, Any] = field(default_factory=dict)
+    policy_kwargs: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.algo not in ALGORITHMS:
+            raise ValueError(
+                f"config key 'algo': {self.algo!r} is not one of {', '.join(ALGORITHMS)}"
+            )
+        for key in ("total_timesteps", "n_envs", "eval_freq", "n_eval_episodes", "checkpoint_freq"):
+            value = getattr(self, key)
+            if not isinstance(value, int) or isinstance(value, bool) or value < 1:
+                raise ValueError(f"config key {key!r} must be a positive integer, got {value!r}")
+        for key in ("train_patients", "eval_patients"):
+            if getattr(self, key) not in PATIENT_SETS:
+                raise ValueError(
+                    f"config key {key!r}: no patient set {getattr(self, key)!r}; "
+                    f"choose from {', '.join(PATIENT_SETS)}"
+                )
+        if self.train_patients == "test" or self.eval_patients == "test":
+            raise ValueError("the test set is held out: train and evaluate on train / validation")
+        for key, value in self.env.items():
+            if key not in ENV_KEYS:
+                raise ValueError(
+                    f"config key 'env.{key}' is unknown; allowed: {', '.join(ENV_KEYS)}"
+                )
+            if not isinstance(value, ENV_KEYS[key]) or isinstance(value, bool) or value <= 0:
+                raise ValueError(f"config key 'env.{key}' must be a positive number, got {value!r}")
+
+    @classmethod
+    def load(cls, path: Path) -> TrainConfig:
+        try:
+            data = yaml.safe_load(Path(path).read_text("utf-8"))
+        except FileNotFoundError:
+            raise ValueError(f"no config file {path}") from None
+        except yaml.YAMLError as err:
+            raise ValueError(
+                f"config {path} is not valid YAML: {str(err).splitlines()[0]}"
+            ) from None
+        if not isinstance(data, dict):
+            raise ValueError(f"config {path} must be a mapping of keys to values")
+        known = {f.name for f in fields(cls)}
+        for key in data:
+            if key not in known:
+                raise ValueError(
+                    f"config key {key!r} is unknown; allowed: {', '.join(sorted(known))}"
+                )
+        for key in ("name", "algo", "total_timesteps"):
+            if key not in data:
+                raise ValueError(f"config {path} needs the key {key!r}")
+        for key in ("env", "hyperparameters", "policy_kwargs"):
+            if key in data and not isinstance(data[key], dict):
+                raise ValueError(f"config key {key!r} must be a mapping")
+        return cls(**data)

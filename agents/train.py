@@ -1,0 +1,128 @@
+"""Train a stable-baselines3 agent on ``RehabCircle-v0`` from a YAML configuration.
+
+Training patients come from the ``train`` set; periodic evaluation runs on the
+``validation`` set (never ``test``), with observation normalisation
+(``VecNormalize``), checkpoints, TensorBoard logs and a progress bar. The output folder
+holds ``model.zip``, ``model_vecnormalize.pkl``, ``best/``, ``checkpoints/``, the config
+and ``training.json`` (time taken, steps, command, versions).
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from rehab_gym.agents.config import TrainConfig
+
+from rehab_gym.io_utils import atomic_write_text
+
+
+def _make_env(patients: str, env_kwargs: dict[str, Any], seed: int, rank: int):  # type: ignore[no-untyped-def]
+    def thunk():  # type: ignore[no-untyped-def]
+        from stable_baselines3.common.monitor import Monitor
+
+        from rehab_gym.envs.rehab_circle_v0 import RehabCircleEnv
+
+        env = Monitor(RehabCircleEnv(patients=patients, **env_kwargs))
+        env.reset(seed=seed + rank)
+        return env
+
+    return thunk
+
+
+def _vec_env(cfg: TrainConfig, patients: str, n: int, seed: int, training: bool):  # type: ignore[no-untyped-def]
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNormalize
+
+    fns = [_make_env(patients, cfg.env, seed, i) for i in range(n)]
+    venv = SubprocVecEnv(fns) if n > 1 else DummyVecEnv(fns)
+    if cfg.normalize:
+        venv = VecNormalize(
+            venv, norm_obs=True, norm_reward=training, clip_obs=10.0, training=training
+        )
+    return venv
+
+
+def latest_checkpoint(folder: Path) -> Path | None:
+    """The newest checkpoint in ``folder/checkpoints`` (by step count), if any."""
+    ckpts = sorted(
+        (folder / "checkpoints").glob("model_*_steps.zip"), key=lambda p: int(p.stem.split("_")[-2])
+    )
+    return ckpts[-1] if ckpts else None
+
+
+def train(
+    cfg: TrainConfig, out: Path, *, resume: bool = False, progress_bar: bool = True
+) -> dict[str, Any]:
+    import stable_baselines3 as sb3
+    from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback, EvalCallback
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    algo_cls = {"ppo": sb3.PPO, "sac": sb3.SAC, "td3": sb3.TD3, "a2c": sb3.A2C}[cfg.algo]
+    out.mkdir(parents=True, exist_ok=True)
+    venv = _vec_env(cfg, cfg.train_patients, cfg.n_envs, cfg.seed, training=True)
+    eval_env = _vec_env(cfg, cfg.eval_patients, 1, cfg.seed + 10_000, training=False)
+    ckpt = latest_checkpoint(out) if resume else None
+    done_steps = 0
+    if ckpt is not None:
+        model = algo_cls.load(str(ckpt), env=venv, device="cpu")
+        stats = ckpt.with_name(ckpt.stem.replace("model_", "model_vecnormalize_") + ".pkl")
+        if cfg.normalize and stats.exists():
+            venv = VecNormalize.load(str(stats), venv.venv)
+            model.set_env(venv)
+        done_steps = model.num_timesteps
+    else:
+        model = algo_cls(
+            "MlpPolicy",
+            venv,
+            seed=cfg.seed,
+            verbose=0,
+            device="cpu",
+            tensorboard_log=str(out / "tensorboard"),
+            policy_kwargs=cfg.policy_kwargs or None,
+            **cfg.hyperparameters,
+        )
+    every = max(1, cfg.checkpoint_freq // cfg.n_envs)
+    callbacks = CallbackList([
+        CheckpointCallback(every, str(out / "checkpoints"), name_prefix="model",
+                           save_vecnormalize=cfg.normalize),
+        EvalCallback(eval_env, n_eval_episodes=cfg.n_eval_episodes,
+                     eval_freq=max(1, cfg.eval_freq // cfg.n_envs),
+                     best_model_save_path=str(out / "best"), log_path=str(out / "eval"),
+                     deterministic=True),
+    ])  # fmt: skip
+    remaining = cfg.total_timesteps - done_steps
+    start = time.time()
+    if remaining > 0:
+        model.learn(
+            remaining,
+            callback=callbacks,
+            progress_bar=progress_bar,
+            reset_num_timesteps=ckpt is None,
+            tb_log_name=cfg.name,
+        )
+    wall = time.time() - start
+    model.save(str(out / "model.zip"))
+    if cfg.normalize:
+        venv.save(str(out / "model_vecnormalize.pkl"))
+        best = out / "best" / "best_model.zip"
+        if best.exists():  # the best model was evaluated with these statistics too
+            shutil.copy(
+                out / "model_vecnormalize.pkl", out / "best" / "best_model_vecnormalize.pkl"
+            )
+    info = {
+        "name": cfg.name,
+        "algo": cfg.algo,
+        "total_timesteps": int(model.num_timesteps),
+        "wall_time_s": wall,
+        "resumed_from": str(ckpt) if ckpt else None,
+        "command": " ".join(["rehab-gym", *sys.argv[1:]]) if sys.argv else None,
+        "versions": {"stable_baselines3": sb3.__version__},
+    }
+    atomic_write_text(out / "training.json", json.dumps(info, indent=1))
+    venv.close()
+    eval_env.close()
+    return info
