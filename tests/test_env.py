@@ -71,7 +71,7 @@ def test_same_seed_bit_identical_episodes_and_distinct_seeds_differ() -> None:
             out.append(obs)
         return np.array(out), info["patient"]
 
-    (a, pa), (b, pb), (c, pc) = rollout(5), rollout(5), rollout(6)
+    (a, pa), (b, pb), (c, _) = rollout(5), rollout(5), rollout(6)
     assert pa == pb and np.array_equal(a, b)
     assert not np.array_equal(a, c)
 
@@ -148,7 +148,7 @@ def test_works_in_vector_envs() -> None:
     venv = SubprocVecEnv([lambda: RehabCircleEnv(**SHORT) for _ in range(2)])
     venv.seed(3)
     obs = venv.reset()
-    obs, rewards, dones, infos = venv.step(np.zeros((2, 4), np.float32))
+    obs, rewards, _, _ = venv.step(np.zeros((2, 4), np.float32))
     assert obs.shape == (2, 24) and np.all(np.isfinite(rewards))
     venv.close()
 
