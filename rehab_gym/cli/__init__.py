@@ -14,11 +14,20 @@ from collections.abc import Sequence
 from typing import NoReturn
 
 from rehab_gym import __version__
-from rehab_gym.cli import assess, characterize, compare, effort_map, track, train, workspace
+from rehab_gym.cli import (
+    assess,
+    characterize,
+    compare,
+    effort_map,
+    track,
+    train,
+    video,
+    workspace,
+)
 from rehab_gym.cli.common import UserError
 
 #: subcommand modules; each has ``NAME``, ``HELP``, ``add_arguments`` and ``run``
-SUBCOMMANDS = (track, workspace, effort_map, assess, characterize, train, compare)
+SUBCOMMANDS = (track, workspace, effort_map, assess, characterize, train, compare, video)
 
 
 class _Parser(argparse.ArgumentParser):
