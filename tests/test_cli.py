@@ -60,3 +60,20 @@ def test_user_errors_exit_2_with_one_line(args, needle) -> None:
     assert needle in proc.stderr
     assert "Traceback" not in proc.stderr
     assert proc.stdout == ""
+
+
+def test_bench_quick_smoke(capsys) -> None:
+    """``bench --quick`` runs and reports every figure (timings are never asserted)."""
+    assert main(["bench", "--quick", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    for key in (
+        "physics_limit",
+        "environment",
+        "overhead_ratio",
+        "vectorised",
+        "reference_reacher_v5",
+        "characterisation",
+        "emg_filter",
+        "peak_memory_one_env_mb",
+    ):
+        assert key in out

@@ -16,6 +16,7 @@ from typing import NoReturn
 from rehab_gym import __version__
 from rehab_gym.cli import (
     assess,
+    bench,
     characterize,
     compare,
     effort_map,
@@ -27,7 +28,17 @@ from rehab_gym.cli import (
 from rehab_gym.cli.common import UserError
 
 #: subcommand modules; each has ``NAME``, ``HELP``, ``add_arguments`` and ``run``
-SUBCOMMANDS = (track, workspace, effort_map, assess, characterize, train, compare, video)
+SUBCOMMANDS = (
+    track,
+    workspace,
+    effort_map,
+    assess,
+    characterize,
+    train,
+    compare,
+    video,
+    bench,
+)
 
 
 class _Parser(argparse.ArgumentParser):

@@ -1,0 +1,177 @@
+"""Benchmarks: how close the environment runs to the physics engine's own speed.
+
+Every figure is the median of ``repeats`` runs with its spread (min-max), measured in
+one process on the same machine. Timings are printed, never asserted (``make test`` only
+runs ``bench --quick`` as a smoke check).
+"""
+
+from __future__ import annotations
+
+import resource
+import statistics
+import time
+from collections.abc import Callable
+from typing import Any
+
+import mujoco
+import numpy as np
+
+
+def _timed(fn: Callable[[], Any], repeats: int) -> list[float]:
+    out = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        fn()
+        out.append(time.perf_counter() - start)
+    return out
+
+
+def _stat(values: list[float]) -> dict[str, float]:
+    return {"median": statistics.median(values), "min": min(values), "max": max(values)}
+
+
+def physics_limit(session_s: float, repeats: int) -> dict[str, Any]:
+    """The env's own compiled model (device + arm) stepped by ``mj_step`` with fixed controls."""
+    from rehab_gym.physiology.patient import DEFAULT_PATIENT
+    from rehab_gym.scene import SceneIndex, build_scene, place_arm_at_tip
+
+    model = build_scene(DEFAULT_PATIENT)
+    data = mujoco.MjData(model)
+    idx = SceneIndex.of(model)
+    n = round(session_s / model.opt.timestep)
+
+    def run() -> None:
+        mujoco.mj_resetData(model, data)
+        place_arm_at_tip(model, data, DEFAULT_PATIENT, idx)
+        data.ctrl[idx.muscles] = 0.1
+        mujoco.mj_step(model, data, n)
+
+    walls = _timed(run, repeats)
+    return {
+        "wall_s": _stat(walls),
+        "sim_s_per_wall_s": _stat([session_s / w for w in walls]),
+        "physics_steps": n,
+    }
+
+
+def environment(session_s: float, repeats: int) -> dict[str, Any]:
+    """``RehabCircle-v0`` under the fixed-circle policy for the same simulated time."""
+    from rehab_gym.agents.policies import FixedCircle
+    from rehab_gym.envs.rehab_circle_v0 import RehabCircleEnv
+
+    env = RehabCircleEnv(patients="default", session_s=session_s)
+    policy = FixedCircle(env.action_map)
+    steps = round(session_s / env.decision_s)
+
+    def run() -> None:
+        obs, _ = env.reset(seed=0)
+        for _ in range(steps):
+            action, _ = policy.predict(obs)
+            obs, *_ = env.step(action)
+
+    env.reset(seed=0)  # compile the scene outside the timing
+    walls = _timed(run, repeats)
+    return {
+        "wall_s": _stat(walls),
+        "sim_s_per_wall_s": _stat([session_s / w for w in walls]),
+        "env_steps_per_s": _stat([steps / w for w in walls]),
+        "env_steps": steps,
+    }
+
+
+def vectorised(n_steps: int, repeats: int) -> dict[str, Any]:
+    """SB3 ``SubprocVecEnv`` with 2 workers: aggregate environment steps per second."""
+    from stable_baselines3.common.vec_env import SubprocVecEnv
+
+    from rehab_gym.envs.rehab_circle_v0 import RehabCircleEnv
+
+    venv = SubprocVecEnv([lambda: RehabCircleEnv(patients="default") for _ in range(2)])
+    venv.reset()
+    actions = np.zeros((2, 4), np.float32)
+    actions[:, 3] = 1 / 3  # the prescription's radius
+
+    def run() -> None:
+        for _ in range(n_steps):
+            venv.step(actions)
+
+    walls = _timed(run, repeats)
+    venv.close()
+    return {"workers": 2, "steps_per_s": _stat([2 * n_steps / w for w in walls])}
+
+
+def reference_reacher(n_steps: int, repeats: int) -> dict[str, Any]:
+    """gymnasium's ``Reacher-v5`` ``env.step`` calls per second (a figure RL users know)."""
+    import gymnasium as gym
+
+    try:
+        env = gym.make("Reacher-v5")
+    except Exception as err:  # gymnasium's MuJoCo envs may not load with this MuJoCo
+        return {"error": f"{type(err).__name__}: {err}"}
+    env.reset(seed=0)
+    action = np.zeros(env.action_space.shape, np.float32)
+
+    def run() -> None:
+        for _ in range(n_steps):
+            _, _, term, trunc, _ = env.step(action)
+            if term or trunc:
+                env.reset()
+
+    walls = _timed(run, repeats)
+    env.close()
+    return {"steps_per_s": _stat([n_steps / w for w in walls])}
+
+
+def characterisation(repeats: int) -> dict[str, Any]:
+    """Fit the nested polynomial on 56 s of 200 Hz samples and find all critical points."""
+    from rehab_gym.effort import NestedPolynomial
+    from rehab_gym.trajectories import VerticalSpiral
+
+    rng = np.random.default_rng(0)
+    t = np.arange(0, 56.0, 1 / 200)
+    p = VerticalSpiral()(t).position
+    x = np.stack([p[:, 0], p[:, 2], p[:, 1]], axis=1) + rng.normal(0, 1e-3, (t.size, 3))
+    y = 300 + 2e4 * np.sum((x - [0.01, -0.01, 0.02]) ** 2, axis=1) + rng.normal(0, 5, t.size)
+    lo, hi = x.min(axis=0), x.max(axis=0)
+
+    def run() -> None:
+        poly = NestedPolynomial.fit(x, y, 2, ("x", "z", "y"))
+        poly.critical_points(lo, hi)
+
+    walls = _timed(run, repeats)
+    return {"samples": int(t.size), "ms": _stat([1e3 * w for w in walls])}
+
+
+def emg_filter(n: int, repeats: int) -> dict[str, Any]:
+    """The paper's kernel filter, streaming (recursive) and direct (convolution) forms."""
+    from rehab_gym.physiology.emg_filter import kernel_filter_direct, kernel_filter_streaming
+
+    x = np.abs(np.random.default_rng(0).normal(size=(n, 8)))
+    stream = _timed(lambda: kernel_filter_streaming(x), repeats)
+    direct = _timed(lambda: kernel_filter_direct(x), repeats)
+    return {
+        "samples": n * 8,
+        "streaming_samples_per_s": _stat([n * 8 / w for w in stream]),
+        "direct_samples_per_s": _stat([n * 8 / w for w in direct]),
+    }
+
+
+def peak_memory_mb() -> float:
+    """Peak resident memory of this process so far (MB)."""
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def run_all(quick: bool = False) -> dict[str, Any]:
+    session = 5.0 if quick else 60.0
+    reps = 2 if quick else 5
+    res: dict[str, Any] = {"quick": quick, "session_s": session, "repeats": reps}
+    res["physics_limit"] = physics_limit(session, reps)
+    res["environment"] = environment(session, reps)
+    res["overhead_ratio"] = (
+        res["environment"]["wall_s"]["median"] / res["physics_limit"]["wall_s"]["median"]
+    )
+    res["peak_memory_one_env_mb"] = peak_memory_mb()
+    res["vectorised"] = vectorised(50 if quick else 300, reps)
+    res["reference_reacher_v5"] = reference_reacher(500 if quick else 5000, reps)
+    res["characterisation"] = characterisation(reps)
+    res["emg_filter"] = emg_filter(20_000 if quick else 200_000, reps)
+    return res

@@ -1,0 +1,62 @@
+"""Measure the simulator's speed: physics limit, environment overhead, vector envs, a
+reference environment, the characterisation and the EMG filter, and memory.
+
+Each figure is the median of several repetitions with its min-max spread. Benchmarks
+print numbers; they never fail on a timing.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from rehab_gym.cli.common import emit_json
+
+NAME = "bench"
+HELP = "benchmark the physics limit, the environment's overhead and the pipeline"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--quick", action="store_true", help="short runs (a smoke check)")
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+
+
+def _fmt(d: dict[str, float], unit: str, scale: float = 1.0) -> str:
+    return (
+        f"{d['median'] * scale:,.1f} {unit}  [{d['min'] * scale:,.1f} .. {d['max'] * scale:,.1f}]"
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    from rehab_gym.bench import run_all
+
+    r = run_all(quick=args.quick)
+    if args.json:
+        emit_json(r)
+        return 0
+    ref = r["reference_reacher_v5"]
+    rows = [
+        (
+            "physics limit (mj_step, device + arm)",
+            _fmt(r["physics_limit"]["sim_s_per_wall_s"], "x real time"),
+        ),
+        ("environment (fixed circle)", _fmt(r["environment"]["sim_s_per_wall_s"], "x real time")),
+        ("environment env.step calls", _fmt(r["environment"]["env_steps_per_s"], "/s")),
+        ("overhead ratio (env / physics wall time)", f"{r['overhead_ratio']:.2f}"),
+        ("SubprocVecEnv, 2 workers", _fmt(r["vectorised"]["steps_per_s"], "steps/s")),
+        (
+            "reference: Reacher-v5 env.step",
+            _fmt(ref["steps_per_s"], "/s") if "steps_per_s" in ref else ref["error"],
+        ),
+        (
+            "characterisation (fit + critical points)",
+            _fmt(r["characterisation"]["ms"], f"ms for {r['characterisation']['samples']} samples"),
+        ),
+        ("EMG filter, streaming", _fmt(r["emg_filter"]["streaming_samples_per_s"], "samples/s")),
+        ("EMG filter, direct", _fmt(r["emg_filter"]["direct_samples_per_s"], "samples/s")),
+        ("peak memory, one environment", f"{r['peak_memory_one_env_mb']:.0f} MB"),
+    ]
+    w = max(len(k) for k, _ in rows)
+    print(f"median [min .. max] of {r['repeats']} runs, session {r['session_s']:g} s simulated")
+    for k, v in rows:
+        print(f"{k:<{w}}  {v}")
+    return 0
