@@ -8,9 +8,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
 from rehab_gym.agents.evaluate import EpisodeMetrics, paired_differences, run_episode
 from rehab_gym.agents.registry import make_policy, oracle_centers
-
 from rehab_gym.envs.rehab_circle_v0 import RehabCircleEnv
 from rehab_gym.physiology.patient import Patient
 

@@ -7,8 +7,8 @@ from pathlib import Path
 from typing import Any
 
 import yaml
-from rehab_gym.agents.registry import ALGORITHMS
 
+from rehab_gym.agents.registry import ALGORITHMS
 from rehab_gym.physiology.patient import PATIENT_SETS
 
 #: environment keyword arguments a config may set, with their types

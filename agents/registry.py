@@ -8,7 +8,6 @@ from typing import Any
 
 from rehab_gym.agents.baseline import NestedPolynomialBaseline
 from rehab_gym.agents.policies import FixedCircle, OracleCircle
-
 from rehab_gym.io_utils import atomic_write_text
 from rehab_gym.oracle import effort_maps
 from rehab_gym.physiology.patient import Patient

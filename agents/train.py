@@ -17,7 +17,6 @@ from pathlib import Path
 from typing import Any
 
 from rehab_gym.agents.config import TrainConfig
-
 from rehab_gym.io_utils import atomic_write_text
 
 

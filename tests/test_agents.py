@@ -6,11 +6,11 @@ import json
 
 import numpy as np
 import pytest
+
 from rehab_gym.agents.baseline import NestedPolynomialBaseline
 from rehab_gym.agents.evaluate import paired_differences, run_episode
 from rehab_gym.agents.policies import FixedCircle, OracleCircle
 from rehab_gym.agents.registry import parse_policies
-
 from rehab_gym.cli import main
 from rehab_gym.envs.rehab_circle_v0 import RehabCircleEnv
 

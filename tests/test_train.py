@@ -1,0 +1,64 @@
+"""Training from a config: validation of the file, a tiny run, checkpoints and resume."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+import yaml
+
+from rehab_gym.agents.config import TrainConfig
+from rehab_gym.agents.train import latest_checkpoint, train
+from rehab_gym.cli import main
+
+TINY = {
+    "name": "tiny", "algo": "ppo", "total_timesteps": 128, "n_envs": 1,
+    "eval_freq": 10_000, "n_eval_episodes": 1, "checkpoint_freq": 64,
+    "env": {"session_s": 2.0},
+    "hyperparameters": {"n_steps": 32, "batch_size": 32, "n_epochs": 1},
+}  # fmt: skip
+
+
+def write(tmp_path, data) -> str:
+    path = tmp_path / "cfg.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return str(path)
+
+
+@pytest.mark.parametrize(
+    "change, needle",
+    [
+        ({"learning_rat": 0.1}, "config key 'learning_rat' is unknown"),
+        ({"algo": "dqn"}, "config key 'algo'"),
+        ({"total_timesteps": -5}, "'total_timesteps' must be a positive integer"),
+        ({"train_patients": "nobody"}, "no patient set 'nobody'"),
+        ({"eval_patients": "test"}, "held out"),
+        ({"env": {"session_s": -1.0}}, "'env.session_s' must be a positive number"),
+        ({"env": {"gravity": 1.0}}, "'env.gravity' is unknown"),
+    ],
+)
+def test_bad_configs_are_refused_before_anything_runs(tmp_path, change, needle) -> None:
+    with pytest.raises(ValueError, match=needle):
+        TrainConfig.load(write(tmp_path, {**TINY, **change}))
+
+
+def test_cli_reports_a_bad_config_in_one_line(tmp_path, capsys) -> None:
+    assert main(["train", "--config", write(tmp_path, {**TINY, "n_envs": 0})]) == 2
+    err = capsys.readouterr().err
+    assert "n_envs" in err and len(err.strip().splitlines()) == 1
+
+
+def test_tiny_training_checkpoints_and_resumes(tmp_path) -> None:
+    cfg = TrainConfig.load(write(tmp_path, {**TINY, "total_timesteps": 64}))
+    out = tmp_path / "run"
+    first = train(cfg, out, progress_bar=False)
+    assert first["total_timesteps"] == 64
+    ckpt = latest_checkpoint(out)
+    assert ckpt is not None and ckpt.name == "model_64_steps.zip"
+    # an interrupted run continues from its latest checkpoint
+    cfg.total_timesteps = 128
+    second = train(cfg, out, resume=True, progress_bar=False)
+    assert second["resumed_from"] == str(ckpt)
+    assert second["total_timesteps"] == 128
+    assert (out / "model.zip").exists() and (out / "model_vecnormalize.pkl").exists()
+    assert json.loads((out / "training.json").read_text())["total_timesteps"] == 128
