@@ -58,10 +58,22 @@ def make_policy(name: str, action_map: ActionMap, oracle_center: Any = None) -> 
     return load_trained(name)
 
 
+#: bump when the simulator's physics or the oracle search changes: old entries are ignored
+ORACLE_CACHE_VERSION = 1
+#: the committed table of oracle circles (regenerate with `rehab-gym compare` after
+#: deleting it); entries are keyed by patient fingerprint and cache version
+DEFAULT_ORACLE_CACHE = Path("models") / "oracles.json"
+
+
+def oracle_key(patient: Patient) -> str:
+    return f"v{ORACLE_CACHE_VERSION}-{patient.fingerprint}"
+
+
 def oracle_centers(patients: list[Patient], cache: Path | None, jobs: int = 1) -> dict[str, Any]:
     """Each patient's oracle (centre, effort) from ``cache``, computing the missing ones.
 
-    Keys are patient fingerprints, so a changed patient is never served a stale entry.
+    Keys combine the patient's fingerprint with :data:`ORACLE_CACHE_VERSION`, so a changed
+    patient or simulator is never served a stale entry.
     """
     table: dict[str, Any] = {}
     if cache is not None and cache.exists():
@@ -69,11 +81,11 @@ def oracle_centers(patients: list[Patient], cache: Path | None, jobs: int = 1) -
             table = json.loads(cache.read_text("utf-8"))
         except (OSError, json.JSONDecodeError) as err:
             raise ValueError(f"oracle cache {cache} is unreadable ({err}); delete it") from None
-    missing = [p for p in patients if p.fingerprint not in table]
+    missing = [p for p in patients if oracle_key(p) not in table]
     if missing:
         for m, p in zip(effort_maps(missing, jobs=jobs), missing, strict=True):
             assert m.grid_axes is not None and m.grid_effort is not None
-            table[p.fingerprint] = {
+            table[oracle_key(p)] = {
                 "patient": p.patient_id,
                 "center_m": list(m.oracle.center),
                 "effort_truth": m.oracle.effort_truth,
@@ -83,4 +95,4 @@ def oracle_centers(patients: list[Patient], cache: Path | None, jobs: int = 1) -
         if cache is not None:
             cache.parent.mkdir(parents=True, exist_ok=True)
             atomic_write_text(cache, json.dumps(table, indent=1, sort_keys=True))
-    return {p.patient_id: table[p.fingerprint] for p in patients}
+    return {p.patient_id: table[oracle_key(p)] for p in patients}

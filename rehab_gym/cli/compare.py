@@ -41,9 +41,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--oracle-cache",
         type=Path,
-        default=Path("out/oracles.json"),
+        default=Path("models/oracles.json"),
         metavar="FILE",
-        help="where oracle centres are kept between runs",
+        help="oracle circles kept between runs (default: the committed table; "
+        "missing patients are computed and added)",
     )
     p.add_argument("--out", type=Path, metavar="FILE", help="also write the JSON result here")
     p.add_argument("--plots", type=Path, metavar="DIR", help="write figures into DIR")

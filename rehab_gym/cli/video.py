@@ -32,7 +32,12 @@ def run(args: argparse.Namespace) -> int:
     import numpy as np
     from PIL import Image, ImageDraw
 
-    from rehab_gym.agents.registry import make_policy, oracle_centers, parse_policies
+    from rehab_gym.agents.registry import (
+        DEFAULT_ORACLE_CACHE,
+        make_policy,
+        oracle_centers,
+        parse_policies,
+    )
     from rehab_gym.envs.rehab_circle_v0 import RehabCircleEnv
     from rehab_gym.physiology.patient import get_patient
 
@@ -44,7 +49,7 @@ def run(args: argparse.Namespace) -> int:
     patient = get_patient(args.patient)
     oracle = None
     if name == "oracle":
-        oracle = oracle_centers([patient], Path("out/oracles.json"))[patient.patient_id]["center_m"]
+        oracle = oracle_centers([patient], DEFAULT_ORACLE_CACHE)[patient.patient_id]["center_m"]
     env = RehabCircleEnv(patients=patient, session_s=args.session, render_mode="rgb_array")
     policy = make_policy(name, env.action_map, oracle)
     obs, _ = env.reset(seed=args.seed)
