@@ -1,15 +1,25 @@
 # Two commands do all the set-up on a fresh machine:
 #   make demo   creates/refreshes .venv from the project's own files and runs the main job
-#   make test   creates/refreshes .venv and runs the fast test suite
+#   make test   creates/refreshes .venv and runs lint and the fast test suite
 PYTHON ?= python3.11
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
-LINT_PATHS := rehab_gym tests $(wildcard agents)
+LINT_PATHS := rehab_gym agents tests
+MODEL := models/ppo_rehab_circle/best/best_model.zip
+export MUJOCO_GL ?= egl
 
-.PHONY: venv demo test test-slow lint format clean
+.PHONY: venv system-deps demo test test-slow lint format bench clean
+
+# offscreen rendering needs the EGL and OpenGL libraries; install them if missing (Debian)
+system-deps:
+	@if ! ldconfig -p | grep -q 'libEGL.so.1' || ! ldconfig -p | grep -q 'libOpenGL.so.0'; then \
+		echo "installing EGL/OpenGL libraries for offscreen rendering"; \
+		apt-get update -qq && apt-get install -y -qq libegl1 libopengl0 libgl1 libegl-mesa0 libgl1-mesa-dri >/dev/null; \
+	fi
 
 $(STAMP): pyproject.toml requirements.lock
+	$(MAKE) system-deps
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade "pip>=24"
 	$(BIN)/python -m pip install --quiet -c requirements.lock -e ".[dev]"
@@ -18,15 +28,17 @@ $(STAMP): pyproject.toml requirements.lock
 venv: $(STAMP)
 
 demo: $(STAMP)
-	MUJOCO_GL=egl $(BIN)/rehab-gym track --trajectory circle --plot out/track_circle.png
+	$(BIN)/rehab-gym compare --patients test \
+		--policies fixed,baseline,oracle,ppo:$(MODEL) \
+		--plots out/compare --out out/compare.json
 
 test: $(STAMP)
 	$(BIN)/ruff check $(LINT_PATHS)
 	$(BIN)/ruff format --check $(LINT_PATHS)
-	MUJOCO_GL=egl $(BIN)/python -m pytest -q -m "not slow"
+	$(BIN)/python -m pytest -q -m "not slow"
 
 test-slow: $(STAMP)
-	MUJOCO_GL=egl $(BIN)/python -m pytest -q -m slow
+	$(BIN)/python -m pytest -q -m slow
 
 lint: $(STAMP)
 	$(BIN)/ruff check $(LINT_PATHS)

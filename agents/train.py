@@ -10,7 +10,6 @@ and ``training.json`` (time taken, steps, command, versions).
 from __future__ import annotations
 
 import json
-import shutil
 import sys
 import time
 from pathlib import Path
@@ -43,6 +42,21 @@ def _vec_env(cfg: TrainConfig, patients: str, n: int, seed: int, training: bool)
             venv, norm_obs=True, norm_reward=training, clip_obs=10.0, training=training
         )
     return venv
+
+
+def _save_normalization(path: Path):  # type: ignore[no-untyped-def]
+    """A callback saving the training env's VecNormalize statistics beside the best model."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class SaveNormalization(BaseCallback):
+        def _on_step(self) -> bool:
+            env = self.model.get_vec_normalize_env()
+            if env is not None:
+                path.parent.mkdir(parents=True, exist_ok=True)
+                env.save(str(path))
+            return True
+
+    return SaveNormalization()
 
 
 def latest_checkpoint(folder: Path) -> Path | None:
@@ -85,13 +99,16 @@ def train(
             **cfg.hyperparameters,
         )
     every = max(1, cfg.checkpoint_freq // cfg.n_envs)
+    on_best = (
+        _save_normalization(out / "best" / "best_model_vecnormalize.pkl") if cfg.normalize else None
+    )
     callbacks = CallbackList([
         CheckpointCallback(every, str(out / "checkpoints"), name_prefix="model",
                            save_vecnormalize=cfg.normalize),
         EvalCallback(eval_env, n_eval_episodes=cfg.n_eval_episodes,
                      eval_freq=max(1, cfg.eval_freq // cfg.n_envs),
                      best_model_save_path=str(out / "best"), log_path=str(out / "eval"),
-                     deterministic=True),
+                     deterministic=True, callback_on_new_best=on_best),
     ])  # fmt: skip
     remaining = cfg.total_timesteps - done_steps
     start = time.time()
@@ -107,11 +124,6 @@ def train(
     model.save(str(out / "model.zip"))
     if cfg.normalize:
         venv.save(str(out / "model_vecnormalize.pkl"))
-        best = out / "best" / "best_model.zip"
-        if best.exists():  # the best model was evaluated with these statistics too
-            shutil.copy(
-                out / "model_vecnormalize.pkl", out / "best" / "best_model_vecnormalize.pkl"
-            )
     info = {
         "name": cfg.name,
         "algo": cfg.algo,
