@@ -6,7 +6,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 LINT_PATHS := rehab_gym agents tests
-MODEL := models/ppo_rehab_circle/best/best_model.zip
+MODEL := models/ppo_rehab_circle/model.zip
 export MUJOCO_GL ?= egl
 
 .PHONY: venv system-deps demo test test-slow lint format bench clean
