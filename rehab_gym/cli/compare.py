@@ -49,6 +49,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", type=Path, metavar="FILE", help="also write the JSON result here")
     p.add_argument("--plots", type=Path, metavar="DIR", help="write figures into DIR")
     p.add_argument(
+        "--learning-curve",
+        type=Path,
+        metavar="RUN_DIR",
+        help="with --plots: plot this training run's evaluations against the "
+        "compared policies' mean returns",
+    )
+    p.add_argument(
         "--check",
         action="store_true",
         help="exit 1 unless baseline effort < fixed effort and the oracle's return "
@@ -120,6 +127,15 @@ def run(args: argparse.Namespace) -> int:
         from rehab_gym.plots.compare import plot_comparison
 
         result["plots"] = [str(p) for p in plot_comparison(comp, args.plots)]
+        if args.learning_curve is not None:
+            from rehab_gym.plots.learning_curve import plot_learning_curve
+
+            refs = {e["policy"]: e["episode_return_mean"] for e in table}
+            curve = plot_learning_curve(
+                args.learning_curve, refs, args.plots / "learning_curve.png", args.patients
+            )
+            result["learning_curve"] = curve
+            result["plots"].append(curve["plot"])
     if args.out is not None:
         import json
 
