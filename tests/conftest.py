@@ -2,6 +2,11 @@
 
 from __future__ import annotations
 
+import os
+
+# headless offscreen rendering; must be set before MuJoCo is imported
+os.environ.setdefault("MUJOCO_GL", "egl")
+
 import numpy as np
 import pytest
 

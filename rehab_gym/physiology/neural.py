@@ -89,13 +89,20 @@ class PatientController:
         qd = data.qvel[self.index.arm_dof].copy()
         self._history.append((q, qd))
 
-    def _target_joints(self, trajectory: Trajectory, t: float) -> tuple[Array, Array, Array]:
+    def _target_joints(
+        self, trajectory: Trajectory, t: float, t_past: float
+    ) -> tuple[Array, Array, Array, Array, Array]:
+        """Target joint position/velocity/acceleration at ``t``, position/velocity at ``t_past``.
+
+        One trajectory evaluation and one inverse kinematics for the six times needed;
+        derivatives by central differences of step :data:`FD_STEP`.
+        """
         h = FD_STEP
-        times = np.array([t - h, t, t + h])
+        times = np.array([t - h, t, t + h, t_past - h, t_past, t_past + h])
         q = self.kin.inverse(trajectory(times).position)
         qd = (q[2] - q[0]) / (2 * h)
         qdd = (q[2] - 2 * q[1] + q[0]) / h**2
-        return q[1], qd, qdd
+        return q[1], qd, qdd, q[4], (q[5] - q[3]) / (2 * h)
 
     def muscle_gains(self, q: Array, qd: Array) -> tuple[Array, Array]:
         """Active gain and passive bias (N) of each muscle at arm posture ``q``, ``qd``.
@@ -119,9 +126,8 @@ class PatientController:
         p = self.patient
         self._remember(data)
         q_del, qd_del = self._history[0]
-        q_t, qd_t, qdd_t = self._target_joints(trajectory, t + self.lead)
         delay = self.delay_ticks * self.period
-        q_tp, qd_tp, _ = self._target_joints(trajectory, t - delay) if delay > 0 else (q_t, qd_t, 0)
+        q_t, qd_t, qdd_t, q_tp, qd_tp = self._target_joints(trajectory, t + self.lead, t - delay)
         qdd = (
             qdd_t
             + self.omega**2 * (q_tp - q_del)
