@@ -161,3 +161,13 @@ def test_renders_offscreen() -> None:
     assert frame is not None and frame.shape == (480, 640, 3) and frame.dtype == np.uint8
     assert frame.std() > 5  # not a blank image
     env.close()
+
+
+def test_unstable_physics_truncates_with_the_reason() -> None:
+    env = RehabCircleEnv(**SHORT)
+    env.reset(seed=0)
+    env.session.data.qvel[:] = 1e12  # blow the simulation up
+    obs, reward, terminated, truncated, info = env.step(np.zeros(4, np.float32))
+    assert truncated and not terminated
+    assert "unstable" in info["truncation_reason"]
+    assert np.all(np.isfinite(obs)) and np.isfinite(reward)

@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import Any, ClassVar
 
 import gymnasium as gym
+import mujoco
 import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
@@ -27,6 +28,13 @@ OBS_FIELDS: tuple[tuple[str, float], ...] = (
     ("n_emg", 1.0), ("n_emg_session_mean", 1.0), ("time", 1.0),
 )  # fmt: skip
 OBS_BOUND = 10.0
+#: MuJoCo warnings after which the physics state is no longer the session's
+UNSTABLE_WARNINGS = (
+    mujoco.mjtWarning.mjWARN_BADQPOS,
+    mujoco.mjtWarning.mjWARN_BADQVEL,
+    mujoco.mjtWarning.mjWARN_BADQACC,
+    mujoco.mjtWarning.mjWARN_BADCTRL,
+)
 
 
 class RehabCircleEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
@@ -240,6 +248,9 @@ class RehabCircleEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             np.all(np.isfinite(s.data.qpos)) and np.all(np.isfinite(s.data.qvel))
         ):
             reason = "physics diverged (non-finite state)"
+        for bad in UNSTABLE_WARNINGS:  # MuJoCo resets the state when these occur
+            if reason is None and s.data.warning[bad].number > 0:
+                reason = f"MuJoCo warning {bad.name}: the simulation became unstable"
         obs, reward, info = self._score(arr, path, reason)
         truncated = reason is not None or s.time >= self.session_s - 1e-9
         if self.render_mode == "rgb_array":
