@@ -20,6 +20,7 @@ from rehab_gym.cli import (
     characterize,
     compare,
     effort_map,
+    soak,
     track,
     train,
     video,
@@ -38,6 +39,7 @@ SUBCOMMANDS = (
     compare,
     video,
     bench,
+    soak,
 )
 
 
