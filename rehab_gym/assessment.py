@@ -27,9 +27,7 @@ def run_assessment(
     duration = trajectory.duration if duration is None else float(duration)
     if not (np.isfinite(duration) and duration > 0):
         raise ValueError(f"duration must be a positive number of seconds, got {duration}")
-    gains = paper.pdg_gains(
-        trajectory.name if trajectory.name in paper.TRAJECTORY_NAMES else "vertical_spiral"
-    )
+    gains = paper.gains_for(trajectory.name, fallback="vertical_spiral")
     session = CoupledSession(patient, np.random.default_rng(seed), gains=gains)
     log = SessionLog()
     session.run(trajectory, round(duration / session.tick), log)

@@ -55,6 +55,11 @@ def pdg_gains(trajectory: str) -> PDGains:
     return PDGains(kp=tuple(g["Kp"]), kd=tuple(g["Kd"]))
 
 
+def gains_for(trajectory: str, fallback: str = "circle") -> PDGains:
+    """Table 1 gains of ``trajectory``, or of ``fallback`` for a trajectory not in Table 1."""
+    return pdg_gains(trajectory if trajectory in TRAJECTORY_NAMES else fallback)
+
+
 def admissible_box() -> Box:
     """Table 4 admissible workspace as a :class:`Box` in ``(x, y, z)`` order (m)."""
     b = raw()["admissible_box_table4"]

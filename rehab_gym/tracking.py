@@ -20,9 +20,6 @@ from rehab_gym.trajectories import Trajectory
 
 Array = NDArray[np.float64]
 
-#: the paper's Table 1 gains for each of our trajectory names
-GAINS_FOR_TRAJECTORY = {name: name for name in paper.TRAJECTORY_NAMES}
-
 
 @dataclass
 class TrackingResult:
@@ -116,7 +113,7 @@ def track(
     if not (np.isfinite(duration) and duration > 0):
         raise ValueError(f"duration must be a positive number of seconds, got {duration}")
     if gains is None:
-        gains = paper.pdg_gains(GAINS_FOR_TRAJECTORY.get(trajectory.name, "circle"))
+        gains = paper.gains_for(trajectory.name)
     session = CoupledSession(patient, np.random.default_rng(seed), gains=gains)
     n_ticks = max(1, round(duration / session.tick))
     log = SessionLog()

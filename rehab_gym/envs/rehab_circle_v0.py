@@ -316,13 +316,10 @@ class RehabCircleEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         q, qd = s.device.q, s.device.qdot
         tip = s.device.tip_position
         vel = s.device.kinematics.jacobian(q) @ qd
-        center_n = 2.0 * (self.command.center - self.box.lo) / (self.box.hi - self.box.lo) - 1.0
-        radius_n = (
-            2.0 * (self.command.radius - self.min_radius) / (self.max_radius - self.min_radius) - 1
-        )
+        circle_n = self.action_map.circle_to_action(self.command.center, self.command.radius)
         session_mean = self._n_emg_sum / max(self._n_decisions, 1)
         raw = np.concatenate([
-            tip, vel, self._last["target"], center_n, [radius_n], self._last["emg"],
+            tip, vel, self._last["target"], circle_n, self._last["emg"],
             [self._last["n_emg"], session_mean, s.time / self.session_s],
         ])  # fmt: skip
         obs = np.clip(np.nan_to_num(raw / self._scales, nan=0.0), -OBS_BOUND, OBS_BOUND)
