@@ -12,10 +12,10 @@ The paper's rules, starting from ``r = initial_radius`` (0.05 m, at most 0.07 m)
    it is inside, and use ``r = 0.01``.
 
 The paper does not say what happens when the circle still leaves the box after that (a
-centre within 0.01 m of an x or z face). Here, with ``ensure_fit=True`` (default), the
-offending x/z components keep moving inward by ``center_step`` until the
-``min_radius`` circle fits (recorded as ``extension`` steps); with ``ensure_fit=False`` the
-paper's result is returned as is, with ``fits=False``. Step counts are integers and moved
+centre within 0.01 m of an x or z face). By default (``ensure_fit=False``) the paper's
+result is returned as is, with ``fits=False``; with ``ensure_fit=True``, an extension
+beyond the paper, the offending x/z components keep moving inward by ``center_step``
+until the ``min_radius`` circle fits (recorded as ``extension`` steps). Step counts are integers and moved
 values are rounded to 1e-12 m, so no error accumulates; "fits" allows 1e-12 m.
 """
 
@@ -122,7 +122,7 @@ def adapt_circle(
     radius_step: float = _PAPER["radius_step"],
     min_radius: float = _PAPER["min_radius"],
     center_step: float = _PAPER["center_step"],
-    ensure_fit: bool = True,
+    ensure_fit: bool = False,
 ) -> AdaptedCircle:
     """The paper's section 6 rules (see the module docstring).
 

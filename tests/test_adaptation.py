@@ -31,7 +31,7 @@ def test_defaults_are_the_papers_constants() -> None:
     params = inspect.signature(adapt_circle).parameters
     for name, value in constants.items():
         assert params[name].default == value
-    assert params["box"].default is None and params["ensure_fit"].default is True
+    assert params["box"].default is None and params["ensure_fit"].default is False
     fit_params = inspect.signature(adapt_circle_largest_fit).parameters
     assert fit_params["max_radius"].default == constants["max_radius"]
     assert fit_params["min_radius"].default == constants["min_radius"]
@@ -73,7 +73,7 @@ def test_centre_exactly_on_the_boundary() -> None:
     assert paper_only.radius == 0.01 and paper_only.center == (0.07, 0.0, 0.0)
     assert not paper_only.fits
     # The documented extension then moves x inward, 10 x 0.001, to exactly 0.06.
-    extended = adapt_circle((0.07, 0.0, 0.0))
+    extended = adapt_circle((0.07, 0.0, 0.0), ensure_fit=True)
     assert rules(extended)[-1] == "extension_move_center"
     assert extended.steps[-1].count == 10 and extended.center == (0.06, 0.0, 0.0)
     assert extended.radius == 0.01 and extended.fits
@@ -90,7 +90,7 @@ def test_centre_outside_moves_each_offending_component_and_uses_min_radius() -> 
     assert result.center == (0.0694567, -0.06, 0.0)
     assert BOX.contains(result.center) and not BOX.contains((0.0704567, -0.06, 0.0))
     assert result.radius == 0.01 and not result.fits  # x + 0.01 > 0.07
-    extended = adapt_circle(start)
+    extended = adapt_circle(start, ensure_fit=True)
     assert rules(extended)[-1] == "extension_move_center" and extended.fits
     assert extended.center == (0.0594567, -0.06, 0.0)
 
@@ -107,12 +107,14 @@ def test_centre_outside_on_the_step_grid_stops_exactly_at_the_face() -> None:
 def test_custom_box_and_a_box_too_narrow() -> None:
     narrow = Box((-0.005, -0.1, -0.1), (0.005, 0.1, 0.1))
     with pytest.raises(ValueError, match=r"narrower than 2 x 0\.01 m in x"):
-        adapt_circle((0.0, 0.0, 0.0), narrow)
+        adapt_circle((0.0, 0.0, 0.0), narrow, ensure_fit=True)
     result = adapt_circle((0.0, 0.0, 0.0), narrow, ensure_fit=False)
     assert result.radius == 0.01 and not result.fits
     # the admissible centres x in [-0.0004, 0.0004] are narrower than one 0.001 step
     tight = Box((-0.0104, -0.1, -0.1), (0.0104, 0.1, 0.1))
-    result = adapt_circle((0.0105, 0.0, 0.0), tight)  # 0.0095, then -0.0005 clamps to -0.0004
+    result = adapt_circle(
+        (0.0105, 0.0, 0.0), tight, ensure_fit=True
+    )  # 0.0095, then -0.0005 clamps to -0.0004
     assert result.fits and result.radius == 0.01 and abs(result.center[0]) <= 0.0004
     big = Box((-1.0, -1.0, -1.0), (1.0, 1.0, 1.0))
     assert adapt_circle((0.5, 0.0, 0.0), big, initial_radius=0.07).radius == 0.07
@@ -136,8 +138,8 @@ def test_bad_arguments(center, kwargs, message: str) -> None:
 
 @settings(max_examples=60, deadline=None)
 @given(st.tuples(*[st.floats(-0.15, 0.15, allow_nan=False)] * 3))
-def test_paper_rules_always_end_with_a_fitting_circle_on_the_grid(center) -> None:
-    result = adapt_circle(center)
+def test_paper_rules_with_the_extension_always_end_with_a_fitting_circle(center) -> None:
+    result = adapt_circle(center, ensure_fit=True)
     assert result.fits and circle_fits(result.center, result.radius, BOX)
     assert result.radius in (0.01, 0.02, 0.03, 0.04, 0.05)
     if not BOX.contains(center):
@@ -173,7 +175,7 @@ def test_largest_fit_projects_an_outside_centre() -> None:
 @settings(max_examples=60, deadline=None)
 @given(st.tuples(*[st.floats(-0.15, 0.15, allow_nan=False)] * 3))
 def test_largest_fit_is_never_smaller_than_the_paper_at_the_same_centre(center) -> None:
-    paper_result = adapt_circle(center)
+    paper_result = adapt_circle(center, ensure_fit=True)
     improved = adapt_circle_largest_fit(paper_result.center)
     assert improved.fits and improved.center == paper_result.center
     assert improved.radius >= paper_result.radius - 1e-12
