@@ -15,8 +15,9 @@ The paper does not say what happens when the circle still leaves the box after t
 centre within 0.01 m of an x or z face). By default (``ensure_fit=False``) the paper's
 result is returned as is, with ``fits=False``; with ``ensure_fit=True``, an extension
 beyond the paper, the offending x/z components keep moving inward by ``center_step``
-until the ``min_radius`` circle fits (recorded as ``extension`` steps). Step counts are integers and moved
-values are rounded to 1e-12 m, so no error accumulates; "fits" allows 1e-12 m.
+until the ``min_radius`` circle fits (recorded as ``extension`` steps). Step counts are
+integers and moved values are rounded to 1e-12 m, so no error accumulates; "fits"
+allows 1e-12 m.
 """
 
 from __future__ import annotations
