@@ -95,9 +95,10 @@ class RehabCircleEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     saturation.
 
     ## Starting State
-    A patient is drawn (with the episode's generator) from ``patients``. The circle
-    starts as the prescription at the origin; device and arm start at rest with the tip
-    on its first point.
+    A patient is drawn (with the episode's generator) from ``patients``;
+    ``reset(options={"patient": "test-003"})`` picks one instead. The circle starts as
+    the prescription at the origin; device and arm start at rest with the tip on its
+    first point.
 
     ## Episode End
     * Termination: never (a session has no failure state).
@@ -251,13 +252,11 @@ class RehabCircleEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         for bad in UNSTABLE_WARNINGS:  # MuJoCo resets the state when these occur
             if reason is None and s.data.warning[bad].number > 0:
                 reason = f"MuJoCo warning {bad.name}: the simulation became unstable"
-        obs, reward, info = self._score(arr, path, reason)
+        obs, reward, info = self._score(arr, reason)
         truncated = reason is not None or s.time >= self.session_s - 1e-9
-        if self.render_mode == "rgb_array":
-            self._render_path = path
         return obs, reward, False, truncated, info
 
-    def _score(self, arr: dict[str, NDArray], path: Any, reason: str | None):  # type: ignore[no-untyped-def]
+    def _score(self, arr: dict[str, NDArray], reason: str | None):  # type: ignore[no-untyped-def]
         assert self.command is not None
         if len(arr["time"]) == 0 or len(arr["n_emg"]) == 0:
             arr = {k: np.zeros((1, 3)) if k in ("tip", "desired") else np.zeros((1,)) for k in arr}
