@@ -80,7 +80,7 @@ class TrackingResult:
             return {}
         ps = self.patient_series
         keep = ps["tick_time"] >= settle_time
-        act = ps["effort_truth"][keep]
+        act = ps["activation"][keep]
         return {
             "patient": self.patient_id,
             "effort_truth": float(np.mean(np.mean(act**2, axis=1))),
@@ -122,7 +122,7 @@ def track(
     kin = session.device.kinematics
     extra = {}
     if patient is not None:
-        extra = {"effort_truth": a["activation"], "n_emg": a["n_emg"], "tick_time": a["tick_time"]}
+        extra = {"activation": a["activation"], "n_emg": a["n_emg"], "tick_time": a["tick_time"]}
     return TrackingResult(
         trajectory=trajectory.name,
         time=a["time"],
