@@ -105,3 +105,23 @@ def test_short_comparison_passes_its_check(tmp_path, capsys, report) -> None:
     assert code == 0, result["check"]
     assert result["provenance"]["package_version"]
     assert json.loads(out.read_text()) == result
+
+
+def test_trained_model_round_trips_exactly(tmp_path) -> None:
+    """The committed agent: save and load give the same deterministic actions."""
+    from pathlib import Path
+
+    from rehab_gym.agents.trained import TrainedPolicy
+
+    model_path = Path(__file__).resolve().parents[1] / "models" / "ppo_rehab_circle" / "model.zip"
+    policy = TrainedPolicy.load("ppo", model_path)
+    obs = np.random.default_rng(0).uniform(-1, 1, (16, 24)).astype(np.float32)
+    actions, _ = policy.predict(obs)
+    copy = tmp_path / "copy.zip"
+    policy.model.save(str(copy))
+    (tmp_path / "copy_vecnormalize.pkl").write_bytes(
+        model_path.with_name("model_vecnormalize.pkl").read_bytes()
+    )
+    again, _ = TrainedPolicy.load("ppo", copy).predict(obs)
+    assert actions.shape == (16, 4) and np.array_equal(actions, again)
+    assert policy.obs_rms is not None  # the normalisation statistics came with it

@@ -62,3 +62,49 @@ def test_tiny_training_checkpoints_and_resumes(tmp_path) -> None:
     assert second["total_timesteps"] == 128
     assert (out / "model.zip").exists() and (out / "model_vecnormalize.pkl").exists()
     assert json.loads((out / "training.json").read_text())["total_timesteps"] == 128
+
+
+@pytest.mark.slow
+def test_killed_training_resumes_from_its_latest_checkpoint(tmp_path) -> None:
+    """Kill a training run after its first checkpoint, resume it, and let it finish."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    cfg = write(tmp_path, {**TINY, "total_timesteps": 100_000, "checkpoint_freq": 64})
+    out = tmp_path / "run"
+    cmd = [
+        sys.executable,
+        "-m",
+        "rehab_gym.cli",
+        "train",
+        "--config",
+        cfg,
+        "--out",
+        str(out),
+        "--no-progress",
+    ]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 300
+    while latest_checkpoint(out) is None and time.time() < deadline and proc.poll() is None:
+        time.sleep(0.5)
+    time.sleep(2.0)  # let it get past the checkpoint
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(timeout=30)
+    ckpt = latest_checkpoint(out)
+    assert ckpt is not None and not (out / "model.zip").exists()
+    steps_at_kill = int(ckpt.stem.split("_")[-2])
+    target = steps_at_kill + 128
+    proc = subprocess.run(
+        [*cmd, "--resume", "--timesteps", str(target), "--json"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        check=False,
+    )
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    info = json.loads(proc.stdout)
+    assert info["resumed_from"] == str(ckpt)
+    assert info["total_timesteps"] >= target
+    assert (out / "model.zip").exists()
