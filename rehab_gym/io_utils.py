@@ -52,13 +52,16 @@ def atomic_open(path: str | os.PathLike[str]) -> Iterator[BinaryIO]:
 
     Yields:
         A binary file object writing to a temporary file beside ``path``; when the
-        ``with`` block ends without error it replaces ``path``.
+        ``with`` block ends without error it replaces ``path``. A new file gets the
+        usual permissions (0o666 less the umask); an overwritten one keeps its own.
     """
     target = Path(path)
     if target.is_dir():
         raise IsADirectoryError(f"{target} is a directory")
     tmp, fd = _create_temp(target)
     try:
+        if target.exists():  # an overwritten file keeps its permissions
+            os.chmod(tmp, target.stat().st_mode & 0o777)
         with os.fdopen(fd, "wb") as fh:
             yield fh
             fh.flush()

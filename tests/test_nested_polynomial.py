@@ -17,7 +17,6 @@ from rehab_gym.effort import (
     RecursiveNestedFit,
     cross_validated_r2,
 )
-from rehab_gym.effort import serialization as ser
 
 FAST = settings(max_examples=25, deadline=None)
 
@@ -338,7 +337,7 @@ def test_save_is_atomic(tmp_path, monkeypatch) -> None:
     def boom(src: str, dst: str) -> None:
         raise OSError("disk full")
 
-    monkeypatch.setattr(ser.os, "replace", boom)
+    monkeypatch.setattr(os, "replace", boom)  # used by rehab_gym.io_utils
     with pytest.raises(OSError, match="disk full"):
         NestedPolynomial([3.0, 4.0]).save(path)
     assert path.read_text() == before

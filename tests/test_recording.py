@@ -363,3 +363,12 @@ def test_atomic_open_writes_whole_file_with_umask_permissions(tmp_path: Path) ->
     assert path.stat().st_mode & 0o777 == 0o644
     with pytest.raises(IsADirectoryError):
         atomic_write_bytes(tmp_path, b"x")
+
+
+def test_atomic_overwrite_keeps_the_file_permissions(tmp_path: Path) -> None:
+    path = tmp_path / "private.bin"
+    atomic_write_bytes(path, b"first")
+    os.chmod(path, 0o600)
+    atomic_write_bytes(path, b"second")
+    assert path.read_bytes() == b"second"
+    assert path.stat().st_mode & 0o777 == 0o600

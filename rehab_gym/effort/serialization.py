@@ -23,8 +23,6 @@ is exact; NaN and infinity are not allowed in coefficients.
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from os import PathLike
 from pathlib import Path
 from typing import Any
@@ -32,6 +30,7 @@ from typing import Any
 import numpy as np
 
 from rehab_gym.effort.nested_polynomial import NestedPolynomial
+from rehab_gym.io_utils import atomic_write_text
 
 FORMAT_NAME = "rehab_gym.nested_polynomial"
 FORMAT_VERSION = 1
@@ -99,20 +98,8 @@ def loads(text: str) -> NestedPolynomial:
 
 
 def save(poly: NestedPolynomial, path: str | PathLike[str]) -> None:
-    """Write atomically: a temporary file in the same directory, then :func:`os.replace`."""
-    target = Path(path)
-    text = dumps(poly)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
-    try:
-        os.chmod(tmp, target.stat().st_mode & 0o777 if target.exists() else 0o644)
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, target)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    """Write atomically (:func:`rehab_gym.io_utils.atomic_write_text`)."""
+    atomic_write_text(path, dumps(poly))
 
 
 def load(path: str | PathLike[str]) -> NestedPolynomial:
