@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from rehab_gym import __version__, paper
+from rehab_gym.physiology.muscles import effort_truth
 from rehab_gym.physiology.patient import Patient
 from rehab_gym.recording import Recording
 from rehab_gym.session import CoupledSession, SessionLog
@@ -47,7 +48,7 @@ def run_assessment(
             "seed": seed,
             "duration_s": duration,
             "software_version": __version__,
-            "effort_truth_mean": float(np.mean(np.mean(a["activation"] ** 2, axis=1))),
+            "effort_truth_mean": effort_truth(a["activation"]),
             # the armband's expected rectified amplitude at maximal voluntary contraction,
             # per channel (counts): what an MVC trial measures, for normalising the EMG
             "emg_mvc_counts": [float(v) for v in session.armband.mvc_amplitude()],

@@ -19,6 +19,7 @@ from numpy.typing import NDArray
 
 from rehab_gym import paper
 from rehab_gym.geometry import Box
+from rehab_gym.physiology.muscles import effort_truth
 from rehab_gym.physiology.patient import Patient
 from rehab_gym.session import CoupledSession, SessionLog
 from rehab_gym.trajectories import Circle
@@ -112,7 +113,7 @@ class CircleEvaluator:
         err = np.linalg.norm(a["tip"][keep_dev] - a["desired"][keep_dev], axis=1)
         result = CircleEffort(
             center=key,  # type: ignore[arg-type]
-            effort_truth=float(np.mean(np.mean(a["activation"][keep] ** 2, axis=1))),
+            effort_truth=effort_truth(a["activation"][keep]),
             n_emg=float(np.mean(a["n_emg"][keep])),
             rmse_mm=float(np.sqrt(np.mean(err**2)) * 1e3),
         )

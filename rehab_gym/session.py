@@ -22,6 +22,7 @@ from rehab_gym.device.controller import PDGController
 from rehab_gym.device.physics import DevicePhysics
 from rehab_gym.physiology.emg import Armband
 from rehab_gym.physiology.emg_filter import DEFAULT_TS_SAMPLES, StreamingKernelFilter
+from rehab_gym.physiology.muscles import effort_truth
 from rehab_gym.physiology.neural import PatientController
 from rehab_gym.physiology.patient import Patient
 from rehab_gym.scene import SceneIndex, build_scene, place_arm_at_tip
@@ -146,8 +147,7 @@ class CoupledSession:
         """Ground-truth effort now: mean squared activation of the muscles."""
         if self.patient is None:
             return 0.0
-        act = self.data.act[self.index.muscle_act]
-        return float(np.mean(act**2))
+        return effort_truth(self.data.act[self.index.muscle_act])
 
     def run(self, trajectory: Trajectory, n_ticks: int, log: SessionLog | None = None) -> None:
         """Advance ``n_ticks`` ticks following ``trajectory`` (absolute session time).

@@ -14,6 +14,7 @@ from numpy.typing import NDArray
 
 from rehab_gym import paper
 from rehab_gym.device.physics import CONTINUOUS_TORQUE_NM
+from rehab_gym.physiology.muscles import effort_truth
 from rehab_gym.physiology.patient import Patient
 from rehab_gym.session import CoupledSession, SessionLog
 from rehab_gym.trajectories import Trajectory
@@ -83,7 +84,7 @@ class TrackingResult:
         act = ps["activation"][keep]
         return {
             "patient": self.patient_id,
-            "effort_truth": float(np.mean(np.mean(act**2, axis=1))),
+            "effort_truth": effort_truth(act),
             "mean_activation": float(np.mean(act)),
             "n_emg_mean": float(np.mean(ps["n_emg"][keep])),
         }

@@ -12,6 +12,7 @@ from numpy.typing import NDArray
 
 from rehab_gym import paper
 from rehab_gym.physiology.emg_filter import DEFAULT_TS_SAMPLES, kernel_dc_gain
+from rehab_gym.physiology.muscles import effort_truth
 from rehab_gym.physiology.patient import PATIENT_SETS, Patient, get_patient, patient_set
 from rehab_gym.session import CoupledSession, SessionLog
 from rehab_gym.task.action_map import ActionMap
@@ -292,7 +293,7 @@ class RehabCircleEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         info: dict[str, Any] = {
             "patient": self.patient.patient_id if self.patient else None,
             "reward_terms": terms,
-            "effort_truth": float(np.mean(np.mean(arr["activation"] ** 2, axis=1))),
+            "effort_truth": effort_truth(arr["activation"]),
             "n_emg_mvc": n_emg,
             "tracking_rmse_mm": tracking_mm,
             "tracking_rmse_xyz_mm": (

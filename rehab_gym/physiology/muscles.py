@@ -17,6 +17,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+from numpy.typing import ArrayLike
+
 ARM_JOINTS = ("sh_yaw", "sh_pitch", "elbow")
 
 
@@ -49,3 +52,13 @@ N_MUSCLES = len(MUSCLES)
 OPERATING_RANGE_WIDTH = 1.5
 #: activation and deactivation time constants (s)
 ACTIVATION_TIME_CONSTANTS = (0.01, 0.04)
+
+
+def effort_truth(activation: ArrayLike) -> float:
+    """Ground-truth effort: the mean squared muscle activation.
+
+    ``activation`` is one sample (8,) or a series (n, 8); a series gives the mean over
+    its samples. Evaluation code only: policies never see it.
+    """
+    a = np.asarray(activation, dtype=float)
+    return float(np.mean(a**2))
