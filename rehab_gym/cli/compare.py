@@ -80,9 +80,9 @@ def _git_commit() -> str | None:
 
 
 def _patients(spec: str, n: int | None):  # type: ignore[no-untyped-def]
-    from rehab_gym.physiology.patient import PATIENT_SETS, get_patient, patient_set
+    from rehab_gym.physiology.patient import resolve_patients
 
-    pats = patient_set(spec) if spec in PATIENT_SETS else [get_patient(spec)]
+    pats = resolve_patients(spec)
     if n is not None:
         if n < 1:
             raise ValueError(f"--n-patients must be at least 1, got {n}")

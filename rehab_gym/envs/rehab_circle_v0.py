@@ -13,7 +13,7 @@ from numpy.typing import NDArray
 from rehab_gym import paper
 from rehab_gym.physiology.emg_filter import DEFAULT_TS_SAMPLES, kernel_dc_gain
 from rehab_gym.physiology.muscles import effort_truth
-from rehab_gym.physiology.patient import PATIENT_SETS, Patient, get_patient, patient_set
+from rehab_gym.physiology.patient import Patient, resolve_patients
 from rehab_gym.session import CoupledSession, SessionLog
 from rehab_gym.task.action_map import ActionMap
 from rehab_gym.task.circle_command import CircleCommand, MovingCircle
@@ -143,7 +143,7 @@ class RehabCircleEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         ts_samples: float = DEFAULT_TS_SAMPLES,
         render_mode: str | None = None,
     ) -> None:
-        self._pool = _patient_pool(patients)
+        self._pool = resolve_patients(patients)
         for name, value in (
             ("session_s", session_s), ("decision_s", decision_s), ("omega", omega),
             ("prescribed_radius", prescribed_radius), ("min_radius", min_radius),
@@ -204,7 +204,7 @@ class RehabCircleEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             self._pool[int(rng.integers(len(self._pool)))] if len(self._pool) > 1 else self._pool[0]
         )
         if options and "patient" in options:
-            patient = _patient_pool(options["patient"])[0]
+            patient = resolve_patients(options["patient"])[0]
         self.patient = patient
         if patient.patient_id not in self._sessions:
             self._sessions[patient.patient_id] = CoupledSession(
@@ -340,21 +340,3 @@ class RehabCircleEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
-
-
-def _patient_pool(patients: str | Patient) -> list[Patient]:
-    if isinstance(patients, Patient):
-        return [patients]
-    if not isinstance(patients, str):
-        raise ValueError(
-            f"patients must be a set name, a patient id or a Patient, got {patients!r}"
-        )
-    if patients in PATIENT_SETS:
-        return patient_set(patients)
-    try:
-        return [get_patient(patients)]
-    except ValueError:
-        raise ValueError(
-            f"unknown patients {patients!r}: use a set ({', '.join(PATIENT_SETS)}), "
-            "'default' or a patient id such as 'test-003'"
-        ) from None

@@ -177,3 +177,20 @@ def get_patient(patient_id: str) -> Patient:
     if i >= size:
         raise ValueError(f"patient set {name!r} has {size} patients (0-{size - 1}), not {i}")
     return sample_patient(base + i, f"{name}-{i:03d}")
+
+
+def resolve_patients(spec: str | Patient) -> list[Patient]:
+    """The patients ``spec`` names: a set (``train``, ...), an id, or a ``Patient`` itself."""
+    if isinstance(spec, Patient):
+        return [spec]
+    if not isinstance(spec, str):
+        raise ValueError(f"patients must be a set name, a patient id or a Patient, got {spec!r}")
+    if spec in PATIENT_SETS:
+        return patient_set(spec)
+    try:
+        return [get_patient(spec)]
+    except ValueError:
+        raise ValueError(
+            f"unknown patients {spec!r}: use a set ({', '.join(PATIENT_SETS)}), "
+            "'default' or a patient id such as 'test-003'"
+        ) from None
