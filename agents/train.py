@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from rehab_gym.agents.config import TrainConfig
+from rehab_gym.agents.trained import algorithm_class
 from rehab_gym.io_utils import atomic_write_text
 
 
@@ -74,7 +75,7 @@ def train(
     from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback, EvalCallback
     from stable_baselines3.common.vec_env import VecNormalize
 
-    algo_cls = {"ppo": sb3.PPO, "sac": sb3.SAC, "td3": sb3.TD3, "a2c": sb3.A2C}[cfg.algo]
+    algo_cls = algorithm_class(cfg.algo)
     out.mkdir(parents=True, exist_ok=True)
     venv = _vec_env(cfg, cfg.train_patients, cfg.n_envs, cfg.seed, training=True)
     eval_env = _vec_env(cfg, cfg.eval_patients, 1, cfg.seed + 10_000, training=False)
