@@ -251,8 +251,6 @@ def characterize_matrix(
     mc = np.asarray(mc, dtype=float)
     if mc.ndim != 2 or mc.shape[1] != 4:
         raise CharacterizationError(f"MC must have 4 columns (x, z, y, N_EMG), got {mc.shape}")
-    w = warmup
-    mc_all = mc
     x, n_emg = mc[:, : len(names)], mc[:, 3]
     try:
         n_coef = math.prod(d + 1 for d in normalize_degrees(degree, len(names)))
@@ -268,7 +266,7 @@ def characterize_matrix(
     except ValueError as err:
         origin = (
             "" if emg_samples is None
-            else f" ({emg_samples} EMG samples less {w} of filter warm-up)"
+            else f" ({emg_samples} EMG samples less {warmup} of filter warm-up)"
         )  # fmt: skip
         raise CharacterizationError(
             f"cannot fit the polynomial to {x.shape[0]} training rows{origin}: {err}"
@@ -293,8 +291,8 @@ def characterize_matrix(
         variables=names,
         degrees=poly.degrees,
         ts=float(ts),
-        warmup=w,
-        emg_samples=int(mc_all.shape[0] + w) if emg_samples is None else emg_samples,
+        warmup=warmup,
+        emg_samples=int(mc.shape[0] + warmup) if emg_samples is None else emg_samples,
         emg_rate_hz=float(rate_hz),
         n_emg_unit=n_emg_unit,
         training=mc,
