@@ -20,24 +20,23 @@ def add_output_arguments(parser: argparse.ArgumentParser, *, plot: bool = True) 
         parser.add_argument("--plot", type=Path, metavar="PATH", help="write a figure (PNG)")
 
 
-def positive_float(text: str) -> float:
+def _float(text: str, *, allow_zero: bool) -> float:
     try:
         value = float(text)
     except ValueError as exc:
         raise argparse.ArgumentTypeError(f"not a number: {text!r}") from exc
-    if not math.isfinite(value) or value <= 0:
-        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}")
+    if not math.isfinite(value) or value < 0 or (value == 0 and not allow_zero):
+        kind = "non-negative" if allow_zero else "positive"
+        raise argparse.ArgumentTypeError(f"must be a {kind} number, got {text!r}")
     return value
+
+
+def positive_float(text: str) -> float:
+    return _float(text, allow_zero=False)
 
 
 def nonnegative_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from exc
-    if not math.isfinite(value) or value < 0:
-        raise argparse.ArgumentTypeError(f"must be a non-negative number, got {text!r}")
-    return value
+    return _float(text, allow_zero=True)
 
 
 def emit_json(obj: dict[str, Any]) -> None:
