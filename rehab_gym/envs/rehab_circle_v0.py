@@ -179,6 +179,10 @@ class RehabCircleEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self.action_space = spaces.Box(-1.0, 1.0, (4,), np.float32)
         self.observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, (len(OBS_FIELDS),), np.float32)
         self._scales = np.array([s for _, s in OBS_FIELDS])
+        self._action_map = ActionMap(
+            self.box, self.min_radius, self.max_radius, self.prescribed_radius,
+            self.session_s, self.decision_s,
+        )  # fmt: skip
         self._sessions: dict[str, CoupledSession] = {}
         self._renderer: Any = None
         self.patient: Patient | None = None
@@ -189,10 +193,7 @@ class RehabCircleEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     @property
     def action_map(self) -> ActionMap:
         """Actions <-> circles, with the session's timing (policies plan with it)."""
-        return ActionMap(
-            self.box, self.min_radius, self.max_radius, self.prescribed_radius,
-            self.session_s, self.decision_s,
-        )  # fmt: skip
+        return self._action_map
 
     # -- gymnasium API ----------------------------------------------------------------
     def reset(
