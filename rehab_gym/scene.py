@@ -15,6 +15,7 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
+from rehab_gym import paper
 from rehab_gym.device.physics import JOINTS as DEVICE_JOINTS
 from rehab_gym.device.physics import MOTORS, device_xml_path
 from rehab_gym.physiology.arm import ArmKinematics, add_arm
@@ -25,9 +26,18 @@ from rehab_gym.physiology.patient import Patient
 GRIP_SOLREF = (0.01, 1.0)
 
 
-def build_scene(patient: Patient | None = None) -> mujoco.MjModel:
-    """Compile the device alone (``patient=None``) or with ``patient``'s arm attached."""
+def build_scene(
+    patient: Patient | None = None, pd_gains: paper.PDGains | None = None
+) -> mujoco.MjModel:
+    """Compile the device alone (``patient=None``) or with ``patient``'s arm attached.
+
+    Without ``pd_gains`` the device's actuators are plain torque motors (``ctrl`` = motor
+    torque, clamped by ``ctrlrange``). With ``pd_gains`` they become the paper's PD+G
+    controller (eq. 24) in MuJoCo's own terms (see :func:`make_pdg_servos`).
+    """
     spec = mujoco.MjSpec.from_file(str(device_xml_path()))
+    if pd_gains is not None:
+        make_pdg_servos(spec, pd_gains)
     if patient is not None:
         add_arm(spec, patient)
         eq = spec.add_equality(
@@ -39,6 +49,43 @@ def build_scene(patient: Patient | None = None) -> mujoco.MjModel:
         )
         eq.solref = list(GRIP_SOLREF)
     return spec.compile()
+
+
+def make_pdg_servos(spec: mujoco.MjSpec, gains: paper.PDGains) -> None:
+    """Turn the device's torque motors into eq. (24)'s PD+G servos, in MuJoCo's terms.
+
+    Each motor becomes a ``general`` actuator with unit gain and affine bias
+    ``-Kp L - Kd dL/dt``, where the actuator length ``L`` is the device coordinate
+    (``q1``, ``q2``, and the tendon ``q3``). With the control
+    ``u = Kp q_d + Kd qdot_d`` its force is exactly
+    ``-Kp (q - q_d) - Kd (qdot - qdot_d)``, evaluated by MuJoCo at every step.
+    ``G(q)`` is MuJoCo's gravity compensation of the device's bodies (``gravcomp=1``):
+    the exact gravity torque of the model at every step.
+
+    The motor limit applies to the whole eq. (24) torque: the PD part is clamped by the
+    actuator's ``forcerange``, which the session shifts by ``-G(q)`` at the start of each
+    block of ticks (:meth:`rehab_gym.session.CoupledSession.run`), so
+    ``|PD + G| <= limit`` holds exactly up to the change of ``G`` within a block. Force
+    sensors named ``<motor>_force`` read the PD part back.
+    """
+    for body in spec.worldbody.find_all(mujoco.mjtObj.mjOBJ_BODY):
+        body.gravcomp = 1.0
+    for name, kp, kd in zip(MOTORS, gains.kp, gains.kd, strict=True):
+        act = spec.actuator(name)
+        limit = float(act.ctrlrange[1])
+        act.gaintype = mujoco.mjtGain.mjGAIN_FIXED
+        act.biastype = mujoco.mjtBias.mjBIAS_AFFINE
+        act.gainprm = [1.0] + [0.0] * 9
+        act.biasprm = [0.0, -float(kp), -float(kd)] + [0.0] * 7
+        act.ctrllimited = mujoco.mjtLimited.mjLIMITED_FALSE
+        act.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        act.forcerange = [-limit, limit]
+        spec.add_sensor(
+            name=f"{name}_force",
+            type=mujoco.mjtSensor.mjSENS_ACTUATORFRC,
+            objtype=mujoco.mjtObj.mjOBJ_ACTUATOR,
+            objname=name,
+        )
 
 
 #: effective mass (kg) of the stylus the patient has learnt to carry (the device's

@@ -1,10 +1,16 @@
 """One simulated therapy session: device under PD+G, patient's muscles, armband.
 
-The loop runs physics at 1 kHz (MuJoCo's timestep) and the patient's control and the
-armband at 200 Hz: every 5 ms "tick" the patient controller sets the muscles'
-excitations, then five physics steps follow, each with the PD+G torque recomputed from
-the measured device state, and one EMG sample is taken. The same loop serves the
-tracking demo, the assessment spiral, the effort map and the environment.
+Physics runs at 1 kHz (MuJoCo's timestep), the patient's control and the armband at
+200 Hz. The device's PD+G law (eq. 24) is expressed with MuJoCo's own actuators and
+gravity compensation (:func:`rehab_gym.scene.make_pdg_servos`), so MuJoCo evaluates it
+at every physics step from the measured state. The session advances in blocks of
+ticks with :mod:`mujoco.rollout`: the patient controller plans a block's excitations
+from the states already measured (its feedback is ``delay`` old, see
+:mod:`rehab_gym.physiology.neural`), the device's desired motion is known in advance,
+so a block is one open-loop rollout in C, which also returns every physics step's
+state and sensors. The armband then turns the block's activations into EMG.
+The same loop serves the tracking demo, the assessment spiral, the effort map and the
+environment.
 
 Every random draw (motor noise, EMG) comes from the one generator handed in.
 """
@@ -15,11 +21,12 @@ import math
 
 import mujoco
 import numpy as np
+from mujoco import rollout
 from numpy.typing import NDArray
 
 from rehab_gym import paper
 from rehab_gym.device.controller import PDGController
-from rehab_gym.device.physics import DevicePhysics
+from rehab_gym.device.physics import MOTORS, T_DEVICE_FROM_MJ, DevicePhysics
 from rehab_gym.physiology.emg import Armband
 from rehab_gym.physiology.emg_filter import DEFAULT_TS_SAMPLES, StreamingKernelFilter
 from rehab_gym.physiology.muscles import effort_truth
@@ -32,6 +39,11 @@ Array = NDArray[np.float64]
 
 #: physics steps per patient-control / EMG tick (1 kHz / 200 Hz)
 STEPS_PER_TICK = 5
+#: ticks per rollout when no patient plans them (the servos' limits are re-shifted by
+#: the gravity torque between rollouts)
+DEVICE_BLOCK_TICKS = 10
+#: the state MuJoCo's rollout returns for every step
+STATE_SPEC = int(mujoco.mjtState.mjSTATE_FULLPHYSICS)
 
 
 #: fields a session records: (name, per-row shape, dtype); device rate first, then ticks
@@ -52,6 +64,10 @@ TICK_FIELDS = (
     ("n_emg", (), np.float64),  # eq. (33) of the filtered channels
     ("emg_filtered", (8,), np.float64),  # 8 channels, eq. (2-4)
 )
+
+
+class UnstableSimulation(RuntimeError):
+    """MuJoCo detected a diverging state during a rollout (and reset its data)."""
 
 
 class SessionLog:
@@ -96,13 +112,15 @@ class CoupledSession:
     ) -> None:
         self.patient = patient
         self.rng = rng
-        self.model = build_scene(patient)
+        gains = gains or paper.pdg_gains("circle")
+        self.model = build_scene(patient, pd_gains=gains)
         self.data = mujoco.MjData(self.model)
         self.index = SceneIndex.of(self.model)
         self.device = DevicePhysics(self.model, self.data)
-        self.pdg = PDGController(
-            gains or paper.pdg_gains("circle"), self.device.gravity, tuple(self.device.torque_limit)
-        )
+        self.pdg = PDGController(gains, self.device.gravity, tuple(self.device.torque_limit))
+        self._rollout = rollout.Rollout(nthread=0)
+        self._control_spec = int(mujoco.mjtState.mjSTATE_CTRL)
+        self._init_columns()
         self.dt = float(self.model.opt.timestep)
         self.tick = STEPS_PER_TICK * self.dt
         if patient is not None:
@@ -115,6 +133,35 @@ class CoupledSession:
             self.armband = None
         self.emg_filter = StreamingKernelFilter(8, ts_samples)
         self.reset()
+
+    def _init_columns(self) -> None:
+        """Where each quantity sits in MuJoCo's state vector and sensor data."""
+        m, idx = self.model, self.index
+        offset, where = 0, {}
+        bits = sorted(v.value for v in mujoco.mjtState.__members__.values())
+        for bit in bits:  # the state vector holds its components in the order of their bits
+            if bit & STATE_SPEC and bin(bit).count("1") == 1:
+                where[bit] = offset
+                offset += mujoco.mj_stateSize(m, bit)
+        self._nstate = mujoco.mj_stateSize(m, STATE_SPEC)
+        qpos = where[int(mujoco.mjtState.mjSTATE_QPOS)]
+        qvel = where[int(mujoco.mjtState.mjSTATE_QVEL)]
+        act = where[int(mujoco.mjtState.mjSTATE_ACT)]
+        self._device_qpos_cols = qpos + idx.device_qpos
+        self._device_qvel_cols = qvel + idx.device_dof
+        self._arm_qpos_cols = qpos + idx.arm_qpos
+        self._arm_qvel_cols = qvel + idx.arm_dof
+        self._muscle_act_cols = act + idx.muscle_act
+
+        def sensor_cols(name: str) -> NDArray[np.int64]:
+            sensor = m.sensor(name)
+            return np.arange(sensor.adr[0], sensor.adr[0] + sensor.dim[0])
+
+        self._tip_cols = sensor_cols("tip_pos")
+        self._q2_adr, self._elbow_adr = int(idx.device_qpos[1]), int(idx.device_qpos[2])
+        self._motor_ids = [int(a) for a in idx.motors]
+        self._limits = [float(v) for v in self.device.torque_limit]
+        self._motor_force_cols = np.concatenate([sensor_cols(f"{a}_force") for a in MOTORS])
 
     def reset(
         self, start_position: Array | None = None, rng: np.random.Generator | None = None
@@ -153,9 +200,9 @@ class CoupledSession:
         """Advance ``n_ticks`` ticks following ``trajectory`` (absolute session time).
 
         The desired joint motion of the whole stretch is computed at once (it does not
-        depend on the state); the PD+G law (eq. 24) is then evaluated in plain floats at
-        every physics step from the measured state, the device's own gravity vector
-        included, and MuJoCo clamps the motors at their limits.
+        depend on the state) and becomes the servos' controls
+        ``Kp q_d + Kd qdot_d`` at every physics step; the patient's excitations are
+        planned block by block; each block is one MuJoCo rollout.
         """
         if n_ticks <= 0:
             return
@@ -167,71 +214,83 @@ class CoupledSession:
         des = trajectory(times)
         q_des = kin.inverse(des.position)
         qd_des = kin.joint_velocity(q_des, des.velocity)
-        q_log = np.empty((n, 3))
-        tip_log = np.empty((n, 3)) if log is not None else None
-        cmd_log = np.empty((n, 3))
-        n_t = n_ticks if self.armband is not None else 0
-        act_log = np.empty((n_t, 8))
-        raw_log = np.empty((n_t, 8), np.int8)
-        filt_log = np.empty((n_t, 8))
-        tick_t = np.empty(n_t)
-        # the control law's constants, as floats
-        kp1, kp2, kp3 = (float(v) for v in self.pdg.gains.kp)
-        kd1, kd2, kd3 = (float(v) for v in self.pdg.gains.kd)
-        g = self.device.gravity
-        gu = g.g * g.m_u
-        gf = g.g * g.m_f
-        a1, a2, a3 = (int(v) for v in self.index.device_qpos)
-        v1, v2, v3 = (int(v) for v in self.index.device_dof)
-        c1, c2, c3 = (int(v) for v in self.index.motors)
-        tip_id = self.index.tip_site
-        qpos, qvel, ctrl, site = d.qpos, d.qvel, d.ctrl, d.site_xpos
-        qd_list = q_des.tolist()
-        vd_list = qd_des.tolist()
-        cos, sin = math.cos, math.sin
-        k = 0
-        for tick in range(n_ticks):
+        controls = np.zeros((n, m.nu))
+        controls[:, self.index.motors] = (
+            self.pdg.gains.kp_array * q_des + self.pdg.gains.kd_array * qd_des
+        )
+        states = np.empty((n, self._nstate))
+        sensors = np.empty((n, m.nsensordata))
+        initial = self._get_state()
+        block = self.controller.block_ticks if self.controller is not None else DEVICE_BLOCK_TICKS
+        tick = 0
+        while tick < n_ticks:
+            k = min(block, n_ticks - tick)
+            s0, s1 = tick * STEPS_PER_TICK, (tick + k) * STEPS_PER_TICK
             if self.controller is not None:
-                ctrl[self.index.muscles] = self.controller.excitation(d, trajectory, float(d.time))
-            for _ in range(STEPS_PER_TICK):
-                x1 = qpos[a1]
-                x2 = qpos[a2]
-                x3 = x2 + qpos[a3]  # q3 = q2 + elbow_rel
-                w1 = qvel[v1]
-                w2 = qvel[v2]
-                w3 = w2 + qvel[v3]
-                r1, r2, r3 = qd_list[k]
-                s1, s2, s3 = vd_list[k]
-                c2x, s2x = cos(x2), sin(x2)
-                grav2 = gu * (g.c_u * c2x - g.b_u * s2x) + gf * g.l1 * c2x
-                grav3 = gf * (g.c_f * cos(x3) - g.b_f * sin(x3))
-                u1 = -kp1 * (x1 - r1) - kd1 * (w1 - s1)
-                u2 = -kp2 * (x2 - r2) - kd2 * (w2 - s2) + grav2
-                u3 = -kp3 * (x3 - r3) - kd3 * (w3 - s3) + grav3
-                ctrl[c1] = u1
-                ctrl[c2] = u2
-                ctrl[c3] = u3
-                q_log[k] = (x1, x2, x3)
-                cmd_log[k] = (u1, u2, u3)
-                if tip_log is not None:
-                    tip_log[k] = site[tip_id]
-                mujoco.mj_step(m, d)
-                k += 1
-            if self.armband is not None:
-                act = d.act[self.index.muscle_act]
-                raw = self.armband.sample(act)
-                filt_log[tick] = self.emg_filter.step(np.abs(raw.astype(float)))
-                act_log[tick] = act
-                raw_log[tick] = raw
-                tick_t[tick] = d.time
+                exc = self.controller.plan(d, trajectory, float(d.time), k)
+                controls[s0:s1, self.index.muscles] = np.repeat(exc, STEPS_PER_TICK, axis=0)
+            self._shift_torque_limits()
+            self._rollout.rollout_.rollout(
+                [m], [d], s1 - s0, self._control_spec, self._get_state()[None],
+                d.qacc_warmstart[None].copy(), controls[None, s0:s1],
+                states[None, s0:s1], sensors[None, s0:s1], None,
+            )  # fmt: skip
+            expected = t_start + s1 * self.dt
+            if not abs(float(d.time) - expected) < 0.5 * self.dt:
+                raise UnstableSimulation(
+                    f"the simulation became unstable near t = {expected - (s1 - s0) * self.dt:.3f}"
+                    " s: MuJoCo found a non-finite or huge state and reset it"
+                )
+            if self.controller is not None and k > 1:
+                rows = states[s0 + STEPS_PER_TICK - 1 : s1 - 1 : STEPS_PER_TICK]
+                self.controller.observe(rows[:, self._arm_qpos_cols], rows[:, self._arm_qvel_cols])
+            tick += k
+        ticks_end = states[STEPS_PER_TICK - 1 :: STEPS_PER_TICK]
+        if self.armband is not None:
+            act_log = ticks_end[:, self._muscle_act_cols]
+            raw_log = self.armband.samples(act_log)
+            filt_log = self.emg_filter.process(raw_log.astype(float))
+            tick_t = ticks_end[:, 0]
+        else:
+            act_log, filt_log, tick_t = np.empty((0, 8)), np.empty((0, 8)), np.empty(0)
+            raw_log = np.empty((0, 8), np.int8)
         if log is None:
             return
-        tau, sat = self.pdg.saturate(cmd_log)
-        for name, block in (
-            ("time", times), ("tip", tip_log), ("desired", des.position), ("q", q_log),
-            ("q_desired", q_des), ("torque_command", cmd_log), ("torque", tau),
+        # the state at the start of every physics step (the times of ``desired``)
+        pre = np.vstack([initial[None], states[:-1]])
+        q_log = pre[:, self._device_qpos_cols] @ T_DEVICE_FROM_MJ.T
+        qd_log = pre[:, self._device_qvel_cols] @ T_DEVICE_FROM_MJ.T
+        cmd_log = self.pdg.command(q_log, qd_log, q_des, qd_des)
+        _, sat = self.pdg.saturate(cmd_log)
+        tau = sensors[:, self._motor_force_cols] + self.device.gravity(q_log)
+        for name, block_ in (
+            ("time", times), ("tip", sensors[:, self._tip_cols]), ("desired", des.position),
+            ("q", q_log), ("q_desired", q_des), ("torque_command", cmd_log), ("torque", tau),
             ("saturated", sat), ("tick_time", tick_t), ("activation", act_log),
             ("emg_raw", raw_log), ("n_emg", np.sqrt(np.sum(filt_log**2, axis=1))),
             ("emg_filtered", filt_log),
         ):  # fmt: skip
-            log.add(name, block)  # type: ignore[arg-type]
+            log.add(name, block_)  # type: ignore[arg-type]
+
+    def _get_state(self) -> Array:
+        state = np.empty(self._nstate)
+        mujoco.mj_getState(self.model, self.data, state, STATE_SPEC)
+        return state
+
+    def _shift_torque_limits(self) -> None:
+        """Clamp the servos' PD part so that PD + G(q) stays within the motor limit.
+
+        ``G`` is taken at the current state (plain floats: it runs once per block).
+        """
+        g = self.device.gravity
+        qpos = self.data.qpos
+        q2 = float(qpos[self._q2_adr])
+        q3 = q2 + float(qpos[self._elbow_adr])
+        g2 = g.g * (
+            g.m_u * (g.c_u * math.cos(q2) - g.b_u * math.sin(q2)) + g.m_f * g.l1 * math.cos(q2)
+        )
+        g3 = g.g * g.m_f * (g.c_f * math.cos(q3) - g.b_f * math.sin(q3))
+        fr = self.model.actuator_forcerange
+        for motor, lim, grav in zip(self._motor_ids, self._limits, (0.0, g2, g3), strict=True):
+            fr[motor, 0] = -lim - grav
+            fr[motor, 1] = lim - grav

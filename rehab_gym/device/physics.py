@@ -118,6 +118,7 @@ class DevicePhysics:
         self._dadr = np.array([self.model.joint(j).dofadr[0] for j in JOINTS])
         self._act = np.array([self.model.actuator(a).id for a in MOTORS])
         self._tip = self.model.site("tip").id
+        # the motors' peak torque; ctrlrange keeps it also where the motors are PD+G servos
         self.torque_limit = self.model.actuator_ctrlrange[self._act, 1].copy()
         #: MuJoCo joint ranges (rad) of q1, q2 and elbow_rel = q3 - q2, shape (3, 2)
         self.joint_range = self.model.jnt_range[[self.model.joint(j).id for j in JOINTS]].copy()

@@ -53,7 +53,7 @@ def mixing_matrix(rotation_rad: float = 0.0) -> NDArray[np.float64]:
 
 
 class Armband:
-    """Turns muscle activations into raw armband counts, one 200 Hz sample at a time.
+    """Turns muscle activations into raw armband counts (200 Hz samples, one or a block).
 
     Args:
         patient: supplies the armband's rotation, gains, offsets and sensor noise.
@@ -88,13 +88,24 @@ class Armband:
 
     def sample(self, activation: NDArray[np.float64]) -> NDArray[np.int8]:
         """One raw sample (8 counts) for the muscles' current activations."""
-        if self._pos >= len(self._block):
-            self._carriers(BLOCK)
-        carrier = self._block[self._pos]
-        self._pos += 1
-        muscle_signal = AMPLITUDE_COUNTS * np.asarray(activation) * carrier
-        noise = self.noise_std * self.rng.standard_normal(EMG_CHANNELS)
-        raw = self.gain * (self.mixing @ muscle_signal) + self.offset + noise
+        return self.samples(np.asarray(activation, dtype=float)[None, :])[0]
+
+    def samples(self, activation: NDArray[np.float64]) -> NDArray[np.int8]:
+        """Raw samples (n, 8 counts) for a series of activations (n, 8 muscles), at 200 Hz."""
+        act = np.asarray(activation, dtype=float)
+        n = len(act)
+        carrier = np.empty((n, len(MUSCLE_NAMES)))
+        filled = 0
+        while filled < n:
+            if self._pos >= len(self._block):
+                self._carriers(BLOCK)
+            take = min(n - filled, len(self._block) - self._pos)
+            carrier[filled : filled + take] = self._block[self._pos : self._pos + take]
+            self._pos += take
+            filled += take
+        muscle_signal = AMPLITUDE_COUNTS * act * carrier
+        noise = self.noise_std * self.rng.standard_normal((n, EMG_CHANNELS))
+        raw = self.gain * (muscle_signal @ self.mixing.T) + self.offset + noise
         return np.clip(np.rint(raw), *COUNT_RANGE).astype(np.int8)
 
     def mvc_amplitude(self) -> NDArray[np.float64]:

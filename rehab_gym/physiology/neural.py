@@ -17,7 +17,14 @@ Every 5 ms (200 Hz) the patient chooses muscle excitations to follow the guided 
    force-length-velocity gains and passive forces at the planned state, from MuJoCo's
    own muscle model.
 5. Co-contraction is added, signal-dependent motor noise multiplies each activation,
-   and the excitation that brings MuJoCo's activation dynamics to it in one period is sent.
+   and the excitation that brings the activation to it in one period is sent.
+
+The controller plans a block of ticks at once (:meth:`PatientController.plan`): the
+feedback term only uses states ``delay`` old, so up to ``delay_ticks + 1`` ticks can
+be planned from the states already measured, and steps 1-4 are evaluated on arrays.
+The excitation of step 5 needs the activation at each tick; within a block the patient
+uses its own prediction of it (an efference copy: the same first-order activation model
+that chose the excitation), and the activation MuJoCo measured at the block's start.
 
 The patient does not know the robot's force; it acts as a disturbance the feedback
 corrects.
@@ -25,6 +32,7 @@ corrects.
 
 from __future__ import annotations
 
+import math
 from collections import deque
 
 import mujoco
@@ -32,9 +40,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from rehab_gym.physiology.arm import ArmKinematics
-from rehab_gym.physiology.muscles import ACTIVATION_TIME_CONSTANTS, MUSCLES
+from rehab_gym.physiology.muscles import ACTIVATION_TIME_CONSTANTS, MUSCLES, MuscleCurves
 from rehab_gym.physiology.patient import Patient
-from rehab_gym.physiology.static_optimization import min_activation
+from rehab_gym.physiology.static_optimization import min_activation_batch
 from rehab_gym.scene import SceneIndex, build_arm_model
 from rehab_gym.trajectories import Trajectory
 
@@ -67,11 +75,13 @@ class PatientController:
         self.arm_data = mujoco.MjData(self.arm_model)
         # tendon coefficients: qfrc_arm = C^T f  (C: muscles x joints)
         self.coef = -np.array([m.moment_arms for m in MUSCLES])
+        self.curves = MuscleCurves(model, index.muscles)
         self.delay_ticks = round(patient.feedback_delay_s / period)
+        #: ticks :meth:`plan` can plan from measured states (the feedback is this old)
+        self.block_ticks = self.delay_ticks + 1
         self.omega = 2 * np.pi * patient.stiffness_hz
         #: the feedforward plans for the end of the coming period plus the activation lag
         self.lead = FEEDFORWARD_LEAD_S
-        self._act_ids = index.muscles
         self._history: deque[tuple[Array, Array]] = deque(maxlen=self.delay_ticks + 1)
         self.last_torque = np.zeros(3)
         self.last_activation_target = np.zeros(len(MUSCLES))
@@ -82,81 +92,110 @@ class PatientController:
         self.last_torque[:] = 0.0
         self.last_activation_target[:] = 0.0
         self._multipliers[:] = 0.0
-        self._remember(data)
+        self._history.append(self._arm_state(data))
 
-    def _remember(self, data: mujoco.MjData) -> None:
-        q = data.qpos[self.index.arm_qpos].copy()
-        qd = data.qvel[self.index.arm_dof].copy()
-        self._history.append((q, qd))
+    def _arm_state(self, data: mujoco.MjData) -> tuple[Array, Array]:
+        return data.qpos[self.index.arm_qpos].copy(), data.qvel[self.index.arm_dof].copy()
+
+    def observe(self, q: Array, qd: Array) -> None:
+        """Remember the arm's measured states (rows) at the starts of the ticks just run."""
+        for row_q, row_qd in zip(q, qd, strict=True):
+            self._history.append((row_q, row_qd))
 
     def _target_joints(
-        self, trajectory: Trajectory, t: float, t_past: float
+        self, trajectory: Trajectory, t: Array, t_past: Array
     ) -> tuple[Array, Array, Array, Array, Array]:
         """Target joint position/velocity/acceleration at ``t``, position/velocity at ``t_past``.
 
-        One trajectory evaluation and one inverse kinematics for the six times needed;
-        derivatives by central differences of step :data:`FD_STEP`.
+        One trajectory evaluation and one inverse kinematics for the six times each tick
+        needs; derivatives by central differences of step :data:`FD_STEP`. Rows: ticks.
         """
         h = FD_STEP
-        times = np.array([t - h, t, t + h, t_past - h, t_past, t_past + h])
-        q = self.kin.inverse(trajectory(times).position)
-        qd = (q[2] - q[0]) / (2 * h)
-        qdd = (q[2] - 2 * q[1] + q[0]) / h**2
-        return q[1], qd, qdd, q[4], (q[5] - q[3]) / (2 * h)
+        times = np.stack([t - h, t, t + h, t_past - h, t_past, t_past + h], axis=1)
+        q = self.kin.inverse(trajectory(times.ravel()).position).reshape(len(t), 6, 3)
+        qd = (q[:, 2] - q[:, 0]) / (2 * h)
+        qdd = (q[:, 2] - 2 * q[:, 1] + q[:, 0]) / h**2
+        return q[:, 1], qd, qdd, q[:, 4], (q[:, 5] - q[:, 3]) / (2 * h)
 
     def muscle_gains(self, q: Array, qd: Array) -> tuple[Array, Array]:
-        """Active gain and passive bias (N) of each muscle at arm posture ``q``, ``qd``.
+        """Active gain and passive bias (N) of each muscle at arm postures ``q``, ``qd``.
 
         The tendons are fixed (``L = C q``), so the muscles' lengths and velocities at the
-        planned state follow exactly; MuJoCo's own muscle functions give the forces.
+        planned state follow exactly; MuJoCo's muscle curves give the forces. ``q`` and
+        ``qd`` are (3,) or (ticks, 3); the results are (8,) or (ticks, 8).
         """
-        m = self.model
-        lengths, vels = self.coef @ q, self.coef @ qd
-        gains = np.empty(len(self._act_ids))
-        bias = np.empty(len(self._act_ids))
-        for k, a in enumerate(self._act_ids):
-            length, vel = lengths[k], vels[k]
-            lr, acc0, prm = m.actuator_lengthrange[a], m.actuator_acc0[a], m.actuator_gainprm[a, :9]
-            gains[k] = mujoco.mju_muscleGain(length, vel, lr, acc0, prm)
-            bias[k] = mujoco.mju_muscleBias(length, lr, acc0, m.actuator_biasprm[a, :9])
-        return gains, bias
+        lengths, vels = np.asarray(q) @ self.coef.T, np.asarray(qd) @ self.coef.T
+        return self.curves.gain(lengths, vels), self.curves.bias(lengths)
 
-    def excitation(self, data: mujoco.MjData, trajectory: Trajectory, t: float) -> Array:
-        """Excitations (0-1) of the muscles for the period starting at time ``t``."""
+    def plan(self, data: mujoco.MjData, trajectory: Trajectory, t: float, n_ticks: int) -> Array:
+        """Excitations (``n_ticks`` x 8, 0-1) for the ticks starting at time ``t``.
+
+        ``data`` holds the state at ``t``; ``n_ticks`` must not exceed
+        :attr:`block_ticks`. Call :meth:`observe` with the states at the starts of the
+        following ticks once they have been simulated.
+        """
+        if not 1 <= n_ticks <= self.block_ticks:
+            raise ValueError(f"n_ticks must be 1..{self.block_ticks}, got {n_ticks}")
         p = self.patient
-        self._remember(data)
-        q_del, qd_del = self._history[0]
+        self._history.append(self._arm_state(data))
+        hist = list(self._history)
+        newest = len(hist) - 1
+        rows = [hist[max(0, newest - self.delay_ticks + j)] for j in range(n_ticks)]
+        q_del = np.array([r[0] for r in rows])
+        qd_del = np.array([r[1] for r in rows])
+        t_ticks = t + self.period * np.arange(n_ticks)
         delay = self.delay_ticks * self.period
-        q_t, qd_t, qdd_t, q_tp, qd_tp = self._target_joints(trajectory, t + self.lead, t - delay)
+        q_t, qd_t, qdd_t, q_tp, qd_tp = self._target_joints(
+            trajectory, t_ticks + self.lead, t_ticks - delay
+        )
         qdd = (
             qdd_t
             + self.omega**2 * (q_tp - q_del)
             + 2 * p.damping_ratio * self.omega * (qd_tp - qd_del)
         )
-        ad = self.arm_data
-        ad.qpos[:] = q_t
-        ad.qvel[:] = qd_t
-        ad.qacc[:] = qdd
-        mujoco.mj_inverse(self.arm_model, ad)
-        torque = ad.qfrc_inverse.copy()
-        self.last_torque[:] = torque
+        ad, am = self.arm_data, self.arm_model
+        torque = np.empty((n_ticks, 3))
+        qpos, qvel, qacc, qfrc = ad.qpos, ad.qvel, ad.qacc, ad.qfrc_inverse
+        for j in range(n_ticks):
+            qpos[:] = q_t[j]
+            qvel[:] = qd_t[j]
+            qacc[:] = qdd[j]
+            mujoco.mj_inverse(am, ad)
+            torque[j] = qfrc
+        self.last_torque[:] = torque[-1]
 
-        gains, bias = self.muscle_gains(q_t, qd_t)  # the state the plan is for
-        a_mat = self.coef.T * gains[None, :]
-        residual = torque - self.coef.T @ bias
-        a_star = min_activation(
+        gains, bias = self.muscle_gains(q_t, qd_t)  # the states the plan is for
+        a_mat = self.coef.T[None, :, :] * gains[:, None, :]
+        residual = torque - bias @ self.coef
+        a_star = min_activation_batch(
             a_mat, residual, lower=p.co_contraction, warm_start=self._multipliers
         )
         a_star = a_star * (1.0 + p.motor_noise * self.rng.standard_normal(a_star.shape))
         a_star = np.clip(a_star, 0.0, 1.0)
-        self.last_activation_target[:] = a_star
-        return self._excitation_for(data.act[self.index.muscle_act], a_star)
+        self.last_activation_target[:] = a_star[-1]
+        return self._excitations(data.act[self.index.muscle_act], a_star)
 
-    def _excitation_for(self, act: Array, target: Array) -> Array:
-        """Excitation that brings MuJoCo's first-order activation to ``target`` in a period."""
+    def _excitations(self, act: Array, targets: Array) -> Array:
+        """Excitations that bring the first-order activation to each row of ``targets`` in
+        one period, starting from ``act``; within the block the activation is the
+        patient's own prediction (the efference copy). Plain floats: eight muscles."""
         t_act, t_deact = ACTIVATION_TIME_CONSTANTS
-        scale = 0.5 + 1.5 * act
-        tau = np.where(target > act, t_act * scale, t_deact / scale)
-        decay = np.exp(-self.period / tau)
-        u = (target - act * decay) / (1.0 - decay)
-        return np.clip(u, 0.0, 1.0)
+        period, exp = self.period, math.exp
+        a = act.tolist()
+        out = []
+        for row in targets.tolist():
+            u_row = []
+            for i, target in enumerate(row):
+                now = a[i]
+                scale = 0.5 + 1.5 * now
+                decay = (
+                    exp(-period / (t_act * scale))
+                    if target > now
+                    else exp(-period * scale / t_deact)
+                )
+                u = (target - now * decay) / (1.0 - decay)
+                u = 0.0 if u < 0.0 else (1.0 if u > 1.0 else u)
+                u_row.append(u)
+                a[i] = now * decay + u * (1.0 - decay)
+            out.append(u_row)
+        return np.array(out)

@@ -10,6 +10,10 @@ produce) degrade gracefully into the nearest achievable torque, as a weak patien
 arm does. The solver is a semismooth Newton method in the dual (3 x 3 solves,
 as ``A`` has three rows); requests far beyond the muscles' strength, where Newton stalls,
 fall back to scipy's bounded least squares. Tests compare both with scipy.
+
+:func:`min_activation_batch` solves many such problems at once (the patient
+controller plans several 200 Hz ticks together); each problem reaches the same
+tolerance as :func:`min_activation` would give it.
 """
 
 from __future__ import annotations
@@ -83,6 +87,76 @@ def min_activation(
         lam = lam + t * step
         d_old = d_new
     return lo + _bounded_least_squares(a_mat, r, mu, upper)
+
+
+def _dual_batch(lam: Array, r: Array, mu: float, z: Array, upper: Array) -> Array:
+    """The dual of every problem at multipliers ``lam`` (``z = A^T lam`` given)."""
+    zc = np.clip(z, 0.0, upper)
+    phi = zc * (z - 0.5 * zc)  # 0, z^2 / 2 or upper z - upper^2 / 2 by the piece
+    return (lam * (r - lam / (2.0 * mu))).sum(1) - phi.sum(1)
+
+
+def min_activation_batch(
+    a_mat: Array,
+    r: Array,
+    mu: float = DEFAULT_MU,
+    lower: Array | float = 0.0,
+    tol: float = 1e-10,
+    max_iter: int = 60,
+    warm_start: Array | None = None,
+) -> Array:
+    """:func:`min_activation` for ``k`` problems at once: ``a_mat`` (k, joints, muscles).
+
+    ``r`` is (k, joints); ``lower`` is shared by all problems; ``warm_start`` (joints,)
+    starts every problem from the same multipliers and is updated in place with the last
+    problem's, so a sequence of blocks keeps warm-starting. Returns (k, muscles).
+    The damped semismooth Newton iteration runs on all problems together (a converged
+    problem no longer moves); any that do not converge fall back to scipy's BVLS.
+    """
+    k, n_j, n_m = a_mat.shape
+    lo = np.broadcast_to(np.asarray(lower, dtype=float), (n_m,))
+    upper = 1.0 - lo
+    r = r - a_mat @ lo
+    a_t = np.ascontiguousarray(a_mat.transpose(0, 2, 1))
+    lam = np.zeros((k, n_j)) if warm_start is None else np.tile(warm_start, (k, 1))
+    eye = np.eye(n_j) / mu
+    scale = tol * (1.0 + np.abs(r).max(axis=1, initial=0.0))
+    z = (a_t @ lam[:, :, None])[:, :, 0]
+    d_old = _dual_batch(lam, r, mu, z, upper)
+    done = np.zeros(k, dtype=bool)
+    active = np.ones(k, dtype=bool)  # neither converged nor stalled
+    for _ in range(max_iter):
+        act = np.clip(z, 0.0, upper)
+        grad = r - lam / mu - (a_mat @ act[:, :, None])[:, :, 0]
+        done |= np.abs(grad).max(axis=1) <= scale
+        active &= ~done
+        if not active.any():
+            break
+        free = (z > 0.0) & (z < upper)
+        hess = (a_mat * free[:, None, :]) @ a_t + eye
+        step = np.linalg.solve(hess, grad[:, :, None])[:, :, 0]
+        step[~active] = 0.0
+        slope = (grad * step).sum(1)
+        t = np.ones(k)
+        while True:
+            lam_new = lam + t[:, None] * step
+            z_new = (a_t @ lam_new[:, :, None])[:, :, 0]
+            d_new = _dual_batch(lam_new, r, mu, z_new, upper)
+            short = active & (d_new < d_old + 1e-4 * t * slope) & (t >= 1e-8)
+            if not short.any():
+                break
+            t[short] *= 0.5
+        stalled = active & ((t < 1e-8) | ~np.all(np.isfinite(lam_new), axis=1))
+        active &= ~stalled
+        lam = np.where(active[:, None], lam_new, lam)
+        z = np.where(active[:, None], z_new, z)
+        d_old = np.where(active, d_new, d_old)
+    out = lo + np.clip(z, 0.0, upper)
+    for i in np.flatnonzero(~done):
+        out[i] = lo + _bounded_least_squares(a_mat[i], r[i], mu, upper)
+    if warm_start is not None and done[-1]:
+        warm_start[:] = lam[-1]
+    return out
 
 
 def _bounded_least_squares(a_mat: Array, r: Array, mu: float, upper: Array) -> Array:
