@@ -39,9 +39,9 @@ Array = NDArray[np.float64]
 
 #: physics steps per patient-control / EMG tick (1 kHz / 200 Hz)
 STEPS_PER_TICK = 5
-#: ticks per rollout when no patient plans them (the servos' limits are re-shifted by
-#: the gravity torque between rollouts)
-DEVICE_BLOCK_TICKS = 10
+#: ticks per rollout at most: between rollouts the servos' torque limits are re-shifted
+#: by the gravity torque of the current state (see :func:`rehab_gym.scene.make_pdg_servos`)
+LIMIT_UPDATE_TICKS = 5
 #: the state MuJoCo's rollout returns for every step
 STATE_SPEC = int(mujoco.mjtState.mjSTATE_FULLPHYSICS)
 
@@ -159,6 +159,7 @@ class CoupledSession:
 
         self._tip_cols = sensor_cols("tip_pos")
         self._q2_adr, self._elbow_adr = int(idx.device_qpos[1]), int(idx.device_qpos[2])
+        self._q2_dof, self._elbow_dof = int(idx.device_dof[1]), int(idx.device_dof[2])
         self._motor_ids = [int(a) for a in idx.motors]
         self._limits = [float(v) for v in self.device.torque_limit]
         self._motor_force_cols = np.concatenate([sensor_cols(f"{a}_force") for a in MOTORS])
@@ -221,7 +222,7 @@ class CoupledSession:
         states = np.empty((n, self._nstate))
         sensors = np.empty((n, m.nsensordata))
         initial = self._get_state()
-        block = self.controller.block_ticks if self.controller is not None else DEVICE_BLOCK_TICKS
+        block = self.controller.block_ticks if self.controller is not None else n_ticks
         tick = 0
         while tick < n_ticks:
             k = min(block, n_ticks - tick)
@@ -229,18 +230,20 @@ class CoupledSession:
             if self.controller is not None:
                 exc = self.controller.plan(d, trajectory, float(d.time), k)
                 controls[s0:s1, self.index.muscles] = np.repeat(exc, STEPS_PER_TICK, axis=0)
-            self._shift_torque_limits()
-            self._rollout.rollout_.rollout(
-                [m], [d], s1 - s0, self._control_spec, self._get_state()[None],
-                d.qacc_warmstart[None].copy(), controls[None, s0:s1],
-                states[None, s0:s1], sensors[None, s0:s1], None,
-            )  # fmt: skip
-            expected = t_start + s1 * self.dt
-            if not abs(float(d.time) - expected) < 0.5 * self.dt:
-                raise UnstableSimulation(
-                    f"the simulation became unstable near t = {expected - (s1 - s0) * self.dt:.3f}"
-                    " s: MuJoCo found a non-finite or huge state and reset it"
-                )
+            for r0 in range(s0, s1, LIMIT_UPDATE_TICKS * STEPS_PER_TICK):
+                r1 = min(s1, r0 + LIMIT_UPDATE_TICKS * STEPS_PER_TICK)
+                self._shift_torque_limits((r1 - r0) * self.dt)
+                self._rollout.rollout_.rollout(
+                    [m], [d], r1 - r0, self._control_spec, self._get_state()[None],
+                    d.qacc_warmstart[None].copy(), controls[None, r0:r1],
+                        states[None, r0:r1], sensors[None, r0:r1], None,
+                )  # fmt: skip
+                expected = t_start + r1 * self.dt
+                if not abs(float(d.time) - expected) < 0.5 * self.dt:
+                    raise UnstableSimulation(
+                        f"the simulation became unstable near t = {t_start + r0 * self.dt:.3f}"
+                        " s: MuJoCo found a non-finite or huge state and reset it"
+                    )
             if self.controller is not None and k > 1:
                 rows = states[s0 + STEPS_PER_TICK - 1 : s1 - 1 : STEPS_PER_TICK]
                 self.controller.observe(rows[:, self._arm_qpos_cols], rows[:, self._arm_qvel_cols])
@@ -277,15 +280,17 @@ class CoupledSession:
         mujoco.mj_getState(self.model, self.data, state, STATE_SPEC)
         return state
 
-    def _shift_torque_limits(self) -> None:
+    def _shift_torque_limits(self, horizon: float) -> None:
         """Clamp the servos' PD part so that PD + G(q) stays within the motor limit.
 
-        ``G`` is taken at the current state (plain floats: it runs once per block).
+        ``G`` is taken at the state predicted half-way through the coming rollout of
+        ``horizon`` seconds (``q + qdot horizon / 2``); plain floats: it runs per rollout.
         """
         g = self.device.gravity
-        qpos = self.data.qpos
-        q2 = float(qpos[self._q2_adr])
-        q3 = q2 + float(qpos[self._elbow_adr])
+        qpos, qvel = self.data.qpos, self.data.qvel
+        half = 0.5 * horizon
+        q2 = float(qpos[self._q2_adr]) + half * float(qvel[self._q2_dof])
+        q3 = q2 + float(qpos[self._elbow_adr]) + half * float(qvel[self._elbow_dof])
         g2 = g.g * (
             g.m_u * (g.c_u * math.cos(q2) - g.b_u * math.sin(q2)) + g.m_f * g.l1 * math.cos(q2)
         )

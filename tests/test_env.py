@@ -171,3 +171,19 @@ def test_unstable_physics_truncates_with_the_reason() -> None:
     assert truncated and not terminated
     assert "unstable" in info["truncation_reason"]
     assert np.all(np.isfinite(obs)) and np.isfinite(reward)
+
+
+def test_the_scene_cache_is_bounded_and_a_rebuilt_scene_gives_the_same_episode() -> None:
+    from rehab_gym.envs.rehab_circle_v0 import MAX_CACHED_SESSIONS
+
+    def episode(env: RehabCircleEnv, pid: str) -> list[float]:
+        env.reset(seed=3, options={"patient": pid})
+        return [env.step(np.full(4, 0.3, np.float32))[1] for _ in range(3)]
+
+    env = RehabCircleEnv(**SHORT)
+    first = episode(env, "train-000")
+    for k in range(1, MAX_CACHED_SESSIONS + 2):  # push train-000 out of the cache
+        env.reset(seed=k, options={"patient": f"train-{k:03d}"})
+    assert len(env._sessions) == MAX_CACHED_SESSIONS
+    assert "train-000" not in env._sessions
+    assert episode(env, "train-000") == first

@@ -104,16 +104,20 @@ class DeviceKinematics:
         q = np.asarray(q, dtype=float)
         q1, q2, q3 = q[..., 0], q[..., 1], q[..., 2]
         s1, c1 = np.sin(q1), np.cos(q1)
-        r = self.l1 * np.cos(q2) + self.l2 * np.sin(q3)
-        dr2, dr3 = -self.l1 * np.sin(q2), self.l2 * np.cos(q3)
-        dh2, dh3 = self.l1 * np.cos(q2), self.l2 * np.sin(q3)
-        zero = np.zeros_like(q1)
-        rows = [
-            [r * c1, dr2 * s1, dr3 * s1],
-            [zero, dh2, dh3],
-            [-r * s1, dr2 * c1, dr3 * c1],
-        ]
-        return np.stack([np.stack(row, axis=-1) for row in rows], axis=-2)
+        s2, c2, s3, c3 = np.sin(q2), np.cos(q2), np.sin(q3), np.cos(q3)
+        r = self.l1 * c2 + self.l2 * s3
+        dr2, dr3 = -self.l1 * s2, self.l2 * c3
+        jac = np.empty((*q1.shape, 3, 3))
+        jac[..., 0, 0] = r * c1
+        jac[..., 0, 1] = dr2 * s1
+        jac[..., 0, 2] = dr3 * s1
+        jac[..., 1, 0] = 0.0
+        jac[..., 1, 1] = self.l1 * c2
+        jac[..., 1, 2] = self.l2 * s3
+        jac[..., 2, 0] = -r * s1
+        jac[..., 2, 1] = dr2 * c1
+        jac[..., 2, 2] = dr3 * c1
+        return jac
 
     def manipulability(self, q: ArrayLike) -> Array:
         """Yoshikawa's manipulability ``sqrt(det(J J^T))`` (paper eq. 42), in m^3.

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections import OrderedDict
 from typing import Any, ClassVar
 
 import gymnasium as gym
@@ -28,6 +29,8 @@ OBS_FIELDS: tuple[tuple[str, float], ...] = (
     *((f"emg_{c}", 1.0) for c in range(8)),
     ("n_emg", 1.0), ("n_emg_session_mean", 1.0), ("time", 1.0),
 )  # fmt: skip
+#: compiled patient scenes an environment keeps (least recently used are dropped)
+MAX_CACHED_SESSIONS = 16
 OBS_BOUND = 10.0
 #: MuJoCo warnings after which the physics state is no longer the session's
 UNSTABLE_WARNINGS = (
@@ -183,7 +186,7 @@ class RehabCircleEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             self.box, self.min_radius, self.max_radius, self.prescribed_radius,
             self.session_s, self.decision_s,
         )  # fmt: skip
-        self._sessions: dict[str, CoupledSession] = {}
+        self._sessions: OrderedDict[str, CoupledSession] = OrderedDict()
         self._renderer: Any = None
         self.patient: Patient | None = None
         self.session: CoupledSession | None = None
@@ -207,11 +210,7 @@ class RehabCircleEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         if options and "patient" in options:
             patient = resolve_patients(options["patient"])[0]
         self.patient = patient
-        if patient.patient_id not in self._sessions:
-            self._sessions[patient.patient_id] = CoupledSession(
-                patient, rng, ts_samples=self.ts_samples
-            )
-        self.session = self._sessions[patient.patient_id]
+        self.session = self._session_for(patient, rng)
         self.command = CircleCommand(
             np.zeros(3), self.prescribed_radius, self.max_center_speed, self.max_radius_rate
         )
@@ -225,6 +224,19 @@ class RehabCircleEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self._n_decisions = 0
         self._last = {"emg": np.zeros(8), "n_emg": 0.0, "target": start(0.0).position}
         return self._observation(), {"patient": patient.patient_id}
+
+    def _session_for(self, patient: Patient, rng: np.random.Generator) -> CoupledSession:
+        """The compiled scene of ``patient``, kept for the :data:`MAX_CACHED_SESSIONS` most
+        recently used patients (compiling one takes ~10 ms; keeping all of a large set would
+        let memory grow with the set). A rebuilt session behaves exactly as a kept one."""
+        key = patient.patient_id
+        if key in self._sessions:
+            self._sessions.move_to_end(key)
+        else:
+            self._sessions[key] = CoupledSession(patient, rng, ts_samples=self.ts_samples)
+            while len(self._sessions) > MAX_CACHED_SESSIONS:
+                self._sessions.popitem(last=False)
+        return self._sessions[key]
 
     def step(
         self, action: NDArray[np.floating]

@@ -52,6 +52,5 @@ def reward_terms(
         "range_shortfall": max(0.0, prescribed_radius - radius) / prescribed_radius,
         "outside_box": float(outside_fraction),
     }
-    w = asdict(weights)
-    reward = -sum(w[k] * v for k, v in terms.items())
+    reward = -sum(getattr(weights, k) * v for k, v in terms.items())
     return float(reward), terms

@@ -1,0 +1,79 @@
+"""The PD+G law (eq. 24) expressed with MuJoCo's actuators and gravity compensation."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+
+from rehab_gym import paper
+from rehab_gym.device.controller import PDGController
+from rehab_gym.device.physics import T_DEVICE_FROM_MJ, T_MJ_FROM_DEVICE, DevicePhysics
+from rehab_gym.physiology.patient import DEFAULT_PATIENT
+from rehab_gym.scene import SceneIndex, build_scene
+from rehab_gym.session import CoupledSession, UnstableSimulation
+from rehab_gym.trajectories import Circle
+
+
+@pytest.mark.parametrize("trajectory", ["circle", "vertical_spiral"])
+def test_servo_force_plus_gravcomp_is_eq24(rng, trajectory) -> None:
+    gains = paper.pdg_gains(trajectory)
+    model = build_scene(None, pd_gains=gains)
+    data = mujoco.MjData(model)
+    dev = DevicePhysics(model, data)
+    idx = SceneIndex.of(model)
+    pdg = PDGController(gains, dev.gravity, tuple(dev.torque_limit))
+    for _ in range(50):
+        q = dev.kinematics.home + rng.uniform(-0.4, 0.4, 3)
+        qd, q_des, qd_des = rng.normal(0, 1, 3), q + rng.normal(0, 0.01, 3), rng.normal(0, 1, 3)
+        data.qpos[idx.device_qpos] = T_MJ_FROM_DEVICE @ q
+        data.qvel[idx.device_dof] = T_MJ_FROM_DEVICE @ qd
+        data.ctrl[idx.motors] = gains.kp_array * q_des + gains.kd_array * qd_des
+        g = dev.gravity(q)  # the session's shift of the limits: PD + G within +-limit
+        model.actuator_forcerange[idx.motors] = np.stack(
+            [-dev.torque_limit - g, dev.torque_limit - g], axis=1
+        )
+        mujoco.mj_forward(model, data)
+        expected = pdg.command(q, qd, q_des, qd_des)
+        if np.any(np.abs(expected) > dev.torque_limit):
+            continue
+        # generalised actuator + gravity-compensation forces, mapped to device coordinates
+        generalised = data.qfrc_actuator[idx.device_dof] + data.qfrc_gravcomp[idx.device_dof]
+        applied = np.linalg.solve(T_DEVICE_FROM_MJ.T, generalised)
+        np.testing.assert_allclose(applied, expected, atol=1e-10)
+        # and the gravity part is the model's own G(q)
+        g_only = np.linalg.solve(T_DEVICE_FROM_MJ.T, data.qfrc_gravcomp[idx.device_dof])
+        np.testing.assert_allclose(g_only, dev.gravity(q), atol=1e-12)
+
+
+def test_logged_torque_respects_the_motor_limit_and_saturation_is_counted() -> None:
+    from rehab_gym.session import SessionLog
+    from rehab_gym.trajectories import VerticalSpiral
+
+    s = CoupledSession(None, np.random.default_rng(0), gains=paper.pdg_gains("vertical_spiral"))
+    s.reset()
+    log = SessionLog()
+    s.run(VerticalSpiral(), round(12.0 / s.tick), log)
+    arr = log.arrays()
+    lim = s.device.torque_limit
+    assert arr["saturated"].any()  # the spiral's level jumps saturate the motors
+    # what MuJoCo applied (servo force + gravity) stays within the motor limit up to the
+    # change of G(q) within one rollout (LIMIT_UPDATE_TICKS ticks): under 1 % of the limit
+    assert np.all(np.abs(arr["torque"]) <= 1.015 * lim)
+    unsat = ~arr["saturated"].any(axis=1)
+    np.testing.assert_allclose(arr["torque"][unsat], arr["torque_command"][unsat], atol=1e-9)
+
+
+def test_a_blown_up_state_raises_a_named_error() -> None:
+    s = CoupledSession(DEFAULT_PATIENT, np.random.default_rng(0))
+    s.data.qvel[:] = 1e12
+    with pytest.raises(UnstableSimulation, match="unstable"):
+        s.run(Circle(radius=0.05), 4)
+
+
+def test_the_controller_refuses_blocks_longer_than_its_delay_allows() -> None:
+    s = CoupledSession(DEFAULT_PATIENT, np.random.default_rng(0))
+    ctl = s.controller
+    assert ctl is not None and ctl.block_ticks == ctl.delay_ticks + 1
+    with pytest.raises(ValueError, match="n_ticks"):
+        ctl.plan(s.data, Circle(radius=0.05), 0.0, ctl.block_ticks + 1)
