@@ -223,12 +223,14 @@ class CoupledSession:
         sensors = np.empty((n, m.nsensordata))
         initial = self._get_state()
         block = self.controller.block_ticks if self.controller is not None else n_ticks
+        if self.controller is not None:
+            self.controller.begin(trajectory, t_start, n_ticks)
         tick = 0
         while tick < n_ticks:
             k = min(block, n_ticks - tick)
             s0, s1 = tick * STEPS_PER_TICK, (tick + k) * STEPS_PER_TICK
             if self.controller is not None:
-                exc = self.controller.plan(d, trajectory, float(d.time), k)
+                exc = self.controller.plan(d, k)
                 controls[s0:s1, self.index.muscles] = np.repeat(exc, STEPS_PER_TICK, axis=0)
             for r0 in range(s0, s1, LIMIT_UPDATE_TICKS * STEPS_PER_TICK):
                 r1 = min(s1, r0 + LIMIT_UPDATE_TICKS * STEPS_PER_TICK)

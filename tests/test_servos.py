@@ -75,5 +75,10 @@ def test_the_controller_refuses_blocks_longer_than_its_delay_allows() -> None:
     s = CoupledSession(DEFAULT_PATIENT, np.random.default_rng(0))
     ctl = s.controller
     assert ctl is not None and ctl.block_ticks == ctl.delay_ticks + 1
+    ctl.begin(Circle(radius=0.05), 0.0, 2 * ctl.block_ticks)
     with pytest.raises(ValueError, match="n_ticks"):
-        ctl.plan(s.data, Circle(radius=0.05), 0.0, ctl.block_ticks + 1)
+        ctl.plan(s.data, ctl.block_ticks + 1)
+    ctl.plan(s.data, ctl.block_ticks)
+    ctl.plan(s.data, ctl.block_ticks)
+    with pytest.raises(ValueError, match="prepared ticks"):
+        ctl.plan(s.data, ctl.block_ticks)

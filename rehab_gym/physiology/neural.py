@@ -19,9 +19,11 @@ Every 5 ms (200 Hz) the patient chooses muscle excitations to follow the guided 
 5. Co-contraction is added, signal-dependent motor noise multiplies each activation,
    and the excitation that brings the activation to it in one period is sent.
 
-The controller plans a block of ticks at once (:meth:`PatientController.plan`): the
-feedback term only uses states ``delay`` old, so up to ``delay_ticks + 1`` ticks can
-be planned from the states already measured, and steps 1-4 are evaluated on arrays.
+The controller prepares the target's joint motion and the muscles' gains for a whole
+stretch at once (:meth:`PatientController.begin`) and then plans blocks of ticks
+(:meth:`PatientController.plan`): the feedback term only uses states ``delay`` old, so
+up to ``delay_ticks + 1`` ticks can be planned from the states already measured, and
+steps 2-4 are evaluated on arrays.
 The excitation of step 5 needs the activation at each tick; within a block the patient
 uses its own prediction of it (an efference copy: the same first-order activation model
 that chose the excitation), and the activation MuJoCo measured at the block's start.
@@ -127,15 +129,32 @@ class PatientController:
         lengths, vels = np.asarray(q) @ self.coef.T, np.asarray(qd) @ self.coef.T
         return self.curves.gain(lengths, vels), self.curves.bias(lengths)
 
-    def plan(self, data: mujoco.MjData, trajectory: Trajectory, t: float, n_ticks: int) -> Array:
-        """Excitations (``n_ticks`` x 8, 0-1) for the ticks starting at time ``t``.
+    def begin(self, trajectory: Trajectory, t: float, n_ticks: int) -> None:
+        """Prepare the coming ``n_ticks`` ticks from time ``t``: the target's joint motion,
+        and the muscles' gains at the planned states (they do not depend on the state)."""
+        t_ticks = t + self.period * np.arange(n_ticks)
+        delay = self.delay_ticks * self.period
+        q_t, qd_t, qdd_t, q_tp, qd_tp = self._target_joints(
+            trajectory, t_ticks + self.lead, t_ticks - delay
+        )
+        gains, bias = self.muscle_gains(q_t, qd_t)  # the states the plan is for
+        self._targets = (q_t, qd_t, qdd_t, q_tp, qd_tp, gains, bias @ self.coef)
+        self._next = 0
 
-        ``data`` holds the state at ``t``; ``n_ticks`` must not exceed
-        :attr:`block_ticks`. Call :meth:`observe` with the states at the starts of the
-        following ticks once they have been simulated.
+    def plan(self, data: mujoco.MjData, n_ticks: int) -> Array:
+        """Excitations (``n_ticks`` x 8, 0-1) for the next ``n_ticks`` prepared ticks.
+
+        :meth:`begin` prepares the ticks; ``data`` holds the state at the first one;
+        ``n_ticks`` must not exceed :attr:`block_ticks`. Call :meth:`observe` with the
+        states at the starts of the following ticks once they have been simulated.
         """
         if not 1 <= n_ticks <= self.block_ticks:
             raise ValueError(f"n_ticks must be 1..{self.block_ticks}, got {n_ticks}")
+        j0, j1 = self._next, self._next + n_ticks
+        if j1 > len(self._targets[0]):
+            raise ValueError(f"only {len(self._targets[0]) - j0} prepared ticks are left")
+        self._next = j1
+        q_t, qd_t, qdd_t, q_tp, qd_tp, gains, bias_torque = (x[j0:j1] for x in self._targets)
         p = self.patient
         self._history.append(self._arm_state(data))
         hist = list(self._history)
@@ -143,11 +162,6 @@ class PatientController:
         rows = [hist[max(0, newest - self.delay_ticks + j)] for j in range(n_ticks)]
         q_del = np.array([r[0] for r in rows])
         qd_del = np.array([r[1] for r in rows])
-        t_ticks = t + self.period * np.arange(n_ticks)
-        delay = self.delay_ticks * self.period
-        q_t, qd_t, qdd_t, q_tp, qd_tp = self._target_joints(
-            trajectory, t_ticks + self.lead, t_ticks - delay
-        )
         qdd = (
             qdd_t
             + self.omega**2 * (q_tp - q_del)
@@ -164,9 +178,8 @@ class PatientController:
             torque[j] = qfrc
         self.last_torque[:] = torque[-1]
 
-        gains, bias = self.muscle_gains(q_t, qd_t)  # the states the plan is for
         a_mat = self.coef.T[None, :, :] * gains[:, None, :]
-        residual = torque - bias @ self.coef
+        residual = torque - bias_torque
         a_star = min_activation_batch(
             a_mat, residual, lower=p.co_contraction, warm_start=self._multipliers
         )

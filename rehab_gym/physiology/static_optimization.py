@@ -89,11 +89,10 @@ def min_activation(
     return lo + _bounded_least_squares(a_mat, r, mu, upper)
 
 
-def _dual_batch(lam: Array, r: Array, mu: float, z: Array, upper: Array) -> Array:
-    """The dual of every problem at multipliers ``lam`` (``z = A^T lam`` given)."""
-    zc = np.clip(z, 0.0, upper)
-    phi = zc * (z - 0.5 * zc)  # 0, z^2 / 2 or upper z - upper^2 / 2 by the piece
-    return (lam * (r - lam / (2.0 * mu))).sum(1) - phi.sum(1)
+def _dual_batch(lam: Array, r: Array, inv2mu: float, z: Array, zc: Array) -> Array:
+    """The dual of every problem at multipliers ``lam`` (``z = A^T lam``, ``zc`` = clipped)."""
+    # phi = 0, z^2 / 2 or upper z - upper^2 / 2 by the piece = zc (z - zc / 2)
+    return (lam * (r - lam * inv2mu)).sum(1) - (zc * (z - 0.5 * zc)).sum(1)
 
 
 def min_activation_batch(
@@ -117,44 +116,52 @@ def min_activation_batch(
     lo = np.broadcast_to(np.asarray(lower, dtype=float), (n_m,))
     upper = 1.0 - lo
     r = r - a_mat @ lo
-    a_t = np.ascontiguousarray(a_mat.transpose(0, 2, 1))
-    lam = np.zeros((k, n_j)) if warm_start is None else np.tile(warm_start, (k, 1))
+    a_t = a_mat.transpose(0, 2, 1)
+    lam = np.zeros((k, n_j)) if warm_start is None else np.repeat(warm_start[None], k, 0)
     eye = np.eye(n_j) / mu
-    scale = tol * (1.0 + np.abs(r).max(axis=1, initial=0.0))
+    inv2mu = 0.5 / mu
+    scale = tol * (1.0 + np.abs(r).max(axis=1))
     z = (a_t @ lam[:, :, None])[:, :, 0]
-    d_old = _dual_batch(lam, r, mu, z, upper)
-    done = np.zeros(k, dtype=bool)
+    zc = np.minimum(np.maximum(z, 0.0), upper)
+    d_old = _dual_batch(lam, r, inv2mu, z, zc)
     active = np.ones(k, dtype=bool)  # neither converged nor stalled
+    converged = np.zeros(k, dtype=bool)
     for _ in range(max_iter):
-        act = np.clip(z, 0.0, upper)
-        grad = r - lam / mu - (a_mat @ act[:, :, None])[:, :, 0]
-        done |= np.abs(grad).max(axis=1) <= scale
-        active &= ~done
+        grad = r - lam / mu - (a_mat @ zc[:, :, None])[:, :, 0]
+        conv = np.abs(grad).max(axis=1) <= scale
+        converged |= conv & active
+        active &= ~conv
         if not active.any():
             break
         free = (z > 0.0) & (z < upper)
         hess = (a_mat * free[:, None, :]) @ a_t + eye
         step = np.linalg.solve(hess, grad[:, :, None])[:, :, 0]
         step[~active] = 0.0
-        slope = (grad * step).sum(1)
+        armijo = 1e-4 * (grad * step).sum(1)
         t = np.ones(k)
-        while True:
+        while True:  # backtracking, only on the problems whose step is too long
             lam_new = lam + t[:, None] * step
             z_new = (a_t @ lam_new[:, :, None])[:, :, 0]
-            d_new = _dual_batch(lam_new, r, mu, z_new, upper)
-            short = active & (d_new < d_old + 1e-4 * t * slope) & (t >= 1e-8)
+            zc_new = np.minimum(np.maximum(z_new, 0.0), upper)
+            d_new = _dual_batch(lam_new, r, inv2mu, z_new, zc_new)
+            short = active & (d_new < d_old + t * armijo) & (t >= 1e-8)
             if not short.any():
                 break
             t[short] *= 0.5
-        stalled = active & ((t < 1e-8) | ~np.all(np.isfinite(lam_new), axis=1))
-        active &= ~stalled
-        lam = np.where(active[:, None], lam_new, lam)
-        z = np.where(active[:, None], z_new, z)
-        d_old = np.where(active, d_new, d_old)
-    out = lo + np.clip(z, 0.0, upper)
-    for i in np.flatnonzero(~done):
+        stalled = active & (t < 1e-8)
+        if stalled.any():  # keep the stalled problems where they were; BVLS finishes them
+            active &= ~stalled
+            keep = ~stalled[:, None]
+            lam_new, z_new = np.where(keep, lam_new, lam), np.where(keep, z_new, z)
+            zc_new, d_new = (
+                np.minimum(np.maximum(z_new, 0.0), upper),
+                np.where(keep[:, 0], d_new, d_old),
+            )
+        lam, z, zc, d_old = lam_new, z_new, zc_new, d_new
+    out = lo + zc
+    for i in np.flatnonzero(~converged):
         out[i] = lo + _bounded_least_squares(a_mat[i], r[i], mu, upper)
-    if warm_start is not None and done[-1]:
+    if warm_start is not None and converged[-1]:
         warm_start[:] = lam[-1]
     return out
 
