@@ -6,7 +6,8 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 LINT_PATHS := rehab_gym agents tests
-MODEL := models/ppo_rehab_circle/model.zip
+# the agent compared: the checkpoint with the best validation return (training keeps it)
+MODEL := models/ppo_rehab_circle/best/best_model.zip
 export MUJOCO_GL ?= egl
 
 .PHONY: venv system-deps demo test test-slow lint format bench clean

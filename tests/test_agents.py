@@ -108,19 +108,24 @@ def test_short_comparison_passes_its_check(tmp_path, capsys, report) -> None:
 
 
 def test_trained_model_round_trips_exactly(tmp_path) -> None:
-    """The committed agent: save and load give the same deterministic actions."""
+    """The committed agent (final and best): save and load give the same actions."""
     from pathlib import Path
 
+    run = Path(__file__).resolve().parents[1] / "models" / "ppo_rehab_circle"
+    for model_path in (run / "model.zip", run / "best" / "best_model.zip"):
+        _round_trip(model_path, tmp_path)
+
+
+def _round_trip(model_path, tmp_path) -> None:
     from rehab_gym.agents.trained import TrainedPolicy
 
-    model_path = Path(__file__).resolve().parents[1] / "models" / "ppo_rehab_circle" / "model.zip"
     policy = TrainedPolicy.load("ppo", model_path)
     obs = np.random.default_rng(0).uniform(-1, 1, (16, 24)).astype(np.float32)
     actions, _ = policy.predict(obs)
     copy = tmp_path / "copy.zip"
     policy.model.save(str(copy))
     (tmp_path / "copy_vecnormalize.pkl").write_bytes(
-        model_path.with_name("model_vecnormalize.pkl").read_bytes()
+        model_path.with_name(f"{model_path.stem}_vecnormalize.pkl").read_bytes()
     )
     again, _ = TrainedPolicy.load("ppo", copy).predict(obs)
     assert actions.shape == (16, 4) and np.array_equal(actions, again)

@@ -64,10 +64,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
 
 
-def _git_commit() -> str | None:
+def _git(*args: str) -> str | None:
     try:
         out = subprocess.run(
-            ["git", "rev-parse", "HEAD"],
+            ["git", *args],
             capture_output=True,
             text=True,
             check=False,
@@ -76,7 +76,17 @@ def _git_commit() -> str | None:
         )
     except (OSError, subprocess.SubprocessError):
         return None
-    return out.stdout.strip() or None
+    return out.stdout.strip() if out.returncode == 0 else None
+
+
+def _git_commit() -> str | None:
+    return _git("rev-parse", "HEAD") or None
+
+
+def _git_dirty() -> bool | None:
+    """Whether tracked files differ from the commit (``None`` outside a git checkout)."""
+    status = _git("status", "--porcelain", "--untracked-files=no")
+    return None if status is None else bool(status)
 
 
 def _patients(spec: str, n: int | None):  # type: ignore[no-untyped-def]
@@ -116,6 +126,7 @@ def run(args: argparse.Namespace) -> int:
         "provenance": {
             "package_version": __version__,
             "git_commit": _git_commit(),
+            "git_dirty": _git_dirty(),
             "seeds": [args.seed + i for i in range(len(patients))],
             "policies_requested": policies,
             "patient_fingerprints": {p.patient_id: p.fingerprint for p in patients},

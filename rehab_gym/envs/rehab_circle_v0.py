@@ -316,7 +316,7 @@ class RehabCircleEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             "radius_m": float(self.command.radius),
             "outside_box_fraction": float(np.mean(outside)),
             "peak_force_n": float(np.max(np.linalg.norm(np.nan_to_num(force), axis=1))),
-            "saturation_fraction": float(np.mean(np.any(arr["saturated"], axis=1))),
+            "saturation_fraction": float(arr["saturated"].any(axis=1).mean()),
             "session_time_s": float(self.session.time),  # type: ignore[union-attr]
         }
         if reason is not None:
@@ -335,8 +335,9 @@ class RehabCircleEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             tip, vel, self._last["target"], circle_n, self._last["emg"],
             [self._last["n_emg"], session_mean, s.time / self.session_s],
         ])  # fmt: skip
-        obs = np.clip(np.nan_to_num(raw / self._scales, nan=0.0), -OBS_BOUND, OBS_BOUND)
-        return obs.astype(np.float32)
+        obs = raw / self._scales
+        obs[np.isnan(obs)] = 0.0
+        return np.minimum(np.maximum(obs, -OBS_BOUND), OBS_BOUND).astype(np.float32)
 
     def render(self) -> NDArray[np.uint8] | None:
         if self.render_mode != "rgb_array" or self.session is None:

@@ -33,9 +33,13 @@ class ActionMap:
         return center, radius  # type: ignore[return-value]
 
     def circle_to_action(self, center: Any, radius: float) -> NDArray[np.float32]:
-        c = 2.0 * (np.asarray(center, dtype=float) - self.box.lo) / (self.box.hi - self.box.lo) - 1
-        r = 2.0 * (radius - self.min_radius) / (self.max_radius - self.min_radius) - 1.0
-        return np.clip(np.append(c, r), -1.0, 1.0).astype(np.float32)
+        out = np.empty(4)
+        out[:3] = (
+            2.0 * (np.asarray(center, dtype=float) - self.box.lo) / (self.box.hi - self.box.lo)
+        )
+        out[3] = 2.0 * (radius - self.min_radius) / (self.max_radius - self.min_radius)
+        out -= 1.0
+        return np.minimum(np.maximum(out, -1.0), 1.0).astype(np.float32)
 
     @classmethod
     def of(cls, env: Any) -> ActionMap:
