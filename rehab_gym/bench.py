@@ -155,12 +155,70 @@ def emg_filter(n: int, repeats: int) -> dict[str, Any]:
     }
 
 
+#: the parts of ``env.step`` the profile reports: (label, function name, defining module)
+PROFILE_PARTS = (
+    ("env.step, all", "step", "rehab_gym/envs/rehab_circle_v0.py"),
+    ("  session: CoupledSession.run", "run", "rehab_gym/session.py"),
+    ("    physics: MuJoCo rollouts", "<built-in method mujoco._rollout.rollout>", "~"),
+    ("    patient controller: plan", "plan", "rehab_gym/physiology/neural.py"),
+    ("      static optimisation (batched)", "min_activation_batch", "static_optimization.py"),
+    ("      excitations (efference copy)", "_excitations", "rehab_gym/physiology/neural.py"),
+    ("      inverse dynamics (mj_inverse)", "<built-in method mujoco._functions.mj_inverse>", "~"),
+    ("    patient controller: begin", "begin", "rehab_gym/physiology/neural.py"),
+    ("      target joints (arm IK)", "_target_joints", "rehab_gym/physiology/neural.py"),
+    ("      muscle curves", "muscle_gains", "rehab_gym/physiology/neural.py"),
+    ("    device IK of the desired path", "inverse", "rehab_gym/device/kinematics.py"),
+    ("    device joint velocities", "joint_velocity", "rehab_gym/device/kinematics.py"),
+    ("    armband samples", "samples", "rehab_gym/physiology/emg.py"),
+    ("    EMG filter", "process", "rehab_gym/physiology/emg_filter.py"),
+    ("  reward, observation, info", "_score", "rehab_gym/envs/rehab_circle_v0.py"),
+)
+
+
+def environment_profile(session_s: float) -> dict[str, Any]:
+    """cProfile of ``env.step`` under the fixed circle: cumulative seconds of its parts.
+
+    cProfile adds its own cost to every Python call, so the shares are indicative; the
+    timings of :func:`environment` are the ones to quote.
+    """
+    import cProfile
+    import pstats
+
+    from rehab_gym.agents.policies import FixedCircle
+    from rehab_gym.envs.rehab_circle_v0 import RehabCircleEnv
+
+    env = RehabCircleEnv(patients="default", session_s=session_s)
+    policy = FixedCircle(env.action_map)
+    steps = round(session_s / env.decision_s)
+    obs, _ = env.reset(seed=0)
+    profiler = cProfile.Profile()
+    profiler.enable()
+    for _ in range(steps):
+        action, _ = policy.predict(obs)
+        obs, *_ = env.step(action)
+    profiler.disable()
+    stats = pstats.Stats(profiler).stats  # type: ignore[attr-defined]
+    totals: dict[str, float] = {}
+    for (path, _line, func), (_cc, _nc, _tt, cumulative, _callers) in stats.items():
+        for label, name, module in PROFILE_PARTS:
+            if func == name and (module == "~" and path == "~" or path.endswith(module)):
+                totals[label] = totals.get(label, 0.0) + cumulative
+    whole = totals.get(PROFILE_PARTS[0][0], 0.0) or 1.0
+    return {
+        "env_steps": steps,
+        "parts": [
+            {"part": label, "s": totals.get(label, 0.0), "share": totals.get(label, 0.0) / whole}
+            for label, _, _ in PROFILE_PARTS
+        ],
+    }
+
+
 def peak_memory_mb() -> float:
     """Peak resident memory of this process so far (MB)."""
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-def run_all(quick: bool = False) -> dict[str, Any]:
+def run_all(quick: bool = False, profile: bool = False) -> dict[str, Any]:
     session = 5.0 if quick else 60.0
     reps = 2 if quick else 5
     res: dict[str, Any] = {"quick": quick, "session_s": session, "repeats": reps}
@@ -174,4 +232,6 @@ def run_all(quick: bool = False) -> dict[str, Any]:
     res["reference_reacher_v5"] = reference_reacher(500 if quick else 5000, reps)
     res["characterisation"] = characterisation(reps)
     res["emg_filter"] = emg_filter(20_000 if quick else 200_000, reps)
+    if profile:
+        res["profile"] = environment_profile(session)
     return res

@@ -64,8 +64,13 @@ def test_user_errors_exit_2_with_one_line(args, needle) -> None:
 
 def test_bench_quick_smoke(capsys) -> None:
     """``bench --quick`` runs and reports every figure (timings are never asserted)."""
-    assert main(["bench", "--quick", "--json"]) == 0
+    assert main(["bench", "--quick", "--profile", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
+    parts = {p["part"].strip(): p for p in out["profile"]["parts"]}
+    # every profiled part was found, and the parts of the session lie within env.step
+    assert all(p["s"] > 0 for p in parts.values()), parts
+    assert parts["env.step, all"]["share"] == 1.0
+    assert parts["session: CoupledSession.run"]["s"] <= parts["env.step, all"]["s"]
     for key in (
         "physics_limit",
         "environment",

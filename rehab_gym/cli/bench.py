@@ -17,6 +17,11 @@ HELP = "benchmark the physics limit, the environment's overhead and the pipeline
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--quick", action="store_true", help="short runs (a smoke check)")
+    p.add_argument(
+        "--profile",
+        action="store_true",
+        help="also profile env.step (cProfile) and print where its time goes",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
 
 
@@ -29,7 +34,7 @@ def _fmt(d: dict[str, float], unit: str, scale: float = 1.0) -> str:
 def run(args: argparse.Namespace) -> int:
     from rehab_gym.bench import run_all
 
-    r = run_all(quick=args.quick)
+    r = run_all(quick=args.quick, profile=args.profile)
     if args.json:
         emit_json(r)
         return 0
@@ -59,4 +64,10 @@ def run(args: argparse.Namespace) -> int:
     print(f"median [min .. max] of {r['repeats']} runs, session {r['session_s']:g} s simulated")
     for k, v in rows:
         print(f"{k:<{w}}  {v}")
+    if "profile" in r:
+        prof = r["profile"]
+        print(f"\nwhere env.step's time goes (cProfile, {prof['env_steps']} steps, cumulative):")
+        w = max(len(p["part"]) for p in prof["parts"])
+        for p in prof["parts"]:
+            print(f"{p['part']:<{w}}  {p['s']:7.3f} s  {100 * p['share']:5.1f} %")
     return 0

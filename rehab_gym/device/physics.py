@@ -164,7 +164,13 @@ class DevicePhysics:
 
     # -- input ------------------------------------------------------------------
     def set_torque(self, tau: ArrayLike) -> None:
-        """Command motor torques ``tau`` (N m, device coordinates); MuJoCo clamps to limits."""
+        """Command motor torques ``tau`` (N m, device coordinates); MuJoCo clamps to limits.
+
+        Only for the plain motors; a scene whose motors are PD+G servos
+        (:func:`rehab_gym.scene.make_pdg_servos`) takes servo references instead.
+        """
+        if np.any(self.model.actuator_biastype[self._act] != mujoco.mjtBias.mjBIAS_NONE):
+            raise RuntimeError("the motors are PD+G servos here: set their references, not torques")
         self.data.ctrl[self._act] = tau
 
     def step(self, nstep: int = 1) -> None:
