@@ -201,7 +201,7 @@ def environment_profile(session_s: float) -> dict[str, Any]:
     totals: dict[str, float] = {}
     for (path, _line, func), (_cc, _nc, _tt, cumulative, _callers) in stats.items():
         for label, name, module in PROFILE_PARTS:
-            if func == name and (module == "~" and path == "~" or path.endswith(module)):
+            if func == name and path.endswith(module):  # built-ins have the path "~"
                 totals[label] = totals.get(label, 0.0) + cumulative
     whole = totals.get(PROFILE_PARTS[0][0], 0.0) or 1.0
     return {
