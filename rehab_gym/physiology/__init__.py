@@ -1,4 +1,4 @@
-"""Physiology: EMG processing (and, later, the patient model)."""
+"""Physiology: the patient's arm, muscles, motor control, EMG armband and the paper's EMG filter."""
 
 from __future__ import annotations
 
