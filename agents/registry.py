@@ -59,7 +59,7 @@ def make_policy(name: str, action_map: ActionMap, oracle_center: Any = None) -> 
 
 
 #: bump when the simulator's physics or the oracle search changes: old entries are ignored
-ORACLE_CACHE_VERSION = 2
+ORACLE_CACHE_VERSION = 3
 #: the committed table of oracle circles (regenerate with `rehab-gym compare` after
 #: deleting it); entries are keyed by patient fingerprint and cache version
 DEFAULT_ORACLE_CACHE = Path("models") / "oracles.json"

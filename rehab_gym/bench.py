@@ -31,18 +31,26 @@ def _stat(values: list[float]) -> dict[str, float]:
 
 
 def physics_limit(session_s: float, repeats: int) -> dict[str, Any]:
-    """The env's own compiled model (device + arm) stepped by ``mj_step`` with fixed controls."""
+    """The env's own compiled model (device servos + arm) stepped by ``mj_step``, fixed controls.
+
+    The servos hold the home pose (``u = Kp q_home``) and every muscle gets 0.1.
+    """
+    from rehab_gym import paper
+    from rehab_gym.device.physics import DevicePhysics
     from rehab_gym.physiology.patient import DEFAULT_PATIENT
     from rehab_gym.scene import SceneIndex, build_scene, place_arm_at_tip
 
-    model = build_scene(DEFAULT_PATIENT)
+    gains = paper.pdg_gains("circle")
+    model = build_scene(DEFAULT_PATIENT, pd_gains=gains)
     data = mujoco.MjData(model)
     idx = SceneIndex.of(model)
+    device = DevicePhysics(model, data)
     n = round(session_s / model.opt.timestep)
 
     def run() -> None:
-        mujoco.mj_resetData(model, data)
+        device.reset()
         place_arm_at_tip(model, data, DEFAULT_PATIENT, idx)
+        data.ctrl[idx.motors] = gains.kp_array * device.kinematics.home
         data.ctrl[idx.muscles] = 0.1
         mujoco.mj_step(model, data, n)
 

@@ -63,11 +63,18 @@ def make_pdg_servos(spec: mujoco.MjSpec, gains: paper.PDGains) -> None:
     the exact gravity torque of the model at every step.
 
     The motor limit applies to the whole eq. (24) torque: the PD part is clamped by the
-    actuator's ``forcerange``, which the session shifts by ``-G(q)`` at the start of each
-    block of ticks (:meth:`rehab_gym.session.CoupledSession.run`), so
-    ``|PD + G| <= limit`` holds exactly up to the change of ``G`` within a block. Force
+    actuator's ``forcerange``, which the session shifts by ``-G(q)`` (at the state
+    predicted half-way through each rollout, :meth:`rehab_gym.session.CoupledSession.run`),
+    so ``|PD + G| <= limit`` holds up to the change of ``G`` within one rollout. Force
     sensors named ``<motor>_force`` read the PD part back.
+
+    The scene integrates with MuJoCo's semi-implicit Euler, which keeps the joints'
+    damping implicit but evaluates actuator forces at the start of each step: the servo
+    torque is computed from the measured state and held for the 1 ms step, as the
+    device's 1 kHz digital servo loop does. (``implicitfast`` would also treat the servos'
+    ``-Kd dL/dt`` term implicitly, i.e. damp with the end-of-step velocity.)
     """
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_EULER
     for body in spec.worldbody.find_all(mujoco.mjtObj.mjOBJ_BODY):
         body.gravcomp = 1.0
     for name, kp, kd in zip(MOTORS, gains.kp, gains.kd, strict=True):

@@ -4,15 +4,16 @@ Physics runs at 1 kHz (MuJoCo's timestep), the patient's control and the armband
 200 Hz. The device's PD+G law (eq. 24) is expressed with MuJoCo's own actuators and
 gravity compensation (:func:`rehab_gym.scene.make_pdg_servos`), so MuJoCo evaluates it
 at every physics step from the measured state. The session advances in blocks of
-ticks with :mod:`mujoco.rollout`: the patient controller plans a block's excitations
-from the states already measured (its feedback is ``delay`` old, see
+ticks: the patient controller plans a block's excitations from the states already
+measured (its feedback is ``delay`` old, so a block is up to ``delay + 1`` ticks, see
 :mod:`rehab_gym.physiology.neural`), the device's desired motion is known in advance,
-so a block is one open-loop rollout in C, which also returns every physics step's
-state and sensors. The armband then turns the block's activations into EMG.
-The same loop serves the tracking demo, the assessment spiral, the effort map and the
-environment.
+and the block is simulated open loop by :mod:`mujoco.rollout` in rollouts of at most
+:data:`LIMIT_UPDATE_TICKS` ticks, which return every physics step's state and sensors.
+The armband then turns the activations into EMG. The same loop serves the tracking
+demo, the assessment spiral, the effort map and the environment.
 
-Every random draw (motor noise, EMG) comes from the one generator handed in.
+Every random draw comes from the one generator handed in: the motor noise and the
+armband draw from streams spawned from it at each reset.
 """
 
 from __future__ import annotations
@@ -39,8 +40,9 @@ Array = NDArray[np.float64]
 
 #: physics steps per patient-control / EMG tick (1 kHz / 200 Hz)
 STEPS_PER_TICK = 5
-#: ticks per rollout at most: between rollouts the servos' torque limits are re-shifted
-#: by the gravity torque of the current state (see :func:`rehab_gym.scene.make_pdg_servos`)
+#: ticks per rollout at most: before each rollout the servos' torque limits are shifted
+#: by the gravity torque of the state predicted half-way through it
+#: (see :func:`rehab_gym.scene.make_pdg_servos`)
 LIMIT_UPDATE_TICKS = 5
 #: the state MuJoCo's rollout returns for every step
 STATE_SPEC = int(mujoco.mjtState.mjSTATE_FULLPHYSICS)
@@ -67,7 +69,8 @@ TICK_FIELDS = (
 
 
 class UnstableSimulation(RuntimeError):
-    """MuJoCo detected a diverging state during a rollout (and reset its data)."""
+    """A rollout stopped early: MuJoCo found a diverging state (a non-finite or huge
+    position, velocity, acceleration or control), warned and reset its data."""
 
 
 class SessionLog:
@@ -98,7 +101,9 @@ class CoupledSession:
 
     Args:
         patient: the patient holding the stylus, or ``None`` for the free device.
-        rng: the episode's generator (motor noise, EMG).
+        rng: the episode's generator; :meth:`reset` spawns one stream from it for the
+            motor noise and one for the armband, so neither depends on the other or on
+            how the session is cut into :meth:`run` calls.
         gains: PD gains of the device (default Table 1's circle gains).
         ts_samples: time constant of the paper's EMG kernel filter (samples).
     """
@@ -125,14 +130,14 @@ class CoupledSession:
         self.tick = STEPS_PER_TICK * self.dt
         if patient is not None:
             self.controller: PatientController | None = PatientController(
-                patient, self.model, self.index, rng, period=self.tick
+                patient, self.model, self.index, period=self.tick
             )
-            self.armband: Armband | None = Armband(patient, rng)
+            self.armband: Armband | None = Armband(patient)
         else:
             self.controller = None
             self.armband = None
         self.emg_filter = StreamingKernelFilter(8, ts_samples)
-        self.reset()
+        self.reset(rng=rng)
 
     def _init_columns(self) -> None:
         """Where each quantity sits in MuJoCo's state vector and sensor data."""
@@ -169,13 +174,14 @@ class CoupledSession:
     ) -> None:
         """Device at rest at home (or at ``start_position``); the arm holding the stylus.
 
-        ``rng``, if given, becomes the generator of this episode for every component.
+        ``rng``, if given, becomes the generator of this episode: the motor noise and the
+        armband draw from streams spawned from it. Without it the streams continue.
         """
+        emg_rng = None
         if rng is not None:
             self.rng = rng
-            if self.controller is not None and self.armband is not None:
-                self.controller.rng = rng
-                self.armband.rng = rng
+            if self.controller is not None:
+                self.controller.rng, emg_rng = rng.spawn(2)
         if start_position is None:
             self.device.reset()
         else:
@@ -184,7 +190,7 @@ class CoupledSession:
             place_arm_at_tip(self.model, self.data, self.patient, self.index)
             assert self.controller is not None and self.armband is not None
             self.controller.reset(self.data)
-            self.armband.reset()
+            self.armband.reset(emg_rng)
         self.emg_filter.reset()
 
     @property
@@ -203,7 +209,7 @@ class CoupledSession:
         The desired joint motion of the whole stretch is computed at once (it does not
         depend on the state) and becomes the servos' controls
         ``Kp q_d + Kd qdot_d`` at every physics step; the patient's excitations are
-        planned block by block; each block is one MuJoCo rollout.
+        planned block by block; each block runs as one or more MuJoCo rollouts.
         """
         if n_ticks <= 0:
             return

@@ -187,3 +187,17 @@ def test_the_scene_cache_is_bounded_and_a_rebuilt_scene_gives_the_same_episode()
     assert len(env._sessions) == MAX_CACHED_SESSIONS
     assert "train-000" not in env._sessions
     assert episode(env, "train-000") == first
+
+
+def test_a_new_and_a_kept_scene_give_the_same_episode() -> None:
+    def steps(env: RehabCircleEnv) -> list[float]:
+        return [env.step(np.full(4, -0.2, np.float32))[1] for _ in range(3)]
+
+    fresh = RehabCircleEnv(**SHORT)
+    fresh.reset(seed=3)
+    first = steps(fresh)
+    kept = RehabCircleEnv(**SHORT)
+    kept.reset(seed=11)  # builds and uses the scene
+    steps(kept)
+    kept.reset(seed=3)
+    assert steps(kept) == first

@@ -11,7 +11,7 @@ from rehab_gym.device.controller import PDGController
 from rehab_gym.device.physics import T_DEVICE_FROM_MJ, T_MJ_FROM_DEVICE, DevicePhysics
 from rehab_gym.physiology.patient import DEFAULT_PATIENT
 from rehab_gym.scene import SceneIndex, build_scene
-from rehab_gym.session import CoupledSession, UnstableSimulation
+from rehab_gym.session import CoupledSession, SessionLog, UnstableSimulation
 from rehab_gym.trajectories import Circle
 
 
@@ -47,7 +47,6 @@ def test_servo_force_plus_gravcomp_is_eq24(rng, trajectory) -> None:
 
 
 def test_logged_torque_respects_the_motor_limit_and_saturation_is_counted() -> None:
-    from rehab_gym.session import SessionLog
     from rehab_gym.trajectories import VerticalSpiral
 
     s = CoupledSession(None, np.random.default_rng(0), gains=paper.pdg_gains("vertical_spiral"))
@@ -58,7 +57,7 @@ def test_logged_torque_respects_the_motor_limit_and_saturation_is_counted() -> N
     lim = s.device.torque_limit
     assert arr["saturated"].any()  # the spiral's level jumps saturate the motors
     # what MuJoCo applied (servo force + gravity) stays within the motor limit up to the
-    # change of G(q) within one rollout (LIMIT_UPDATE_TICKS ticks): under 1 % of the limit
+    # change of G(q) within one rollout (LIMIT_UPDATE_TICKS ticks): about 1 % of the limit
     assert np.all(np.abs(arr["torque"]) <= 1.015 * lim)
     unsat = ~arr["saturated"].any(axis=1)
     np.testing.assert_allclose(arr["torque"][unsat], arr["torque_command"][unsat], atol=1e-9)
@@ -82,3 +81,41 @@ def test_the_controller_refuses_blocks_longer_than_its_delay_allows() -> None:
     ctl.plan(s.data, ctl.block_ticks)
     with pytest.raises(ValueError, match="prepared ticks"):
         ctl.plan(s.data, ctl.block_ticks)
+
+
+def test_the_servo_scene_steps_as_eq24_evaluated_every_millisecond() -> None:
+    """The servos + gravity compensation give the same motion as computing eq. (24) in
+    Python from the measured state at every 1 ms step and holding it (the device's digital
+    servo loop), with torque motors: MuJoCo's semi-implicit Euler keeps the servo torque
+    explicit within a step."""
+    from rehab_gym.trajectories import Circle
+
+    gains = paper.pdg_gains("circle")
+    servo = CoupledSession(None, np.random.default_rng(0), gains=gains)
+    plain_model = build_scene(None)
+    plain_model.opt.integrator = servo.model.opt.integrator
+    plain = mujoco.MjData(plain_model)
+    dev = DevicePhysics(plain_model, plain)
+    pdg = PDGController(gains, dev.gravity, tuple(dev.torque_limit))
+    dev.reset()
+    servo.reset()
+    circle = Circle(radius=0.03)
+    n_ticks = 200  # 1 s: the start from home saturates the motors for a while
+    log = SessionLog()
+    servo.run(circle, n_ticks, log)
+    q_servo = log.arrays()["q"]
+    times = servo.dt * np.arange(len(q_servo))
+    des = circle(times)
+    q_des = dev.kinematics.inverse(des.position)
+    qd_des = dev.kinematics.joint_velocity(q_des, des.velocity)
+    q_plain = np.empty_like(q_servo)
+    for k in range(len(times)):
+        q_plain[k] = dev.q
+        tau, _ = pdg.saturate(pdg.command(dev.q, dev.qdot, q_des[k], qd_des[k]))
+        dev.set_torque(tau)
+        dev.step()
+    # the start from home saturates the motors for ~40 ms, where the shifted limits differ
+    # from the exact clamp by the change of G within a rollout; the difference then decays
+    assert np.max(np.abs(q_servo - q_plain)) < 1e-3
+    settled = times > 0.5
+    np.testing.assert_allclose(q_servo[settled], q_plain[settled], rtol=0, atol=1e-12)

@@ -89,3 +89,21 @@ def test_n_emg_follows_ground_truth_effort(pid, report) -> None:
     r = float(np.corrcoef(e, n)[0, 1])
     report(f"{pid}: Pearson r between N_EMG and ground-truth effort (1 s windows) = {r:.3f}")
     assert r >= 0.8
+
+
+def test_noise_does_not_depend_on_how_a_session_is_cut_into_runs() -> None:
+    """Motor noise and EMG have their own streams: one long run and many short ones see the
+    same noise; what remains is the patient re-reading its activation at each run's start."""
+    from rehab_gym.physiology.patient import get_patient
+
+    logs = []
+    for cuts in (1, 20):
+        s = CoupledSession(get_patient("test-002"), np.random.default_rng(5))
+        log = SessionLog()
+        for _ in range(cuts):
+            s.run(Circle(radius=0.04), 400 // cuts, log)
+        logs.append(log.arrays())
+    one, many = logs
+    assert np.max(np.abs(one["q"] - many["q"])) < 1e-3  # rad
+    # the armband's own noise is identical; the EMG follows the (nearly equal) activations
+    assert np.corrcoef(one["n_emg"], many["n_emg"])[0, 1] > 0.99

@@ -210,7 +210,7 @@ class RehabCircleEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         if options and "patient" in options:
             patient = resolve_patients(options["patient"])[0]
         self.patient = patient
-        self.session = self._session_for(patient, rng)
+        self.session = self._session_for(patient)
         self.command = CircleCommand(
             np.zeros(3), self.prescribed_radius, self.max_center_speed, self.max_radius_rate
         )
@@ -225,15 +225,20 @@ class RehabCircleEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self._last = {"emg": np.zeros(8), "n_emg": 0.0, "target": start(0.0).position}
         return self._observation(), {"patient": patient.patient_id}
 
-    def _session_for(self, patient: Patient, rng: np.random.Generator) -> CoupledSession:
+    def _session_for(self, patient: Patient) -> CoupledSession:
         """The compiled scene of ``patient``, kept for the :data:`MAX_CACHED_SESSIONS` most
         recently used patients (compiling one takes ~10 ms; keeping all of a large set would
-        let memory grow with the set). A rebuilt session behaves exactly as a kept one."""
+        let memory grow with the set). A new, a kept and a rebuilt session behave alike: the
+        episode's generator is handed over only by the reset that follows."""
         key = patient.patient_id
         if key in self._sessions:
             self._sessions.move_to_end(key)
         else:
-            self._sessions[key] = CoupledSession(patient, rng, ts_samples=self.ts_samples)
+            # built with a generator of its own: the episode's generator goes only to the
+            # reset that follows, so a new session and a kept one draw the same streams
+            self._sessions[key] = CoupledSession(
+                patient, np.random.default_rng(0), ts_samples=self.ts_samples
+            )
             while len(self._sessions) > MAX_CACHED_SESSIONS:
                 self._sessions.popitem(last=False)
         return self._sessions[key]

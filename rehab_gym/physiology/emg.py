@@ -57,22 +57,32 @@ class Armband:
 
     Args:
         patient: supplies the armband's rotation, gains, offsets and sensor noise.
-        rng: the episode's generator; every random draw of the armband comes from it.
+        rng: the generator the armband's draws come from (``None``: none yet; pass one to
+            :meth:`reset` before sampling). The muscle carriers and the sensor noise each
+            get their own stream, spawned from it, so a recording does not depend on how
+            it is cut into blocks.
     """
 
-    def __init__(self, patient: Patient, rng: np.random.Generator) -> None:
+    def __init__(self, patient: Patient, rng: np.random.Generator | None = None) -> None:
         self.rate_hz = EMG_SAMPLE_RATE_HZ
         self.mixing = mixing_matrix(patient.emg_rotation_rad)
         self.gain = np.asarray(patient.emg_gain, dtype=float)
         self.offset = np.asarray(patient.emg_offset_counts, dtype=float)
         self.noise_std = float(patient.emg_noise_counts)
-        self.rng = rng
         self._sos = signal.butter(4, BAND_HZ, btype="bandpass", fs=self.rate_hz, output="sos")
         impulse = signal.sosfilt(self._sos, np.r_[1.0, np.zeros(4095)])
         self._unit = 1.0 / float(np.sqrt(np.sum(impulse**2)))  # unit-variance output
-        self.reset()
+        self._carrier_rng: np.random.Generator | None = None
+        self._sensor_rng: np.random.Generator | None = None
+        if rng is not None:
+            self.reset(rng)
 
-    def reset(self) -> None:
+    def reset(self, rng: np.random.Generator | None = None) -> None:
+        """Start a new recording; with ``rng``, draw from new streams spawned from it."""
+        if rng is not None:
+            self._carrier_rng, self._sensor_rng = rng.spawn(2)
+        if self._carrier_rng is None:
+            raise RuntimeError("the armband has no generator: reset it with one")
         self._zi = np.zeros((self._sos.shape[0], 2, len(MUSCLE_NAMES)))
         self._block = np.empty((0, len(MUSCLE_NAMES)))
         self._pos = 0
@@ -81,7 +91,8 @@ class Armband:
         self._pos = len(self._block)
 
     def _carriers(self, n: int) -> None:
-        white = self.rng.standard_normal((n, len(MUSCLE_NAMES)))
+        assert self._carrier_rng is not None
+        white = self._carrier_rng.standard_normal((n, len(MUSCLE_NAMES)))
         out, self._zi = signal.sosfilt(self._sos, white, axis=0, zi=self._zi)
         self._block = out * self._unit
         self._pos = 0
@@ -104,7 +115,9 @@ class Armband:
             self._pos += take
             filled += take
         muscle_signal = AMPLITUDE_COUNTS * act * carrier
-        noise = self.noise_std * self.rng.standard_normal((n, EMG_CHANNELS))
+        if self._sensor_rng is None:
+            raise RuntimeError("the armband has no generator: reset it with one")
+        noise = self.noise_std * self._sensor_rng.standard_normal((n, EMG_CHANNELS))
         raw = self.gain * (muscle_signal @ self.mixing.T) + self.offset + noise
         return np.clip(np.rint(raw), *COUNT_RANGE).astype(np.int8)
 

@@ -22,8 +22,8 @@ Every 5 ms (200 Hz) the patient chooses muscle excitations to follow the guided 
 The controller prepares the target's joint motion and the muscles' gains for a whole
 stretch at once (:meth:`PatientController.begin`) and then plans blocks of ticks
 (:meth:`PatientController.plan`): the feedback term only uses states ``delay`` old, so
-up to ``delay_ticks + 1`` ticks can be planned from the states already measured, and
-steps 2-4 are evaluated on arrays.
+up to ``delay_ticks + 1`` ticks can be planned from the states already measured; steps
+2 and 4 are evaluated on arrays, step 3 by one ``mj_inverse`` call per tick.
 The excitation of step 5 needs the activation at each tick; within a block the patient
 uses its own prediction of it (an efference copy: the same first-order activation model
 that chose the excitation), and the activation MuJoCo measured at the block's start.
@@ -64,12 +64,13 @@ class PatientController:
         patient: Patient,
         model: mujoco.MjModel,
         index: SceneIndex,
-        rng: np.random.Generator,
+        rng: np.random.Generator | None = None,
         period: float = 0.005,
     ) -> None:
         self.patient = patient
         self.model = model
         self.index = index
+        #: the motor noise's generator (set by the session at every reset)
         self.rng = rng
         self.period = period
         self.kin = ArmKinematics.for_patient(patient)
@@ -183,6 +184,8 @@ class PatientController:
         a_star = min_activation_batch(
             a_mat, residual, lower=p.co_contraction, warm_start=self._multipliers
         )
+        if self.rng is None:
+            raise RuntimeError("the patient controller has no generator: set .rng first")
         a_star = a_star * (1.0 + p.motor_noise * self.rng.standard_normal(a_star.shape))
         a_star = np.clip(a_star, 0.0, 1.0)
         self.last_activation_target[:] = a_star[-1]

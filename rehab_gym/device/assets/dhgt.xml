@@ -27,8 +27,10 @@
   Joint friction (1 mN m) and damping (0.2 mN m s/rad) are those of a
   low-friction capstan drive.
 
-  Actuator limits: peak torque 3.3 N x 0.135 m = 0.4455 N m per motor (ctrlrange,
-  the saturation the controller sees); the continuous rating 0.88 N x 0.135 m =
+  Actuator limits: peak torque 3.3 N x 0.135 m = 0.4455 N m per motor (ctrlrange of
+  the torque motors; in the simulation scene, where rehab_gym/scene.py makes them PD+G
+  servos, the same limit bounds the servo torque plus gravity compensation); the
+  continuous rating 0.88 N x 0.135 m =
   0.1188 N m is read by rehab_gym/device/physics.py and reported, not enforced.
   Joint ranges are chosen so the elbow-up branch covers the paper's Table 4 box
   and the vertical-spiral levels; `rehab-gym workspace` shows the result.
