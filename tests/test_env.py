@@ -173,8 +173,13 @@ def test_unstable_physics_truncates_with_the_reason() -> None:
     assert np.all(np.isfinite(obs)) and np.isfinite(reward)
 
 
-def test_the_scene_cache_is_bounded_and_a_rebuilt_scene_gives_the_same_episode() -> None:
-    from rehab_gym.envs.rehab_circle_v0 import MAX_CACHED_SESSIONS
+def test_the_scene_cache_is_bounded_and_a_rebuilt_scene_gives_the_same_episode(
+    monkeypatch,
+) -> None:
+    import rehab_gym.envs.rehab_circle_v0 as module
+
+    monkeypatch.setattr(module, "MAX_CACHED_SESSIONS", 4)  # the rule, on a small cache
+    MAX_CACHED_SESSIONS = module.MAX_CACHED_SESSIONS
 
     def episode(env: RehabCircleEnv, pid: str) -> list[float]:
         env.reset(seed=3, options={"patient": pid})

@@ -29,8 +29,11 @@ OBS_FIELDS: tuple[tuple[str, float], ...] = (
     *((f"emg_{c}", 1.0) for c in range(8)),
     ("n_emg", 1.0), ("n_emg_session_mean", 1.0), ("time", 1.0),
 )  # fmt: skip
-#: compiled patient scenes an environment keeps (least recently used are dropped)
-MAX_CACHED_SESSIONS = 16
+#: compiled patient scenes an environment keeps (least recently used are dropped): as many
+#: as the largest built-in set (``train``), so training on it compiles each scene once
+#: and memory stays flat; a larger custom set is bounded by this (rebuilding scenes
+#: fragments the heap, so memory then creeps up slowly)
+MAX_CACHED_SESSIONS = 64
 OBS_BOUND = 10.0
 #: MuJoCo warnings after which the physics state is no longer the session's
 UNSTABLE_WARNINGS = (
