@@ -68,6 +68,7 @@ def run(args: argparse.Namespace) -> int:
                     for k, v in out.items()
                     if k != "rss_samples_mb"
                 ]
+                + [("rss by tenth (MB)", " ".join(f"{m:.0f}" for _, m in samples))]
             )
         )
     return 0
