@@ -18,8 +18,6 @@ armband draw from streams spawned from it at each reset.
 
 from __future__ import annotations
 
-import math
-
 import mujoco
 import numpy as np
 from mujoco import rollout
@@ -294,15 +292,11 @@ class CoupledSession:
         ``G`` is taken at the state predicted half-way through the coming rollout of
         ``horizon`` seconds (``q + qdot horizon / 2``); plain floats: it runs per rollout.
         """
-        g = self.device.gravity
         qpos, qvel = self.data.qpos, self.data.qvel
         half = 0.5 * horizon
         q2 = float(qpos[self._q2_adr]) + half * float(qvel[self._q2_dof])
         q3 = q2 + float(qpos[self._elbow_adr]) + half * float(qvel[self._elbow_dof])
-        g2 = g.g * (
-            g.m_u * (g.c_u * math.cos(q2) - g.b_u * math.sin(q2)) + g.m_f * g.l1 * math.cos(q2)
-        )
-        g3 = g.g * g.m_f * (g.c_f * math.cos(q3) - g.b_f * math.sin(q3))
+        g2, g3 = self.device.gravity.at(q2, q3)
         fr = self.model.actuator_forcerange
         for motor, lim, grav in zip(self._motor_ids, self._limits, (0.0, g2, g3), strict=True):
             fr[motor, 0] = -lim - grav

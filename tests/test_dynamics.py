@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import mujoco
 import numpy as np
+import pytest
 
 from rehab_gym import paper
 from rehab_gym.device.controller import PDGController
@@ -78,3 +79,12 @@ def test_pdg_is_eq24() -> None:
     )
     np.testing.assert_allclose(ctrl.command(q, qd, q_des, qd_des), expected, rtol=1e-15)
     assert gains.kp == (11.11, 13.51, 12.61) and gains.kd == (0.1, 0.1, 0.1)
+
+
+def test_gravity_in_plain_floats_equals_the_array_form(physics, rng) -> None:
+    for _ in range(20):
+        q = rng.uniform(-1.0, 1.0, 3)
+        g = physics.gravity(q)
+        assert physics.gravity.at(float(q[1]), float(q[2])) == pytest.approx(
+            (g[1], g[2]), abs=1e-15
+        )

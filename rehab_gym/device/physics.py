@@ -10,6 +10,7 @@ the ``q3`` tendon produces.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -67,6 +68,15 @@ class GravityModel:
         )
         g3 = self.g * self.m_f * (self.c_f * np.cos(q3) - self.b_f * np.sin(q3))
         return np.stack([np.zeros_like(q2), g2, g3], axis=-1)
+
+    def at(self, q2: float, q3: float) -> tuple[float, float]:
+        """``(G2, G3)`` at one configuration, in plain floats (``G1`` is zero)."""
+        g2 = self.g * (
+            self.m_u * (self.c_u * math.cos(q2) - self.b_u * math.sin(q2))
+            + self.m_f * self.l1 * math.cos(q2)
+        )
+        g3 = self.g * self.m_f * (self.c_f * math.cos(q3) - self.b_f * math.sin(q3))
+        return g2, g3
 
     @classmethod
     def from_model(cls, model: mujoco.MjModel) -> GravityModel:
