@@ -167,11 +167,8 @@ def emg_filter(n: int, repeats: int) -> dict[str, Any]:
 PROFILE_PARTS = (
     ("env.step, all", "step", "rehab_gym/envs/rehab_circle_v0.py"),
     ("  session: CoupledSession.run", "run", "rehab_gym/session.py"),
-    ("    physics: MuJoCo rollouts", "<built-in method mujoco._rollout.rollout>", "~"),
-    ("    patient controller: plan", "plan", "rehab_gym/physiology/neural.py"),
-    ("      static optimisation (batched)", "min_activation_batch", "static_optimization.py"),
-    ("      excitations (efference copy)", "_excitations", "rehab_gym/physiology/neural.py"),
-    ("      inverse dynamics (mj_inverse)", "<built-in method mujoco._functions.mj_inverse>", "~"),
+    ("    compiled loop: mj_step + patient controller", "run_ticks", "compiled/session_loop.py"),
+    ("    patient: noise and the loop's arguments", "compiled_args", "physiology/neural.py"),
     ("    patient controller: begin", "begin", "rehab_gym/physiology/neural.py"),
     ("      target joints (arm IK)", "_target_joints", "rehab_gym/physiology/neural.py"),
     ("      muscle curves", "muscle_gains", "rehab_gym/physiology/neural.py"),

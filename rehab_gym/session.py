@@ -24,6 +24,7 @@ from mujoco import rollout
 from numpy.typing import NDArray
 
 from rehab_gym import paper
+from rehab_gym.compiled import session_loop
 from rehab_gym.device.controller import PDGController
 from rehab_gym.device.physics import MOTORS, T_DEVICE_FROM_MJ, DevicePhysics
 from rehab_gym.physiology.emg import Armband
@@ -66,6 +67,23 @@ TICK_FIELDS = (
 )
 
 
+#: MuJoCo's warnings after which it resets the data (a diverging simulation)
+UNSTABLE_WARNINGS = (
+    mujoco.mjtWarning.mjWARN_BADQPOS,
+    mujoco.mjtWarning.mjWARN_BADQVEL,
+    mujoco.mjtWarning.mjWARN_BADQACC,
+    mujoco.mjtWarning.mjWARN_BADCTRL,
+)
+
+#: the patient's arguments of the compiled loop for a session without a patient
+_NO_PATIENT = (
+    np.uint64(0), np.uint64(0), *(np.zeros(3) for _ in range(4)), np.zeros((0, 5, 3)),
+    np.zeros((0, 8)), np.zeros((0, 3)), np.zeros((3, 8)), np.zeros(8), (0.0,) * 7,
+    np.zeros((0, 8)), np.zeros((1, 3)), np.zeros((1, 3)), np.zeros(1, np.int64), np.zeros(3),
+    np.zeros(3), np.zeros(8),
+)  # fmt: skip
+
+
 class UnstableSimulation(RuntimeError):
     """A rollout stopped early: MuJoCo found a diverging state (a non-finite or huge
     position, velocity, acceleration or control), warned and reset its data."""
@@ -104,6 +122,10 @@ class CoupledSession:
             how the session is cut into :meth:`run` calls.
         gains: PD gains of the device (default Table 1's circle gains).
         ts_samples: time constant of the paper's EMG kernel filter (samples).
+        compiled: run the blocks in one compiled call
+            (:func:`rehab_gym.compiled.session_loop.run_ticks`); ``False`` runs the
+            readable reference form (Python blocks and :mod:`mujoco.rollout`), which
+            gives the same session, about ten times slower.
     """
 
     def __init__(
@@ -112,8 +134,10 @@ class CoupledSession:
         rng: np.random.Generator,
         gains: paper.PDGains | None = None,
         ts_samples: float = DEFAULT_TS_SAMPLES,
+        compiled: bool = True,
     ) -> None:
         self.patient = patient
+        self.compiled = compiled
         self.rng = rng
         gains = gains or paper.pdg_gains("circle")
         self.model = build_scene(patient, pd_gains=gains)
@@ -166,6 +190,15 @@ class CoupledSession:
         self._motor_ids = [int(a) for a in idx.motors]
         self._limits = [float(v) for v in self.device.torque_limit]
         self._motor_force_cols = np.concatenate([sensor_cols(f"{a}_force") for a in MOTORS])
+        # what the compiled loop needs, in its types
+        self._kernel_args = (
+            np.asarray(self._motor_ids, np.int64), np.asarray(self._limits, np.float64),
+            self.device.gravity.params,
+            (self._q2_adr, self._elbow_adr, self._q2_dof, self._elbow_dof),
+        )  # fmt: skip
+        self._arm_cols = np.array(
+            [idx.arm_qpos, self._arm_qpos_cols, idx.arm_dof, self._arm_qvel_cols], np.int64
+        )
 
     def reset(
         self, start_position: Array | None = None, rng: np.random.Generator | None = None
@@ -226,34 +259,12 @@ class CoupledSession:
         states = np.empty((n, self._nstate))
         sensors = np.empty((n, m.nsensordata))
         initial = self._get_state()
-        block = self.controller.block_ticks if self.controller is not None else n_ticks
         if self.controller is not None:
             self.controller.begin(trajectory, t_start, n_ticks)
-        tick = 0
-        while tick < n_ticks:
-            k = min(block, n_ticks - tick)
-            s0, s1 = tick * STEPS_PER_TICK, (tick + k) * STEPS_PER_TICK
-            if self.controller is not None:
-                exc = self.controller.plan(d, k)
-                controls[s0:s1, self.index.muscles] = np.repeat(exc, STEPS_PER_TICK, axis=0)
-            for r0 in range(s0, s1, LIMIT_UPDATE_TICKS * STEPS_PER_TICK):
-                r1 = min(s1, r0 + LIMIT_UPDATE_TICKS * STEPS_PER_TICK)
-                self._shift_torque_limits((r1 - r0) * self.dt)
-                self._rollout.rollout_.rollout(
-                    [m], [d], r1 - r0, self._control_spec, self._get_state()[None],
-                    d.qacc_warmstart[None].copy(), controls[None, r0:r1],
-                        states[None, r0:r1], sensors[None, r0:r1], None,
-                )  # fmt: skip
-                expected = t_start + r1 * self.dt
-                if not abs(float(d.time) - expected) < 0.5 * self.dt:
-                    raise UnstableSimulation(
-                        f"the simulation became unstable near t = {t_start + r0 * self.dt:.3f}"
-                        " s: MuJoCo found a non-finite or huge state and reset it"
-                    )
-            if self.controller is not None and k > 1:
-                rows = states[s0 + STEPS_PER_TICK - 1 : s1 - 1 : STEPS_PER_TICK]
-                self.controller.observe(rows[:, self._arm_qpos_cols], rows[:, self._arm_qvel_cols])
-            tick += k
+        if self.compiled:
+            self._run_compiled(controls, states, sensors, n_ticks, t_start)
+        else:
+            self._run_reference(controls, states, sensors, n_ticks, t_start)
         ticks_end = states[STEPS_PER_TICK - 1 :: STEPS_PER_TICK]
         if self.armband is not None:
             act_log = ticks_end[:, self._muscle_act_cols]
@@ -280,6 +291,67 @@ class CoupledSession:
             ("emg_filtered", filt_log),
         ):  # fmt: skip
             log.add(name, block_)  # type: ignore[arg-type]
+
+    def _run_compiled(
+        self, controls: Array, states: Array, sensors: Array, n_ticks: int, t_start: float
+    ) -> None:
+        """The blocks of :meth:`run` in one compiled call (same arithmetic as the reference)."""
+        m, d, c = self.model, self.data, self.controller
+        if c is not None:
+            patient_args = c.compiled_args(n_ticks)
+            block, muscles, muscle_act = c.block_ticks, self.index.muscles, self.index.muscle_act
+        else:
+            patient_args, block = _NO_PATIENT, n_ticks
+            muscles = muscle_act = np.zeros(0, np.int64)
+        motors, limits, gravity, device_cols = self._kernel_args
+        warnings = [d.warning[w].number for w in UNSTABLE_WARNINGS]
+        status = session_loop.run_ticks(
+            np.uint64(m._address), np.uint64(d._address), d.ctrl, d.qpos, d.qvel, d.act,
+            d.sensordata, m.actuator_forcerange, controls, states, sensors, STATE_SPEC,
+            n_ticks, STEPS_PER_TICK, block, LIMIT_UPDATE_TICKS, self.dt, t_start, motors,
+            limits, gravity, device_cols, c is not None, *patient_args, self._arm_cols,
+            muscles, muscle_act,
+        )  # fmt: skip
+        if status == session_loop.COMPLETED:  # a reset at the first step keeps the time
+            reset = [d.warning[w].number for w in UNSTABLE_WARNINGS] != warnings
+            status = 0 if reset else status
+        if status != session_loop.COMPLETED:
+            raise UnstableSimulation(
+                f"the simulation became unstable near t = {t_start + status * self.dt:.3f}"
+                " s: MuJoCo found a non-finite or huge state and reset it"
+            )
+
+    def _run_reference(
+        self, controls: Array, states: Array, sensors: Array, n_ticks: int, t_start: float
+    ) -> None:
+        """The blocks of :meth:`run`, readable: Python blocks and MuJoCo rollouts."""
+        d, m = self.data, self.model
+        block = self.controller.block_ticks if self.controller is not None else n_ticks
+        tick = 0
+        while tick < n_ticks:
+            k = min(block, n_ticks - tick)
+            s0, s1 = tick * STEPS_PER_TICK, (tick + k) * STEPS_PER_TICK
+            if self.controller is not None:
+                exc = self.controller.plan(d, k)
+                controls[s0:s1, self.index.muscles] = np.repeat(exc, STEPS_PER_TICK, axis=0)
+            for r0 in range(s0, s1, LIMIT_UPDATE_TICKS * STEPS_PER_TICK):
+                r1 = min(s1, r0 + LIMIT_UPDATE_TICKS * STEPS_PER_TICK)
+                self._shift_torque_limits((r1 - r0) * self.dt)
+                self._rollout.rollout_.rollout(
+                    [m], [d], r1 - r0, self._control_spec, self._get_state()[None],
+                    d.qacc_warmstart[None].copy(), controls[None, r0:r1],
+                        states[None, r0:r1], sensors[None, r0:r1], None,
+                )  # fmt: skip
+                expected = t_start + r1 * self.dt
+                if not abs(float(d.time) - expected) < 0.5 * self.dt:
+                    raise UnstableSimulation(
+                        f"the simulation became unstable near t = {t_start + r0 * self.dt:.3f}"
+                        " s: MuJoCo found a non-finite or huge state and reset it"
+                    )
+            if self.controller is not None and k > 1:
+                rows = states[s0 + STEPS_PER_TICK - 1 : s1 - 1 : STEPS_PER_TICK]
+                self.controller.observe(rows[:, self._arm_qpos_cols], rows[:, self._arm_qvel_cols])
+            tick += k
 
     def _get_state(self) -> Array:
         state = np.empty(self._nstate)

@@ -40,6 +40,18 @@ def device_xml_path() -> Path:
     return Path(str(resources.files("rehab_gym").joinpath("device/assets/dhgt.xml")))
 
 
+def gravity_at(params: tuple[float, ...], q2: float, q3: float) -> tuple[float, float]:
+    """``(G2, G3)`` of :class:`GravityModel` at one configuration, in plain floats.
+
+    ``params`` is :attr:`GravityModel.params`. Plain Python on purpose: the compiled
+    session loop compiles this same function.
+    """
+    g, m_u, c_u, b_u, m_f, l1, c_f, b_f = params
+    g2 = g * (m_u * (c_u * math.cos(q2) - b_u * math.sin(q2)) + m_f * l1 * math.cos(q2))
+    g3 = g * m_f * (c_f * math.cos(q3) - b_f * math.sin(q3))
+    return g2, g3
+
+
 @dataclass(frozen=True)
 class GravityModel:
     """The device's gravity vector ``G(q)`` in device coordinates (N m).
@@ -69,14 +81,14 @@ class GravityModel:
         g3 = self.g * self.m_f * (self.c_f * np.cos(q3) - self.b_f * np.sin(q3))
         return np.stack([np.zeros_like(q2), g2, g3], axis=-1)
 
+    @property
+    def params(self) -> tuple[float, ...]:
+        """``(g, m_u, c_u, b_u, m_f, l1, c_f, b_f)``, as :func:`gravity_at` takes them."""
+        return (self.g, self.m_u, self.c_u, self.b_u, self.m_f, self.l1, self.c_f, self.b_f)
+
     def at(self, q2: float, q3: float) -> tuple[float, float]:
         """``(G2, G3)`` at one configuration, in plain floats (``G1`` is zero)."""
-        g2 = self.g * (
-            self.m_u * (self.c_u * math.cos(q2) - self.b_u * math.sin(q2))
-            + self.m_f * self.l1 * math.cos(q2)
-        )
-        g3 = self.g * self.m_f * (self.c_f * math.cos(q3) - self.b_f * math.sin(q3))
-        return g2, g3
+        return gravity_at(self.params, q2, q3)
 
     @classmethod
     def from_model(cls, model: mujoco.MjModel) -> GravityModel:

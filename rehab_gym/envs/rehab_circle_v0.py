@@ -6,7 +6,6 @@ from collections import OrderedDict
 from typing import Any, ClassVar
 
 import gymnasium as gym
-import mujoco
 import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
@@ -15,7 +14,7 @@ from rehab_gym import paper
 from rehab_gym.physiology.emg_filter import DEFAULT_TS_SAMPLES, kernel_dc_gain
 from rehab_gym.physiology.muscles import effort_truth
 from rehab_gym.physiology.patient import Patient, resolve_patients
-from rehab_gym.session import CoupledSession, SessionLog
+from rehab_gym.session import UNSTABLE_WARNINGS, CoupledSession, SessionLog
 from rehab_gym.task.action_map import ActionMap
 from rehab_gym.task.circle_command import CircleCommand, MovingCircle
 from rehab_gym.task.reward import RewardWeights, reward_terms
@@ -35,13 +34,6 @@ OBS_FIELDS: tuple[tuple[str, float], ...] = (
 #: fragments the heap, so memory then creeps up slowly)
 MAX_CACHED_SESSIONS = 64
 OBS_BOUND = 10.0
-#: MuJoCo warnings after which the physics state is no longer the session's
-UNSTABLE_WARNINGS = (
-    mujoco.mjtWarning.mjWARN_BADQPOS,
-    mujoco.mjtWarning.mjWARN_BADQVEL,
-    mujoco.mjtWarning.mjWARN_BADQACC,
-    mujoco.mjtWarning.mjWARN_BADCTRL,
-)
 
 
 class RehabCircleEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):

@@ -35,7 +35,6 @@ corrects.
 from __future__ import annotations
 
 import math
-from collections import deque
 
 import mujoco
 import numpy as np
@@ -44,7 +43,7 @@ from numpy.typing import NDArray
 from rehab_gym.physiology.arm import ArmKinematics
 from rehab_gym.physiology.muscles import ACTIVATION_TIME_CONSTANTS, MUSCLES, MuscleCurves
 from rehab_gym.physiology.patient import Patient
-from rehab_gym.physiology.static_optimization import min_activation_batch
+from rehab_gym.physiology.static_optimization import DEFAULT_MU, min_activation_batch
 from rehab_gym.scene import SceneIndex, build_arm_model
 from rehab_gym.trajectories import Trajectory
 
@@ -52,6 +51,9 @@ Array = NDArray[np.float64]
 
 #: finite-difference step (s) for target velocities and accelerations
 FD_STEP = 0.002
+#: static optimisation's tolerance and iteration limit (see
+#: :func:`rehab_gym.physiology.static_optimization.min_activation`)
+SOLVER_TOL, SOLVER_MAX_ITER = 1e-10, 60
 #: how far ahead (s) the feedforward plans: one control period plus the activation rise time
 FEEDFORWARD_LEAD_S = 0.01
 
@@ -78,6 +80,8 @@ class PatientController:
         self.arm_data = mujoco.MjData(self.arm_model)
         # tendon coefficients: qfrc_arm = C^T f  (C: muscles x joints)
         self.coef = -np.array([m.moment_arms for m in MUSCLES])
+        self._coef_t = np.ascontiguousarray(self.coef.T)
+        self._lower = np.full(len(MUSCLES), float(patient.co_contraction))
         self.curves = MuscleCurves(model, index.muscles)
         self.delay_ticks = round(patient.feedback_delay_s / period)
         #: ticks :meth:`plan` can plan from measured states (the feedback is this old)
@@ -85,25 +89,35 @@ class PatientController:
         self.omega = 2 * np.pi * patient.stiffness_hz
         #: the feedforward plans for the end of the coming period plus the activation lag
         self.lead = FEEDFORWARD_LEAD_S
-        self._history: deque[tuple[Array, Array]] = deque(maxlen=self.delay_ticks + 1)
+        # the delay line: the arm's measured states, oldest first (at most delay + 1)
+        self._hist_q = np.zeros((self.delay_ticks + 1, 3))
+        self._hist_qd = np.zeros((self.delay_ticks + 1, 3))
+        self._hist_count = np.zeros(1, np.int64)
         self.last_torque = np.zeros(3)
         self.last_activation_target = np.zeros(len(MUSCLES))
         self._multipliers = np.zeros(3)  # static optimisation's warm start
 
     def reset(self, data: mujoco.MjData) -> None:
-        self._history.clear()
+        self._hist_count[0] = 0
         self.last_torque[:] = 0.0
         self.last_activation_target[:] = 0.0
         self._multipliers[:] = 0.0
-        self._history.append(self._arm_state(data))
+        self._remember(data)
 
-    def _arm_state(self, data: mujoco.MjData) -> tuple[Array, Array]:
-        return data.qpos[self.index.arm_qpos].copy(), data.qvel[self.index.arm_dof].copy()
+    def _remember(self, data: mujoco.MjData) -> None:
+        self.observe(data.qpos[self.index.arm_qpos][None], data.qvel[self.index.arm_dof][None])
 
     def observe(self, q: Array, qd: Array) -> None:
         """Remember the arm's measured states (rows) at the starts of the ticks just run."""
+        size = len(self._hist_q)
         for row_q, row_qd in zip(q, qd, strict=True):
-            self._history.append((row_q, row_qd))
+            n = int(self._hist_count[0])
+            if n == size:  # the oldest state leaves the delay line
+                self._hist_q[:-1] = self._hist_q[1:]
+                self._hist_qd[:-1] = self._hist_qd[1:]
+                n -= 1
+            self._hist_q[n], self._hist_qd[n] = row_q, row_qd
+            self._hist_count[0] = n + 1
 
     def _target_joints(
         self, trajectory: Trajectory, t: Array, t_past: Array
@@ -142,6 +156,34 @@ class PatientController:
         self._targets = (q_t, qd_t, qdd_t, q_tp, qd_tp, gains, bias @ self.coef)
         self._next = 0
 
+    def compiled_args(self, n_ticks: int) -> tuple:  # type: ignore[type-arg]
+        """The patient's part of :func:`rehab_gym.compiled.session_loop.run_ticks` for the
+        next ``n_ticks`` prepared ticks, which it then counts as planned.
+
+        Draws the ticks' motor noise at once (the same numbers, in the same order, as
+        :meth:`plan` draws block by block).
+        """
+        j0, j1 = self._next, self._next + n_ticks
+        if j1 > len(self._targets[0]):
+            raise ValueError(f"only {len(self._targets[0]) - j0} prepared ticks are left")
+        if self.rng is None:
+            raise RuntimeError("the patient controller has no generator: set .rng first")
+        self._next = j1
+        q_t, qd_t, qdd_t, q_tp, qd_tp, gains, bias_torque = (x[j0:j1] for x in self._targets)
+        targets = np.stack([q_t, qd_t, qdd_t, q_tp, qd_tp], axis=1)
+        noise = self.rng.standard_normal((n_ticks, len(MUSCLES)))
+        p, ad = self.patient, self.arm_data
+        params = (
+            float(self.omega), float(p.damping_ratio), float(p.motor_noise), float(self.period),
+            float(DEFAULT_MU), float(SOLVER_TOL), float(SOLVER_MAX_ITER),
+        )  # fmt: skip
+        return (
+            np.uint64(self.arm_model._address), np.uint64(ad._address), ad.qpos, ad.qvel,
+            ad.qacc, ad.qfrc_inverse, targets, gains, bias_torque, self._coef_t, self._lower,
+            params, noise, self._hist_q, self._hist_qd, self._hist_count, self._multipliers,
+            self.last_torque, self.last_activation_target,
+        )  # fmt: skip
+
     def plan(self, data: mujoco.MjData, n_ticks: int) -> Array:
         """Excitations (``n_ticks`` x 8, 0-1) for the next ``n_ticks`` prepared ticks.
 
@@ -157,12 +199,10 @@ class PatientController:
         self._next = j1
         q_t, qd_t, qdd_t, q_tp, qd_tp, gains, bias_torque = (x[j0:j1] for x in self._targets)
         p = self.patient
-        self._history.append(self._arm_state(data))
-        hist = list(self._history)
-        newest = len(hist) - 1
-        rows = [hist[max(0, newest - self.delay_ticks + j)] for j in range(n_ticks)]
-        q_del = np.array([r[0] for r in rows])
-        qd_del = np.array([r[1] for r in rows])
+        self._remember(data)
+        newest = int(self._hist_count[0]) - 1
+        rows = np.maximum(0, newest - self.delay_ticks + np.arange(n_ticks))
+        q_del, qd_del = self._hist_q[rows], self._hist_qd[rows]
         qdd = (
             qdd_t
             + self.omega**2 * (q_tp - q_del)
@@ -182,8 +222,9 @@ class PatientController:
         a_mat = self.coef.T[None, :, :] * gains[:, None, :]
         residual = torque - bias_torque
         a_star = min_activation_batch(
-            a_mat, residual, lower=p.co_contraction, warm_start=self._multipliers
-        )
+            a_mat, residual, lower=p.co_contraction, tol=SOLVER_TOL, max_iter=SOLVER_MAX_ITER,
+            warm_start=self._multipliers,
+        )  # fmt: skip
         if self.rng is None:
             raise RuntimeError("the patient controller has no generator: set .rng first")
         a_star = a_star * (1.0 + p.motor_noise * self.rng.standard_normal(a_star.shape))
@@ -195,23 +236,29 @@ class PatientController:
         """Excitations that bring the first-order activation to each row of ``targets`` in
         one period, starting from ``act``; within the block the activation is the
         patient's own prediction (the efference copy). Plain floats: eight muscles."""
-        t_act, t_deact = ACTIVATION_TIME_CONSTANTS
-        period, exp = self.period, math.exp
         a = act.tolist()
         out = []
         for row in targets.tolist():
             u_row = []
             for i, target in enumerate(row):
-                now = a[i]
-                scale = 0.5 + 1.5 * now
-                decay = (
-                    exp(-period / (t_act * scale))
-                    if target > now
-                    else exp(-period * scale / t_deact)
-                )
-                u = (target - now * decay) / (1.0 - decay)
-                u = 0.0 if u < 0.0 else (1.0 if u > 1.0 else u)
+                u, a[i] = excitation_step(a[i], target, self.period)
                 u_row.append(u)
-                a[i] = now * decay + u * (1.0 - decay)
             out.append(u_row)
         return np.array(out)
+
+
+def excitation_step(now: float, target: float, period: float) -> tuple[float, float]:
+    """The excitation (0-1) that brings MuJoCo's first-order activation from ``now`` to
+    ``target`` in ``period`` seconds, and the activation it reaches.
+
+    Plain Python on purpose: the compiled session loop compiles this same function.
+    """
+    t_act, t_deact = ACTIVATION_TIME_CONSTANTS
+    scale = 0.5 + 1.5 * now
+    if target > now:
+        decay = math.exp(-period / (t_act * scale))
+    else:
+        decay = math.exp(-period * scale / t_deact)
+    u = (target - now * decay) / (1.0 - decay)
+    u = 0.0 if u < 0.0 else (1.0 if u > 1.0 else u)
+    return u, now * decay + u * (1.0 - decay)

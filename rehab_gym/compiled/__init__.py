@@ -1,0 +1,11 @@
+"""Compiled (numba) forms of the loops that run at every physics step or control tick.
+
+Each compiled function has a readable reference in the package, and the tests compare
+the two: :mod:`~rehab_gym.compiled.static_optimization` solves the problems of
+:mod:`rehab_gym.physiology.static_optimization`, :mod:`~rehab_gym.compiled.session_loop`
+runs the blocks of :meth:`rehab_gym.session.CoupledSession.run` (device servos, patient
+controller and MuJoCo's ``mj_step``) in one call. :mod:`~rehab_gym.compiled.mujoco_c`
+lets compiled code call MuJoCo's C functions on the models and data of the Python
+bindings. numba caches the machine code on disk, so only the first use on a machine
+compiles (a few seconds).
+"""

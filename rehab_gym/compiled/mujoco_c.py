@@ -1,0 +1,70 @@
+"""MuJoCo's C functions, callable from numba-compiled code.
+
+The MuJoCo wheel ships ``libmujoco``; the Python bindings already use it, and its
+symbols are made visible to numba's linker here, so compiled code calls ``mj_step``,
+``mj_inverse`` and ``mj_getState`` directly on the ``mjModel``/``mjData`` behind
+:class:`mujoco.MjModel`/:class:`mujoco.MjData` (pass their ``_address``). The calls
+are resolved by name, which lets numba cache the compiled functions on disk.
+"""
+
+from __future__ import annotations
+
+import glob
+import os
+
+import llvmlite.binding as llvm
+import mujoco
+from llvmlite import ir
+from numba import types
+from numba.core import cgutils
+from numba.extending import intrinsic
+
+
+def _library() -> str:
+    folder = os.path.dirname(mujoco.__file__)
+    found = sorted(glob.glob(os.path.join(folder, f"libmujoco.so.{mujoco.__version__}")))
+    found = found or sorted(glob.glob(os.path.join(folder, "libmujoco*.so*")))
+    if not found:
+        raise ImportError(f"libmujoco not found next to the mujoco package in {folder}")
+    return found[0]
+
+
+llvm.load_library_permanently(_library())
+
+_I64 = ir.IntType(64)
+
+
+def _model_data_call(name: str):  # type: ignore[no-untyped-def]
+    """``void name(const mjModel*, mjData*)`` taking the two addresses as uint64."""
+
+    @intrinsic
+    def call(typingctx, model, data):  # type: ignore[no-untyped-def]
+        def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+            fnty = ir.FunctionType(ir.VoidType(), [_I64, _I64])
+            builder.call(cgutils.get_or_insert_function(builder.module, fnty, name), args)
+            return context.get_dummy_value()
+
+        return types.void(types.uint64, types.uint64), codegen
+
+    return call
+
+
+#: ``mj_step(m, d)``: one physics step
+mj_step = _model_data_call("mj_step")
+#: ``mj_inverse(m, d)``: inverse dynamics, result in ``qfrc_inverse``
+mj_inverse = _model_data_call("mj_inverse")
+
+
+@intrinsic
+def mj_get_state(typingctx, model, data, state, spec):  # type: ignore[no-untyped-def]
+    """``mj_getState(m, d, state, spec)``; ``state`` is the address of a float64 row."""
+
+    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+        i32 = ir.IntType(32)
+        fnty = ir.FunctionType(ir.VoidType(), [_I64, _I64, _I64, i32])
+        fn = cgutils.get_or_insert_function(builder.module, fnty, "mj_getState")
+        m, d, s, k = args
+        builder.call(fn, [m, d, s, builder.trunc(k, i32)])
+        return context.get_dummy_value()
+
+    return types.void(types.uint64, types.uint64, types.uint64, types.int64), codegen

@@ -1,0 +1,237 @@
+"""The session's blocks of ticks, compiled: patient controller, servo limits, ``mj_step``.
+
+:func:`run_ticks` does, in one call, what :meth:`rehab_gym.session.CoupledSession.run`
+does block by block in its reference form (``compiled=False``): for every block of up
+to ``delay + 1`` ticks the patient plans its excitations from the states already
+measured (delayed PD feedback on the target, the arm's inverse dynamics by MuJoCo's
+``mj_inverse``, minimum squared activation, motor noise, the excitation that reaches
+the activation in one tick, with the patient's own prediction of its activation within
+the block); then every physics step sets the controls and calls ``mj_step``, and the
+servos' torque limits are shifted by the gravity torque every
+:data:`rehab_gym.session.LIMIT_UPDATE_TICKS` ticks. The state and the sensors after
+every step are written out as :mod:`mujoco.rollout` would return them. The tests check
+that both forms give the same session.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from rehab_gym.compiled.mujoco_c import mj_get_state, mj_inverse, mj_step
+from rehab_gym.compiled.static_optimization import min_activation
+from rehab_gym.device.physics import gravity_at
+from rehab_gym.physiology.neural import excitation_step
+
+_gravity_at = njit(cache=True)(gravity_at)
+_excitation_step = njit(cache=True)(excitation_step)
+
+#: returned by :func:`run_ticks` when every step ran
+COMPLETED = -1
+
+
+@njit(cache=True)
+def _append(hist_q, hist_qd, count, q, qd):  # type: ignore[no-untyped-def]
+    """Append one arm state to the delay line (oldest first, at most its length)."""
+    n = count[0]
+    size = hist_q.shape[0]
+    if n == size:
+        for i in range(size - 1):
+            hist_q[i] = hist_q[i + 1]
+            hist_qd[i] = hist_qd[i + 1]
+        n -= 1
+    hist_q[n] = q
+    hist_qd[n] = qd
+    count[0] = n + 1
+
+
+@njit(cache=True)
+def _plan(  # type: ignore[no-untyped-def]
+    j0,
+    k,
+    arm_m,
+    arm_d,
+    arm_qpos,
+    arm_qvel,
+    arm_qacc,
+    arm_qfrc,
+    targets,
+    gains,
+    bias_torque,
+    coef_t,
+    lower,
+    patient,
+    noise,
+    hist_q,
+    hist_qd,
+    count,
+    multipliers,
+    act_now,
+    last_torque,
+    last_target,
+    exc,
+):
+    """Excitations ``exc[:k]`` for the ``k`` ticks from prepared tick ``j0``.
+
+    ``targets`` (ticks, 5, 3): target position, velocity, acceleration at the planned time,
+    position and velocity at the delayed time; ``patient``: ``(omega, damping ratio, motor
+    noise, period, mu, tol, max_iter)``.
+    """
+    omega, zeta, motor_noise, period, mu, tol, max_iter = patient
+    delay = hist_q.shape[0] - 1
+    newest = count[0] - 1
+    n_m = coef_t.shape[1]
+    a_mat = np.empty((3, n_m))
+    residual = np.empty(3)
+    a_star = np.empty((k, n_m))
+    sol = np.empty(n_m)
+    warm0 = multipliers.copy()
+    warm = np.empty(3)
+    last_converged = False
+    for j in range(k):
+        row = max(0, newest - delay + j)
+        tgt = targets[j0 + j]
+        for i in range(3):
+            arm_qpos[i] = tgt[0, i]
+            arm_qvel[i] = tgt[1, i]
+            arm_qacc[i] = (
+                tgt[2, i]
+                + omega * omega * (tgt[3, i] - hist_q[row, i])
+                + 2.0 * zeta * omega * (tgt[4, i] - hist_qd[row, i])
+            )
+        mj_inverse(arm_m, arm_d)
+        for i in range(3):
+            residual[i] = arm_qfrc[i] - bias_torque[j0 + j, i]
+            last_torque[i] = arm_qfrc[i]
+            for m in range(n_m):
+                a_mat[i, m] = coef_t[i, m] * gains[j0 + j, m]
+        warm[:] = warm0  # every tick of a block starts from the block's multipliers
+        last_converged = min_activation(a_mat, residual, lower, mu, tol, int(max_iter), warm, sol)
+        for m in range(n_m):
+            a = sol[m] * (1.0 + motor_noise * noise[j0 + j, m])
+            a_star[j, m] = min(max(a, 0.0), 1.0)
+    if last_converged:
+        multipliers[:] = warm
+    last_target[:] = a_star[k - 1]
+    # the excitation that brings the first-order activation to each target in one period;
+    # within the block the activation is the patient's own prediction
+    a_pred = act_now.copy()
+    for j in range(k):
+        for m in range(n_m):
+            exc[j, m], a_pred[m] = _excitation_step(a_pred[m], a_star[j, m], period)
+
+
+@njit(cache=True)
+def run_ticks(  # type: ignore[no-untyped-def]
+    model,
+    data,
+    ctrl,
+    qpos,
+    qvel,
+    act,
+    sensordata,
+    forcerange,
+    controls,
+    states,
+    sensors,
+    state_spec,
+    n_ticks,
+    steps_per_tick,
+    block_ticks,
+    limit_ticks,
+    dt,
+    t_start,
+    motors,
+    limits,
+    gravity,
+    device_cols,
+    has_patient,
+    arm_model,
+    arm_data,
+    arm_qpos,
+    arm_qvel,
+    arm_qacc,
+    arm_qfrc,
+    targets,
+    gains,
+    bias_torque,
+    coef_t,
+    lower,
+    patient,
+    noise,
+    hist_q,
+    hist_qd,
+    count,
+    multipliers,
+    last_torque,
+    last_target,
+    arm_cols,
+    muscles,
+    muscle_act,
+):
+    """Run ``n_ticks`` ticks; returns :data:`COMPLETED`, or the index of the physics step
+    after which MuJoCo reset a diverging state.
+
+    ``controls`` (steps, nu) holds the servos' controls; the muscles' columns are filled
+    here. ``states`` and ``sensors`` (steps, ...) receive the state (``state_spec``) and
+    the sensor data after every step. ``gravity``:
+    :attr:`rehab_gym.device.physics.GravityModel.params`; ``device_cols``: qpos
+    addresses of the shoulder and elbow joints, then their dof addresses; ``arm_cols``
+    (4, 3): the arm's qpos addresses, its qpos columns in ``states``, its dof addresses
+    and its qvel columns in ``states``.
+    """
+    q2_adr, elbow_adr, q2_dof, elbow_dof = device_cols
+    n_m = muscles.shape[0]
+    nu = controls.shape[1]
+    exc = np.empty((max(block_ticks, 1), n_m))
+    act_now = np.empty(n_m)
+    arm_q, arm_qd = np.empty(3), np.empty(3)
+    tick = 0
+    while tick < n_ticks:
+        k = min(block_ticks, n_ticks - tick)
+        s0, s1 = tick * steps_per_tick, (tick + k) * steps_per_tick
+        if has_patient:
+            for i in range(3):
+                arm_q[i] = qpos[arm_cols[0, i]]
+                arm_qd[i] = qvel[arm_cols[2, i]]
+            _append(hist_q, hist_qd, count, arm_q, arm_qd)
+            for m in range(n_m):
+                act_now[m] = act[muscle_act[m]]
+            _plan(
+                tick, k, arm_model, arm_data, arm_qpos, arm_qvel, arm_qacc, arm_qfrc, targets,
+                gains, bias_torque, coef_t, lower, patient, noise, hist_q, hist_qd, count,
+                multipliers, act_now, last_torque, last_target, exc,
+            )  # fmt: skip
+            for s in range(s0, s1):
+                j = (s - s0) // steps_per_tick
+                for m in range(n_m):
+                    controls[s, muscles[m]] = exc[j, m]
+        r0 = s0
+        while r0 < s1:
+            r1 = min(s1, r0 + limit_ticks * steps_per_tick)
+            # PD + G within the motor limit: G at the state predicted half-way through
+            half = 0.5 * (r1 - r0) * dt
+            q2 = qpos[q2_adr] + half * qvel[q2_dof]
+            q3 = q2 + qpos[elbow_adr] + half * qvel[elbow_dof]
+            g2, g3 = _gravity_at(gravity, q2, q3)
+            for i, grav in ((0, 0.0), (1, g2), (2, g3)):
+                forcerange[motors[i], 0] = -limits[i] - grav
+                forcerange[motors[i], 1] = limits[i] - grav
+            for s in range(r0, r1):
+                for a in range(nu):
+                    ctrl[a] = controls[s, a]
+                mj_step(model, data)
+                mj_get_state(model, data, states[s].ctypes.data, state_spec)
+                sensors[s] = sensordata
+                if not abs(states[s, 0] - (t_start + (s + 1) * dt)) < 0.5 * dt:
+                    return s
+            r0 = r1
+        if has_patient:
+            for j in range(1, k):  # the arm's states at the starts of the following ticks
+                row = states[s0 + j * steps_per_tick - 1]
+                for i in range(3):
+                    arm_q[i] = row[arm_cols[1, i]]
+                    arm_qd[i] = row[arm_cols[3, i]]
+                _append(hist_q, hist_qd, count, arm_q, arm_qd)
+        tick += k
+    return COMPLETED
