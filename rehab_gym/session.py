@@ -280,9 +280,10 @@ class CoupledSession:
         pre = np.vstack([initial[None], states[:-1]])
         q_log = pre[:, self._device_qpos_cols] @ T_DEVICE_FROM_MJ.T
         qd_log = pre[:, self._device_qvel_cols] @ T_DEVICE_FROM_MJ.T
-        cmd_log = self.pdg.command(q_log, qd_log, q_des, qd_des)
+        g_log = self.device.gravity(q_log)
+        cmd_log = self.pdg.command(q_log, qd_log, q_des, qd_des, gravity=g_log)
         _, sat = self.pdg.saturate(cmd_log)
-        tau = sensors[:, self._motor_force_cols] + self.device.gravity(q_log)
+        tau = sensors[:, self._motor_force_cols] + g_log
         for name, block_ in (
             ("time", times), ("tip", sensors[:, self._tip_cols]), ("desired", des.position),
             ("q", q_log), ("q_desired", q_des), ("torque_command", cmd_log), ("torque", tau),

@@ -28,13 +28,19 @@ class PDGController:
     torque_limit: tuple[float, float, float]
 
     def command(
-        self, q: ArrayLike, qdot: ArrayLike, q_des: ArrayLike, qdot_des: ArrayLike
+        self,
+        q: ArrayLike,
+        qdot: ArrayLike,
+        q_des: ArrayLike,
+        qdot_des: ArrayLike,
+        gravity: Array | None = None,
     ) -> Array:
-        """The unsaturated eq. (24) torque (N m)."""
+        """The unsaturated eq. (24) torque (N m); ``gravity``: ``G(q)`` if already known."""
         q = np.asarray(q, dtype=float)
         err = q - np.asarray(q_des, dtype=float)
         derr = np.asarray(qdot, dtype=float) - np.asarray(qdot_des, dtype=float)
-        return -self.gains.kp_array * err - self.gains.kd_array * derr + self.gravity(q)
+        g = self.gravity(q) if gravity is None else gravity
+        return -self.gains.kp_array * err - self.gains.kd_array * derr + g
 
     def saturate(self, tau: ArrayLike) -> tuple[Array, NDArray[np.bool_]]:
         """Clip ``tau`` to the limits; also return which joints saturated."""
