@@ -63,9 +63,10 @@ def make_pdg_servos(spec: mujoco.MjSpec, gains: paper.PDGains) -> None:
     the exact gravity torque of the model at every step.
 
     The motor limit applies to the whole eq. (24) torque: the PD part is clamped by the
-    actuator's ``forcerange``, which the session shifts by ``-G(q)`` (at the state
-    predicted half-way through each rollout, :meth:`rehab_gym.session.CoupledSession.run`),
-    so ``|PD + G| <= limit`` holds up to the change of ``G`` within one rollout. Force
+    actuator's ``forcerange``, which the session shifts by ``-G(q)`` every
+    :data:`rehab_gym.session.LIMIT_UPDATE_TICKS` ticks (at the state predicted half-way
+    to the next shift), so ``|PD + G| <= limit`` holds up to the change of ``G`` in that
+    time. Force
     sensors named ``<motor>_force`` read the PD part back.
 
     The scene integrates with MuJoCo's semi-implicit Euler, which keeps the joints'

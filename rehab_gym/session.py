@@ -7,10 +7,14 @@ at every physics step from the measured state. The session advances in blocks of
 ticks: the patient controller plans a block's excitations from the states already
 measured (its feedback is ``delay`` old, so a block is up to ``delay + 1`` ticks, see
 :mod:`rehab_gym.physiology.neural`), the device's desired motion is known in advance,
-and the block is simulated open loop by :mod:`mujoco.rollout` in rollouts of at most
-:data:`LIMIT_UPDATE_TICKS` ticks, which return every physics step's state and sensors.
-The armband then turns the activations into EMG. The same loop serves the tracking
-demo, the assessment spiral, the effort map and the environment.
+and the block is simulated open loop, shifting the servos' torque limits every
+:data:`LIMIT_UPDATE_TICKS` ticks. By default the blocks of a :meth:`CoupledSession.run`
+go to one compiled call (:func:`rehab_gym.compiled.session_loop.run_ticks`, MuJoCo's
+``mj_step`` called from numba); ``compiled=False`` runs the same blocks in Python with
+:mod:`mujoco.rollout` (the reference; the tests compare the two). Either way every
+physics step's state and sensors come back, and the logs and the armband's EMG follow
+from them. The same loop serves the tracking demo, the assessment spiral, the effort
+map and the environment.
 
 Every random draw comes from the one generator handed in: the motor noise and the
 armband draw from streams spawned from it at each reset.
@@ -39,9 +43,9 @@ Array = NDArray[np.float64]
 
 #: physics steps per patient-control / EMG tick (1 kHz / 200 Hz)
 STEPS_PER_TICK = 5
-#: ticks per rollout at most: before each rollout the servos' torque limits are shifted
-#: by the gravity torque of the state predicted half-way through it
-#: (see :func:`rehab_gym.scene.make_pdg_servos`)
+#: ticks between shifts of the servos' torque limits by the gravity torque of the state
+#: predicted half-way to the next shift (see :func:`rehab_gym.scene.make_pdg_servos`);
+#: in the reference form each such stretch is one rollout
 LIMIT_UPDATE_TICKS = 5
 #: the state MuJoCo's rollout returns for every step
 STATE_SPEC = int(mujoco.mjtState.mjSTATE_FULLPHYSICS)
@@ -240,7 +244,7 @@ class CoupledSession:
         The desired joint motion of the whole stretch is computed at once (it does not
         depend on the state) and becomes the servos' controls
         ``Kp q_d + Kd qdot_d`` at every physics step; the patient's excitations are
-        planned block by block; each block runs as one or more MuJoCo rollouts.
+        planned block by block (see the module docstring).
         """
         if n_ticks <= 0:
             return

@@ -104,3 +104,15 @@ def test_compiled_session_reports_a_blown_up_state() -> None:
     s.data.qvel[:] = 1e12
     with pytest.raises(UnstableSimulation, match=r"unstable near t = 0\.00"):
         s.run(Circle(radius=0.05), 4)
+
+
+def test_the_compiled_loop_is_given_only_prepared_ticks() -> None:
+    s = CoupledSession(DEFAULT_PATIENT, np.random.default_rng(0))
+    ctl = s.controller
+    assert ctl is not None
+    ctl.begin(Circle(radius=0.05), 0.0, 5)
+    with pytest.raises(ValueError, match="prepared ticks"):
+        ctl.compiled_args(6)
+    ctl.rng = None
+    with pytest.raises(RuntimeError, match="no generator"):
+        ctl.compiled_args(5)

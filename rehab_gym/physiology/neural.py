@@ -27,6 +27,9 @@ up to ``delay_ticks + 1`` ticks can be planned from the states already measured;
 The excitation of step 5 needs the activation at each tick; within a block the patient
 uses its own prediction of it (an efference copy: the same first-order activation model
 that chose the excitation), and the activation MuJoCo measured at the block's start.
+:meth:`PatientController.plan` is the readable form of a block; the session's compiled
+loop (:mod:`rehab_gym.compiled.session_loop`) runs the same steps from
+:meth:`PatientController.compiled_args`, and the tests compare the two.
 
 The patient does not know the robot's force; it acts as a disturbance the feedback
 corrects.
