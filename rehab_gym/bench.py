@@ -196,6 +196,8 @@ def environment_profile(session_s: float) -> dict[str, Any]:
     policy = FixedCircle(env.action_map)
     steps = round(session_s / env.decision_s)
     obs, _ = env.reset(seed=0)
+    env.step(policy.predict(obs)[0])  # loads the compiled loop outside the profile
+    obs, _ = env.reset(seed=0)
     profiler = cProfile.Profile()
     profiler.enable()
     for _ in range(steps):

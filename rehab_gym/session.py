@@ -89,8 +89,8 @@ _NO_PATIENT = (
 
 
 class UnstableSimulation(RuntimeError):
-    """A rollout stopped early: MuJoCo found a diverging state (a non-finite or huge
-    position, velocity, acceleration or control), warned and reset its data."""
+    """MuJoCo found a diverging state (a non-finite or huge position, velocity,
+    acceleration or control), warned and reset its data: the session cannot go on."""
 
 
 class SessionLog:
@@ -129,7 +129,7 @@ class CoupledSession:
         compiled: run the blocks in one compiled call
             (:func:`rehab_gym.compiled.session_loop.run_ticks`); ``False`` runs the
             readable reference form (Python blocks and :mod:`mujoco.rollout`), which
-            gives the same session, about ten times slower.
+            gives the same session, slower (the tests compare the two).
     """
 
     def __init__(

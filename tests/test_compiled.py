@@ -116,3 +116,11 @@ def test_the_compiled_loop_is_given_only_prepared_ticks() -> None:
     ctl.rng = None
     with pytest.raises(RuntimeError, match="no generator"):
         ctl.compiled_args(5)
+
+
+def test_a_non_finite_request_never_counts_as_converged(rng) -> None:
+    a_mat, r, lower = next(_problems(rng, 1, 10.0))
+    warm, out = np.array([0.1, -0.2, 0.3]), np.empty(8)
+    r[1] = np.nan
+    assert not compiled_so.min_activation(a_mat, r, np.full(8, lower), 1e4, 1e-10, 60, warm, out)
+    np.testing.assert_array_equal(warm, [0.1, -0.2, 0.3])  # the next tick's warm start is kept

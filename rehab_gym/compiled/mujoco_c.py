@@ -5,6 +5,11 @@ symbols are made visible to numba's linker here, so compiled code calls ``mj_ste
 ``mj_inverse`` and ``mj_getState`` directly on the ``mjModel``/``mjData`` behind
 :class:`mujoco.MjModel`/:class:`mujoco.MjData` (pass their ``_address``). The calls
 are resolved by name, which lets numba cache the compiled functions on disk.
+
+Unlike the bindings, which turn a MuJoCo error (``mju_error``, e.g. an invalid model
+option) into :class:`mujoco.FatalError`, a MuJoCo error inside compiled code ends the
+process with MuJoCo's message; the scenes here are compiled and checked by the
+bindings first, and MuJoCo's warnings (unstable state, full buffers) are not errors.
 """
 
 from __future__ import annotations
@@ -19,14 +24,17 @@ from numba import types
 from numba.core import cgutils
 from numba.extending import intrinsic
 
+#: the library's file name in the mujoco wheels (Linux, macOS, Windows)
+_LIBRARY_PATTERNS = ("libmujoco.so.{v}", "libmujoco*.so*", "libmujoco*.dylib", "mujoco*.dll")
+
 
 def _library() -> str:
     folder = os.path.dirname(mujoco.__file__)
-    found = sorted(glob.glob(os.path.join(folder, f"libmujoco.so.{mujoco.__version__}")))
-    found = found or sorted(glob.glob(os.path.join(folder, "libmujoco*.so*")))
-    if not found:
-        raise ImportError(f"libmujoco not found next to the mujoco package in {folder}")
-    return found[0]
+    for pattern in _LIBRARY_PATTERNS:
+        found = sorted(glob.glob(os.path.join(folder, pattern.format(v=mujoco.__version__))))
+        if found:
+            return found[0]
+    raise ImportError(f"the MuJoCo library was not found in the mujoco package ({folder})")
 
 
 llvm.load_library_permanently(_library())

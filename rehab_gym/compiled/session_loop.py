@@ -15,6 +15,9 @@ that both forms give the same session.
 
 from __future__ import annotations
 
+import hashlib
+from pathlib import Path
+
 import numpy as np
 from numba import njit
 
@@ -23,6 +26,37 @@ from rehab_gym.compiled.static_optimization import min_activation
 from rehab_gym.device.physics import gravity_at
 from rehab_gym.physiology.neural import excitation_step
 
+#: files (package-relative) whose functions and constants this module's cached machine code
+#: contains; numba notices a change of this file only
+DEPENDENCIES = (
+    "compiled/mujoco_c.py", "compiled/static_optimization.py", "device/physics.py",
+    "physiology/neural.py", "physiology/muscles.py",
+)  # fmt: skip
+
+
+def _drop_stale_cache() -> None:
+    """numba recompiles a cached function when its own source file changes, not when a
+    function it calls from another file does: drop this module's cache when one of the
+    :data:`DEPENDENCIES` changed since it was written."""
+    package = Path(__file__).resolve().parents[1]
+    digest = hashlib.sha256(b"".join((package / f).read_bytes() for f in DEPENDENCIES))
+    cache = Path(__file__).with_name("__pycache__")
+    stamp = cache / f"{Path(__file__).stem}.dependencies.sha256"
+    try:
+        if stamp.read_text() == digest.hexdigest():
+            return
+    except OSError:
+        pass
+    try:
+        for stale in cache.glob(f"{Path(__file__).stem}.*.nb[ic]"):
+            stale.unlink()
+        cache.mkdir(exist_ok=True)
+        stamp.write_text(digest.hexdigest())
+    except OSError:  # a read-only installation: its sources do not change
+        pass
+
+
+_drop_stale_cache()
 _gravity_at = njit(cache=True)(gravity_at)
 _excitation_step = njit(cache=True)(excitation_step)
 

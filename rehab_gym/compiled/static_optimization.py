@@ -72,7 +72,8 @@ def min_activation(a_mat, r, lower, mu, tol, max_iter, warm, out):  # type: igno
     ``a_mat`` (joints, muscles), ``r`` (joints,), ``lower`` (muscles,). The dual Newton
     iteration starts from the multipliers ``warm`` (joints,), which are overwritten with
     the solution's when it converges. Returns True if Newton converged, False if the
-    active-set fallback solved it.
+    active-set fallback solved it (or the request was not finite: then ``out`` is not
+    either, and ``warm`` is left as it was).
     """
     n_j, n_m = a_mat.shape
     upper = 1.0 - lower
@@ -84,7 +85,7 @@ def min_activation(a_mat, r, lower, mu, tol, max_iter, warm, out):  # type: igno
         rr[i] = s
     scale = 0.0
     for i in range(n_j):
-        scale = max(scale, abs(rr[i]))
+        scale = max(scale, abs(rr[i]))  # a NaN request leaves no problem converged (above)
     scale = tol * (1.0 + scale)
     inv2mu = 0.5 / mu
     lam = warm.copy()
@@ -97,14 +98,15 @@ def min_activation(a_mat, r, lower, mu, tol, max_iter, warm, out):  # type: igno
     d_old = _dual(lam, rr, inv2mu, z, zc)
     converged = False
     for _ in range(max_iter):
-        worst = 0.0
+        small = True  # written so that a NaN never counts as converged
         for i in range(n_j):
             s = rr[i] - lam[i] / mu
             for m in range(n_m):
                 s -= a_mat[i, m] * zc[m]
             grad[i] = s
-            worst = max(worst, abs(s))
-        if worst <= scale:
+            if not abs(s) <= scale:
+                small = False
+        if small:
             converged = True
             break
         for i in range(n_j):

@@ -164,7 +164,7 @@ class PatientController:
         next ``n_ticks`` prepared ticks, which it then counts as planned.
 
         Draws the ticks' motor noise at once (the same numbers, in the same order, as
-        :meth:`plan` draws block by block).
+        :meth:`plan` draws block by block over a run that completes).
         """
         j0, j1 = self._next, self._next + n_ticks
         if j1 > len(self._targets[0]):
