@@ -82,3 +82,22 @@ def test_bench_quick_smoke(capsys) -> None:
         "peak_memory_one_env_mb",
     ):
         assert key in out
+
+
+@pytest.mark.parametrize("suffix", [".gif", ".mp4"])
+def test_video_writes_one_frame_per_decision(tmp_path, capsys, suffix) -> None:
+    import imageio.v3 as iio
+
+    out = tmp_path / f"fixed{suffix}"
+    args = ["video", "--policy", "fixed", "--session", "1", "--out", str(out), "--json"]
+    assert main(args) == 0
+    assert json.loads(capsys.readouterr().out)["frames"] == 10
+    frames = iio.imread(out, index=None) if suffix == ".gif" else list(iio.imiter(out))
+    assert len(frames) == 10 and frames[0].shape[-1] == 3
+    assert [p.name for p in tmp_path.iterdir()] == [out.name]  # no temporary file left
+
+
+def test_video_refuses_a_zero_frame_rate(tmp_path) -> None:
+    proc = run_cli("video", "--fps", "0", "--out", str(tmp_path / "v.gif"))
+    assert proc.returncode == 2 and "positive whole number" in proc.stderr
+    assert "Traceback" not in proc.stderr

@@ -11,7 +11,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from rehab_gym.cli.common import emit_json, positive_float, table
+from rehab_gym.cli.common import emit_json, positive_float, positive_int, table
 
 NAME = "video"
 HELP = "record a session with a policy to an .mp4 (or .gif)"
@@ -22,13 +22,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--patient", default="default", metavar="ID")
     p.add_argument("--session", type=positive_float, default=30.0, metavar="S")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--fps", type=int, default=10, help="frames per second (one per decision)")
+    p.add_argument(
+        "--fps", type=positive_int, default=10, help="frames per second (one per decision)"
+    )
     p.add_argument("--out", type=Path, required=True, metavar="FILE")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
 
 
 def run(args: argparse.Namespace) -> int:
-    import imageio.v2 as imageio
+    import imageio.v3 as iio
     import numpy as np
     from PIL import Image, ImageDraw
 
@@ -39,6 +41,7 @@ def run(args: argparse.Namespace) -> int:
         parse_policies,
     )
     from rehab_gym.envs.rehab_circle_v0 import RehabCircleEnv
+    from rehab_gym.io_utils import atomic_write_bytes
     from rehab_gym.physiology.patient import get_patient
 
     if args.out.suffix.lower() not in (".mp4", ".gif"):
@@ -71,9 +74,10 @@ def run(args: argparse.Namespace) -> int:
         frames.append(np.asarray(img))
     env.close()
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = args.out.with_name(f".{args.out.stem}.tmp{args.out.suffix}")
-    imageio.mimsave(tmp, frames, fps=args.fps)
-    tmp.replace(args.out)
+    suffix = args.out.suffix.lower()
+    timing = {"fps": args.fps} if suffix == ".mp4" else {"duration": 1000 / args.fps, "loop": 0}
+    encoded = iio.imwrite("<bytes>", np.stack(frames), extension=suffix, **timing)
+    atomic_write_bytes(args.out, encoded)
     out = {
         "out": str(args.out),
         "frames": len(frames),
