@@ -57,7 +57,7 @@ def test_warm_start_gives_the_same_answer(rng) -> None:
 
 
 @pytest.mark.parametrize("lower", [0.0, 0.05])
-def test_batch_solves_each_problem_as_the_single_solver_does(rng, lower) -> None:
+def test_a_batch_solves_each_problem_as_if_alone(rng, lower) -> None:
     from rehab_gym.physiology.static_optimization import min_activation_batch
 
     for _ in range(20):
@@ -66,8 +66,14 @@ def test_batch_solves_each_problem_as_the_single_solver_does(rng, lower) -> None
         a_mat = rng.choice([-1.0, 1.0], (1, 3, 8)) * np.abs(rng.normal(size=(k, 3, 8))) * 30 * mask
         r = rng.normal(size=(k, 3)) * rng.choice([1.0, 10.0, 60.0], (k, 1))
         warm = rng.normal(size=3) * 0.01
-        single = np.array([min_activation(a_mat[i], r[i], lower=lower) for i in range(k)])
+        alone = np.array([min_activation(a_mat[i], r[i], lower=lower) for i in range(k)])
         batch = min_activation_batch(a_mat, r, lower=lower, warm_start=warm)
         assert batch.shape == (k, 8)
-        np.testing.assert_allclose(batch, single, atol=1e-7)
+        np.testing.assert_allclose(batch, alone, atol=1e-7)
         assert np.all(batch >= lower - 1e-12) and np.all(batch <= 1.0 + 1e-12)
+        for i in range(k):  # and each is scipy's minimum
+            c, c_ref = (
+                cost(a_mat[i], r[i], batch[i], lower),
+                cost(a_mat[i], r[i], reference(a_mat[i], r[i], lower), lower),
+            )
+            assert c <= c_ref * (1 + 1e-9) + 1e-12

@@ -12,8 +12,9 @@ as ``A`` has three rows); requests far beyond the muscles' strength, where Newto
 fall back to scipy's bounded least squares. Tests compare both with scipy.
 
 :func:`min_activation_batch` solves many such problems at once (the patient
-controller plans several 200 Hz ticks together); each problem reaches the same
-tolerance as :func:`min_activation` would give it.
+controller plans several 200 Hz ticks together), :func:`min_activation` one. The
+session's compiled loop uses :mod:`rehab_gym.compiled.static_optimization`, the same
+method one problem at a time, which the tests compare with these.
 """
 
 from __future__ import annotations
@@ -26,67 +27,6 @@ Array = NDArray[np.float64]
 
 #: weight of the torque residual against the activation cost, per (N m)^2
 DEFAULT_MU = 1e4
-
-
-def _dual(a_mat: Array, r: Array, mu: float, lam: Array, upper: Array) -> float:
-    z = a_mat.T @ lam
-    phi = np.where(z <= 0.0, 0.0, np.where(z >= upper, upper * z - 0.5 * upper**2, 0.5 * z * z))
-    return float(lam @ r - lam @ lam / (2.0 * mu) - phi.sum())
-
-
-def min_activation(
-    a_mat: Array,
-    r: Array,
-    mu: float = DEFAULT_MU,
-    lower: Array | float = 0.0,
-    tol: float = 1e-10,
-    max_iter: int = 60,
-    warm_start: Array | None = None,
-) -> Array:
-    """Activations in ``[lower, 1]`` minimising ``|a - lower|^2 + mu |A a - r|^2``.
-
-    ``lower`` is a floor (e.g. co-contraction) below which no muscle relaxes; the cost
-    counts activation above it, and the floor's own torque is accounted for, so a
-    co-contraction adds stiffness without disturbing the net torque. ``warm_start``
-    (length = joints) holds the multipliers of a previous, similar problem and is
-    updated in place with this problem's, which makes a 200 Hz sequence cheap.
-
-    Solved in the dual: with multipliers ``lam`` (one per joint) the optimal activations
-    are ``a = clip(A^T lam, 0, 1)`` and ``lam`` solves the piecewise-linear equation
-    ``A clip(A^T lam, 0, 1) + lam / mu = r``, which a damped semismooth Newton method
-    on the concave dual finds in a few 3 x 3 solves.
-    """
-    n_j, n_m = a_mat.shape
-    lo = np.broadcast_to(np.asarray(lower, dtype=float), (n_m,))
-    upper = 1.0 - lo
-    r = r - a_mat @ lo
-    lam = np.zeros(n_j) if warm_start is None else warm_start.copy()
-    eye = np.eye(n_j) / mu
-    scale = tol * (1.0 + float(np.abs(r).max(initial=0.0)))
-    d_old = _dual(a_mat, r, mu, lam, upper)
-    for _ in range(max_iter):
-        z = a_mat.T @ lam
-        grad = r - lam / mu - a_mat @ np.clip(z, 0.0, upper)
-        if np.abs(grad).max() <= scale:
-            if warm_start is not None:
-                warm_start[:] = lam
-            return lo + np.clip(z, 0.0, upper)
-        free = (z > 0.0) & (z < upper)
-        af = a_mat[:, free]
-        step = np.linalg.solve(af @ af.T + eye, grad)
-        t, slope = 1.0, float(grad @ step)
-        while True:
-            d_new = _dual(a_mat, r, mu, lam + t * step, upper)
-            if d_new >= d_old + 1e-4 * t * slope or t < 1e-8:
-                break
-            t *= 0.5
-        if t < 1e-8:
-            break
-        if warm_start is not None and not np.all(np.isfinite(lam + t * step)):
-            break
-        lam = lam + t * step
-        d_old = d_new
-    return lo + _bounded_least_squares(a_mat, r, mu, upper)
 
 
 def _dual_batch(lam: Array, r: Array, inv2mu: float, z: Array, zc: Array) -> Array:
@@ -109,8 +49,13 @@ def min_activation_batch(
     ``r`` is (k, joints); ``lower`` is shared by all problems; ``warm_start`` (joints,)
     starts every problem from the same multipliers and is updated in place with the last
     problem's, so a sequence of blocks keeps warm-starting. Returns (k, muscles).
-    The damped semismooth Newton iteration runs on all problems together (a converged
-    problem no longer moves); any that do not converge fall back to scipy's BVLS.
+
+    Solved in the dual: with multipliers ``lam`` (one per joint) the optimal activations
+    are ``a = clip(A^T lam, 0, 1 - lower)`` above the floor and ``lam`` solves the
+    piecewise-linear equation ``A clip(A^T lam, 0, 1 - lower) + lam / mu = r``, which a
+    damped semismooth Newton method on the concave dual finds in a few 3 x 3 solves. The
+    iteration runs on all problems together (a converged problem no longer moves); any
+    that do not converge fall back to scipy's BVLS.
     """
     k, n_j, n_m = a_mat.shape
     lo = np.broadcast_to(np.asarray(lower, dtype=float), (n_m,))
@@ -164,6 +109,30 @@ def min_activation_batch(
     if warm_start is not None and converged[-1]:
         warm_start[:] = lam[-1]
     return out
+
+
+def min_activation(
+    a_mat: Array,
+    r: Array,
+    mu: float = DEFAULT_MU,
+    lower: Array | float = 0.0,
+    tol: float = 1e-10,
+    max_iter: int = 60,
+    warm_start: Array | None = None,
+) -> Array:
+    """Activations in ``[lower, 1]`` minimising ``|a - lower|^2 + mu |A a - r|^2``.
+
+    One problem: ``a_mat`` (joints, muscles), ``r`` (joints,); solved as a batch of one
+    by :func:`min_activation_batch`. ``lower`` is a floor (e.g. co-contraction) below
+    which no muscle relaxes; the cost counts activation above it, and the floor's own
+    torque is accounted for, so a co-contraction adds stiffness without disturbing the
+    net torque. ``warm_start`` (length = joints) holds the multipliers of a previous,
+    similar problem and is updated in place with this problem's, which makes a 200 Hz
+    sequence cheap.
+    """
+    return min_activation_batch(
+        a_mat[None], np.asarray(r, dtype=float)[None], mu, lower, tol, max_iter, warm_start
+    )[0]
 
 
 def _bounded_least_squares(a_mat: Array, r: Array, mu: float, upper: Array) -> Array:
