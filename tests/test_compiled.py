@@ -124,3 +124,20 @@ def test_a_non_finite_request_never_counts_as_converged(rng) -> None:
     r[1] = np.nan
     assert not compiled_so.min_activation(a_mat, r, np.full(8, lower), 1e4, 1e-10, 60, warm, out)
     np.testing.assert_array_equal(warm, [0.1, -0.2, 0.3])  # the next tick's warm start is kept
+
+
+def test_the_loops_cache_is_dropped_when_a_file_it_compiles_in_changes(tmp_path) -> None:
+    from rehab_gym.compiled.session_loop import drop_stale_cache
+
+    module, dep = tmp_path / "loop.py", tmp_path / "dep.py"
+    module.write_text("# the loop")
+    dep.write_text("CONSTANT = 1")
+    cached = tmp_path / "__pycache__" / "loop.run-10.py311.nbi"
+    other = tmp_path / "__pycache__" / "dep.f-3.py311.nbi"
+    assert drop_stale_cache(module, (dep,))  # no stamp yet
+    cached.write_text("code")
+    other.write_text("code")
+    assert not drop_stale_cache(module, (dep,)) and cached.exists()  # unchanged: kept
+    dep.write_text("CONSTANT = 2")
+    assert drop_stale_cache(module, (dep,))
+    assert not cached.exists() and other.exists()  # only the loop's own cache goes

@@ -34,31 +34,34 @@ DEPENDENCIES = (
 )  # fmt: skip
 
 
-def _drop_stale_cache() -> None:
+def drop_stale_cache(module: Path, dependencies: tuple[Path, ...]) -> bool:
     """numba recompiles a cached function when its own source file changes, not when a
-    function it calls from another file does: drop this module's cache when one of the
-    :data:`DEPENDENCIES` changed since it was written."""
-    package = Path(__file__).resolve().parents[1]
-    digest = hashlib.sha256(b"".join((package / f).read_bytes() for f in DEPENDENCIES))
-    cache = Path(__file__).with_name("__pycache__")
-    stamp = cache / f"{Path(__file__).stem}.dependencies.sha256"
+    function it calls from another file does: drop ``module``'s numba cache when one of
+    ``dependencies`` changed since the cache was written. Returns True if it dropped it."""
+    digest = hashlib.sha256(b"".join(f.read_bytes() for f in dependencies)).hexdigest()
+    cache = module.with_name("__pycache__")
+    stamp = cache / f"{module.stem}.dependencies.sha256"
     try:
-        if stamp.read_text() == digest.hexdigest():
-            return
+        if stamp.read_text() == digest:
+            return False
     except OSError:
         pass
     try:
-        for stale in cache.glob(f"{Path(__file__).stem}.*.nb[ic]"):
+        for stale in cache.glob(f"{module.stem}.*.nb[ic]"):
             stale.unlink()
         cache.mkdir(exist_ok=True)
-        stamp.write_text(digest.hexdigest())
+        stamp.write_text(digest)
     except OSError:  # a read-only installation: its sources do not change
         pass
+    return True
 
 
-_drop_stale_cache()
-_gravity_at = njit(cache=True)(gravity_at)
-_excitation_step = njit(cache=True)(excitation_step)
+_PACKAGE = Path(__file__).resolve().parents[1]
+drop_stale_cache(Path(__file__), tuple(_PACKAGE / f for f in DEPENDENCIES))
+# not cached on their own (their own caches would not notice a change of a constant they
+# use from another file): they are compiled into run_ticks, whose cache the check covers
+_gravity_at = njit(gravity_at)
+_excitation_step = njit(excitation_step)
 
 #: returned by :func:`run_ticks` when every step ran
 COMPLETED = -1
