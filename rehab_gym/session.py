@@ -81,10 +81,12 @@ UNSTABLE_WARNINGS = (
 
 #: the patient's arguments of the compiled loop for a session without a patient
 _NO_PATIENT = (
-    np.uint64(0), np.uint64(0), *(np.zeros(3) for _ in range(4)), np.zeros((0, 5, 3)),
-    np.zeros((0, 8)), np.zeros((0, 3)), np.zeros((3, 8)), np.zeros(8), (0.0,) * 7,
-    np.zeros((0, 8)), np.zeros((1, 3)), np.zeros((1, 3)), np.zeros(1, np.int64), np.zeros(3),
-    np.zeros(3), np.zeros(8),
+    (
+        np.uint64(0), np.uint64(0), *(np.zeros(3) for _ in range(4)), np.zeros((0, 5, 3)),
+        np.zeros((0, 8)), np.zeros((0, 3)), np.zeros((3, 8)), np.zeros(8), (0.0,) * 7,
+        np.zeros((0, 8)), np.zeros(3), np.zeros(3), np.zeros(8),
+    ),
+    (np.zeros((1, 3)), np.zeros((1, 3)), np.zeros(1, np.int64)),
 )  # fmt: skip
 
 

@@ -68,8 +68,10 @@ COMPLETED = -1
 
 
 @njit(cache=True)
-def _append(hist_q, hist_qd, count, q, qd):  # type: ignore[no-untyped-def]
-    """Append one arm state to the delay line (oldest first, at most its length)."""
+def _append(delay_line, q, qd):  # type: ignore[no-untyped-def]
+    """Append one arm state to the delay line ``(q rows, qd rows, [count])``, oldest first,
+    at most its length."""
+    hist_q, hist_qd, count = delay_line
     n = count[0]
     size = hist_q.shape[0]
     if n == size:
@@ -83,38 +85,23 @@ def _append(hist_q, hist_qd, count, q, qd):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True)
-def _plan(  # type: ignore[no-untyped-def]
-    j0,
-    k,
-    arm_m,
-    arm_d,
-    arm_qpos,
-    arm_qvel,
-    arm_qacc,
-    arm_qfrc,
-    targets,
-    gains,
-    bias_torque,
-    coef_t,
-    lower,
-    patient,
-    noise,
-    hist_q,
-    hist_qd,
-    count,
-    multipliers,
-    act_now,
-    last_torque,
-    last_target,
-    exc,
-):
+def _plan(j0, k, plan, delay_line, act_now, exc):  # type: ignore[no-untyped-def]
     """Excitations ``exc[:k]`` for the ``k`` ticks from prepared tick ``j0``.
 
-    ``targets`` (ticks, 5, 3): target position, velocity, acceleration at the planned time,
-    position and velocity at the delayed time; ``patient``: ``(omega, damping ratio, motor
-    noise, period, mu, tol, max_iter)``.
+    ``plan`` is the first part of
+    :meth:`rehab_gym.physiology.neural.PatientController.compiled_args`: the arm model's
+    and data's addresses and views, ``targets`` (ticks, 5, 3: target position, velocity,
+    acceleration at the planned time, position and velocity at the delayed time), the
+    muscles' gains and passive torque, the tendon coefficients, the activation floor,
+    ``(omega, damping ratio, motor noise, period, mu, tol, max_iter)``, the motor noise,
+    and the arrays it updates (multipliers, last torque, last activation target).
     """
-    omega, zeta, motor_noise, period, mu, tol, max_iter = patient
+    (
+        arm_m, arm_d, arm_qpos, arm_qvel, arm_qacc, arm_qfrc, targets, gains, bias_torque,
+        coef_t, lower, params, noise, multipliers, last_torque, last_target,
+    ) = plan  # fmt: skip
+    omega, zeta, motor_noise, period, mu, tol, max_iter = params
+    hist_q, hist_qd, count = delay_line
     delay = hist_q.shape[0] - 1
     newest = count[0] - 1
     n_m = coef_t.shape[1]
@@ -160,52 +147,11 @@ def _plan(  # type: ignore[no-untyped-def]
 
 @njit(cache=True)
 def run_ticks(  # type: ignore[no-untyped-def]
-    model,
-    data,
-    ctrl,
-    qpos,
-    qvel,
-    act,
-    sensordata,
-    forcerange,
-    controls,
-    states,
-    sensors,
-    state_spec,
-    n_ticks,
-    steps_per_tick,
-    block_ticks,
-    limit_ticks,
-    dt,
-    t_start,
-    motors,
-    limits,
-    gravity,
-    device_cols,
-    has_patient,
-    arm_model,
-    arm_data,
-    arm_qpos,
-    arm_qvel,
-    arm_qacc,
-    arm_qfrc,
-    targets,
-    gains,
-    bias_torque,
-    coef_t,
-    lower,
-    patient,
-    noise,
-    hist_q,
-    hist_qd,
-    count,
-    multipliers,
-    last_torque,
-    last_target,
-    arm_cols,
-    muscles,
+    model, data, ctrl, qpos, qvel, act, sensordata, forcerange, controls, states, sensors,
+    state_spec, n_ticks, steps_per_tick, block_ticks, limit_ticks, dt, t_start, motors,
+    limits, gravity, device_cols, has_patient, plan, delay_line, arm_cols, muscles,
     muscle_act,
-):
+):  # fmt: skip
     """Run ``n_ticks`` ticks; returns :data:`COMPLETED`, or the index of the physics step
     after which MuJoCo reset a diverging state.
 
@@ -215,7 +161,8 @@ def run_ticks(  # type: ignore[no-untyped-def]
     :attr:`rehab_gym.device.physics.GravityModel.params`; ``device_cols``: qpos
     addresses of the shoulder and elbow joints, then their dof addresses; ``arm_cols``
     (4, 3): the arm's qpos addresses, its qpos columns in ``states``, its dof addresses
-    and its qvel columns in ``states``.
+    and its qvel columns in ``states``; ``plan`` and ``delay_line``: the patient's parts,
+    from :meth:`rehab_gym.physiology.neural.PatientController.compiled_args`.
     """
     q2_adr, elbow_adr, q2_dof, elbow_dof = device_cols
     n_m = muscles.shape[0]
@@ -231,14 +178,10 @@ def run_ticks(  # type: ignore[no-untyped-def]
             for i in range(3):
                 arm_q[i] = qpos[arm_cols[0, i]]
                 arm_qd[i] = qvel[arm_cols[2, i]]
-            _append(hist_q, hist_qd, count, arm_q, arm_qd)
+            _append(delay_line, arm_q, arm_qd)
             for m in range(n_m):
                 act_now[m] = act[muscle_act[m]]
-            _plan(
-                tick, k, arm_model, arm_data, arm_qpos, arm_qvel, arm_qacc, arm_qfrc, targets,
-                gains, bias_torque, coef_t, lower, patient, noise, hist_q, hist_qd, count,
-                multipliers, act_now, last_torque, last_target, exc,
-            )  # fmt: skip
+            _plan(tick, k, plan, delay_line, act_now, exc)
             for s in range(s0, s1):
                 j = (s - s0) // steps_per_tick
                 for m in range(n_m):
@@ -269,6 +212,6 @@ def run_ticks(  # type: ignore[no-untyped-def]
                 for i in range(3):
                     arm_q[i] = row[arm_cols[1, i]]
                     arm_qd[i] = row[arm_cols[3, i]]
-                _append(hist_q, hist_qd, count, arm_q, arm_qd)
+                _append(delay_line, arm_q, arm_qd)
         tick += k
     return COMPLETED

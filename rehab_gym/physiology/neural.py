@@ -159,9 +159,10 @@ class PatientController:
         self._targets = (q_t, qd_t, qdd_t, q_tp, qd_tp, gains, bias @ self.coef)
         self._next = 0
 
-    def compiled_args(self, n_ticks: int) -> tuple:  # type: ignore[type-arg]
-        """The patient's part of :func:`rehab_gym.compiled.session_loop.run_ticks` for the
-        next ``n_ticks`` prepared ticks, which it then counts as planned.
+    def compiled_args(self, n_ticks: int) -> tuple[tuple, tuple]:  # type: ignore[type-arg]
+        """The patient's parts of :func:`rehab_gym.compiled.session_loop.run_ticks` for the
+        next ``n_ticks`` prepared ticks, which it then counts as planned: what a block's
+        plan needs and updates, and the delay line of measured arm states.
 
         Draws the ticks' motor noise at once (the same numbers, in the same order, as
         :meth:`plan` draws block by block over a run that completes).
@@ -180,12 +181,12 @@ class PatientController:
             float(self.omega), float(p.damping_ratio), float(p.motor_noise), float(self.period),
             float(DEFAULT_MU), float(SOLVER_TOL), float(SOLVER_MAX_ITER),
         )  # fmt: skip
-        return (
+        plan = (
             np.uint64(self.arm_model._address), np.uint64(ad._address), ad.qpos, ad.qvel,
             ad.qacc, ad.qfrc_inverse, targets, gains, bias_torque, self._coef_t, self._lower,
-            params, noise, self._hist_q, self._hist_qd, self._hist_count, self._multipliers,
-            self.last_torque, self.last_activation_target,
+            params, noise, self._multipliers, self.last_torque, self.last_activation_target,
         )  # fmt: skip
+        return plan, (self._hist_q, self._hist_qd, self._hist_count)
 
     def plan(self, data: mujoco.MjData, n_ticks: int) -> Array:
         """Excitations (``n_ticks`` x 8, 0-1) for the next ``n_ticks`` prepared ticks.
