@@ -94,6 +94,13 @@ class UnstableSimulation(RuntimeError):
     """MuJoCo found a diverging state (a non-finite or huge position, velocity,
     acceleration or control), warned and reset its data: the session cannot go on."""
 
+    @classmethod
+    def near(cls, t: float) -> UnstableSimulation:
+        return cls(
+            f"the simulation became unstable near t = {t:.3f} s: MuJoCo found a non-finite"
+            " or huge state and reset it"
+        )
+
 
 class SessionLog:
     """What a session records, in blocks. Device rate: 1 kHz; tick rate: 200 Hz.
@@ -323,10 +330,7 @@ class CoupledSession:
             reset = [d.warning[w].number for w in UNSTABLE_WARNINGS] != warnings
             status = 0 if reset else status
         if status != session_loop.COMPLETED:
-            raise UnstableSimulation(
-                f"the simulation became unstable near t = {t_start + status * self.dt:.3f}"
-                " s: MuJoCo found a non-finite or huge state and reset it"
-            )
+            raise UnstableSimulation.near(t_start + status * self.dt)
 
     def _run_reference(
         self, controls: Array, states: Array, sensors: Array, n_ticks: int, t_start: float
@@ -347,14 +351,11 @@ class CoupledSession:
                 self._rollout.rollout_.rollout(
                     [m], [d], r1 - r0, self._control_spec, self._get_state()[None],
                     d.qacc_warmstart[None].copy(), controls[None, r0:r1],
-                        states[None, r0:r1], sensors[None, r0:r1], None,
+                    states[None, r0:r1], sensors[None, r0:r1], None,
                 )  # fmt: skip
                 expected = t_start + r1 * self.dt
                 if not abs(float(d.time) - expected) < 0.5 * self.dt:
-                    raise UnstableSimulation(
-                        f"the simulation became unstable near t = {t_start + r0 * self.dt:.3f}"
-                        " s: MuJoCo found a non-finite or huge state and reset it"
-                    )
+                    raise UnstableSimulation.near(t_start + r0 * self.dt)
             if self.controller is not None and k > 1:
                 rows = states[s0 + STEPS_PER_TICK - 1 : s1 - 1 : STEPS_PER_TICK]
                 self.controller.observe(rows[:, self._arm_qpos_cols], rows[:, self._arm_qvel_cols])
