@@ -10,10 +10,10 @@ the ``q3`` tendon produces.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -40,15 +40,15 @@ def device_xml_path() -> Path:
     return Path(str(resources.files("rehab_gym").joinpath("device/assets/dhgt.xml")))
 
 
-def gravity_at(params: tuple[float, ...], q2: float, q3: float) -> tuple[float, float]:
-    """``(G2, G3)`` of :class:`GravityModel` at one configuration, in plain floats.
+def gravity_at(params: tuple[float, ...], q2: Any, q3: Any) -> tuple[Any, Any]:
+    """``(G2, G3)`` of :class:`GravityModel` at ``q2``, ``q3`` (floats or arrays).
 
-    ``params`` is :attr:`GravityModel.params`. Plain Python on purpose: the compiled
-    session loop compiles this same function.
+    ``params`` is :attr:`GravityModel.params`. The one form of the formula: the model's
+    array form and the compiled session loop (which compiles this function) both use it.
     """
     g, m_u, c_u, b_u, m_f, l1, c_f, b_f = params
-    g2 = g * (m_u * (c_u * math.cos(q2) - b_u * math.sin(q2)) + m_f * l1 * math.cos(q2))
-    g3 = g * m_f * (c_f * math.cos(q3) - b_f * math.sin(q3))
+    g2 = g * (m_u * (c_u * np.cos(q2) - b_u * np.sin(q2)) + m_f * l1 * np.cos(q2))
+    g3 = g * m_f * (c_f * np.cos(q3) - b_f * np.sin(q3))
     return g2, g3
 
 
@@ -73,13 +73,8 @@ class GravityModel:
 
     def __call__(self, q: ArrayLike) -> Array:
         q = np.asarray(q, dtype=float)
-        q2, q3 = q[..., 1], q[..., 2]
-        g2 = self.g * (
-            self.m_u * (self.c_u * np.cos(q2) - self.b_u * np.sin(q2))
-            + self.m_f * self.l1 * np.cos(q2)
-        )
-        g3 = self.g * self.m_f * (self.c_f * np.cos(q3) - self.b_f * np.sin(q3))
-        return np.stack([np.zeros_like(q2), g2, g3], axis=-1)
+        g2, g3 = gravity_at(self.params, q[..., 1], q[..., 2])
+        return np.stack([np.zeros_like(g2), g2, g3], axis=-1)
 
     @property
     def params(self) -> tuple[float, ...]:
@@ -88,7 +83,8 @@ class GravityModel:
 
     def at(self, q2: float, q3: float) -> tuple[float, float]:
         """``(G2, G3)`` at one configuration, in plain floats (``G1`` is zero)."""
-        return gravity_at(self.params, q2, q3)
+        g2, g3 = gravity_at(self.params, q2, q3)
+        return float(g2), float(g3)
 
     @classmethod
     def from_model(cls, model: mujoco.MjModel) -> GravityModel:
