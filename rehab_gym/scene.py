@@ -66,8 +66,8 @@ def make_pdg_servos(spec: mujoco.MjSpec, gains: paper.PDGains) -> None:
     actuator's ``forcerange``, which the session shifts by ``-G(q)`` every
     :data:`rehab_gym.session.LIMIT_UPDATE_TICKS` ticks (at the state predicted half-way
     to the next shift), so ``|PD + G| <= limit`` holds up to the change of ``G`` in that
-    time. Force
-    sensors named ``<motor>_force`` read the PD part back.
+    time. Force sensors named ``<motor>_force`` read the PD part back. Call it before the
+    arm is added: only the device's bodies are gravity-compensated.
 
     The scene integrates with MuJoCo's semi-implicit Euler, which keeps the joints'
     damping implicit but evaluates actuator forces at the start of each step: the servo
