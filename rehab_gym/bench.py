@@ -166,16 +166,12 @@ def emg_filter(n: int, repeats: int) -> dict[str, Any]:
 #: the parts of ``env.step`` the profile reports: (label, function name, defining module)
 PROFILE_PARTS = (
     ("env.step, all", "step", "rehab_gym/envs/rehab_circle_v0.py"),
-    ("  session: CoupledSession.run", "run", "rehab_gym/session.py"),
+    ("  session: CoupledSession.run_interval", "run_interval", "rehab_gym/session.py"),
     ("    compiled loop: mj_step + patient controller", "run_ticks", "compiled/session_loop.py"),
-    ("    patient: noise and the loop's arguments", "compiled_args", "physiology/neural.py"),
-    ("    patient controller: begin", "begin", "rehab_gym/physiology/neural.py"),
-    ("      target joints (arm IK)", "_target_joints", "rehab_gym/physiology/neural.py"),
-    ("      muscle curves", "muscle_gains", "rehab_gym/physiology/neural.py"),
-    ("    device IK of the desired path", "inverse", "rehab_gym/device/kinematics.py"),
-    ("    device joint velocities", "joint_velocity", "rehab_gym/device/kinematics.py"),
-    ("    armband samples", "samples", "rehab_gym/physiology/emg.py"),
-    ("    EMG filter", "process", "rehab_gym/physiology/emg_filter.py"),
+    ("    compiled: device IK, patient's ticks", "prepare_interval", "compiled/interval.py"),
+    ("    compiled: sampling the circle", "moving_circle", "compiled/interval.py"),
+    ("    armband: random draws", "draw", "rehab_gym/physiology/emg.py"),
+    ("    compiled: armband, filter, summary", "finish_interval", "compiled/interval.py"),
     ("  reward, observation, info", "_score", "rehab_gym/envs/rehab_circle_v0.py"),
 )
 

@@ -28,9 +28,11 @@ from mujoco import rollout
 from numpy.typing import NDArray
 
 from rehab_gym import paper
-from rehab_gym.compiled import session_loop
+from rehab_gym.compiled import interval, session_loop
 from rehab_gym.device.controller import PDGController
 from rehab_gym.device.physics import MOTORS, T_DEVICE_FROM_MJ, DevicePhysics
+from rehab_gym.geometry import Box
+from rehab_gym.interval import IntervalSummary
 from rehab_gym.physiology.emg import Armband
 from rehab_gym.physiology.emg_filter import DEFAULT_TS_SAMPLES, StreamingKernelFilter
 from rehab_gym.physiology.muscles import effort_truth
@@ -87,6 +89,16 @@ _NO_PATIENT = (
         np.zeros((0, 8)), np.zeros(3), np.zeros(3), np.zeros(8),
     ),
     (np.zeros((1, 3)), np.zeros((1, 3)), np.zeros(1, np.int64)),
+)  # fmt: skip
+#: what :func:`rehab_gym.compiled.interval.prepare_interval` and ``finish_interval`` take
+#: for the patient and the armband of a session without a patient
+_NO_PREPARE = (
+    (0.0,) * 5, 0.0, np.zeros((0, 3)), np.zeros((0, 2)), np.zeros(0), np.zeros((0, 10)),
+    np.zeros((0, 10)), np.zeros((0, 5, 3)), np.zeros((0, 8)), np.zeros((0, 3)),
+)  # fmt: skip
+_NO_EMG = (
+    False, STEPS_PER_TICK, np.zeros(0, np.int64), np.zeros((0, 8)), np.zeros((0, 8)),
+    np.zeros(8), np.zeros((8, 8)), np.zeros(8), (0.0, 0.0, 0.0), np.zeros((2, 8)),
 )  # fmt: skip
 
 
@@ -212,6 +224,17 @@ class CoupledSession:
         self._arm_cols = np.array(
             [idx.arm_qpos, self._arm_qpos_cols, idx.arm_dof, self._arm_qvel_cols], np.int64
         )
+        kin, gains = self.device.kinematics, self.pdg.gains
+        self._act_cols = np.asarray(self._muscle_act_cols, np.int64)
+        self._interval_args = (
+            (float(kin.l1), float(kin.l2), *(float(v) for v in kin.shoulder)),
+            (
+                self._device_qpos_cols.astype(np.int64), self._device_qvel_cols.astype(np.int64),
+                self._tip_cols.astype(np.int64), self._motor_force_cols.astype(np.int64),
+                (float(kin.l1), float(kin.l2)), self.device.gravity.params,
+            ),
+            (gains.kp_array, gains.kd_array, np.asarray(self._limits, np.float64)),
+        )  # fmt: skip
 
     def reset(
         self, start_position: Array | None = None, rng: np.random.Generator | None = None
@@ -275,7 +298,8 @@ class CoupledSession:
         if self.controller is not None:
             self.controller.begin(trajectory, t_start, n_ticks)
         if self.compiled:
-            self._run_compiled(controls, states, sensors, n_ticks, t_start)
+            patient_args = self.controller.compiled_args(n_ticks) if self.controller else None
+            self._run_compiled(controls, states, sensors, n_ticks, t_start, patient_args)
         else:
             self._run_reference(controls, states, sensors, n_ticks, t_start)
         ticks_end = states[STEPS_PER_TICK - 1 :: STEPS_PER_TICK]
@@ -306,13 +330,85 @@ class CoupledSession:
         ):  # fmt: skip
             log.add(name, block_)  # type: ignore[arg-type]
 
+    def run_interval(self, trajectory: Trajectory, n_ticks: int, box: Box) -> IntervalSummary:
+        """Advance ``n_ticks`` ticks as :meth:`run` does and return their summary
+        (:class:`~rehab_gym.interval.IntervalSummary`; ``box``: where the desired point
+        counts as inside). This is what the environment calls for every decision.
+
+        Compiled, no log is kept: three compiled calls
+        (:mod:`rehab_gym.compiled.interval`) prepare the path and the patient's ticks,
+        run the loop and sum what the summary needs; a trajectory with a
+        ``sample_into(t, position, velocity)`` method (the environment's
+        :class:`~rehab_gym.task.circle_command.MovingCircle`) is sampled compiled too. The
+        reference form runs :meth:`run` with a log and
+        :meth:`~rehab_gym.interval.IntervalSummary.from_log`. A target out of reach
+        raises before anything runs, in both forms.
+        """
+        if not self.compiled or n_ticks <= 0:
+            log = SessionLog()
+            self.run(trajectory, n_ticks, log)
+            return IntervalSummary.from_log(log.arrays(), box, self.device.kinematics)
+        m, d, c = self.model, self.data, self.controller
+        n = n_ticks * STEPS_PER_TICK
+        t_start = float(d.time)
+        times = t_start + self.dt * np.arange(n)
+        if c is not None:
+            times = np.concatenate([times, c.target_times(t_start, n_ticks).ravel()])
+        pos, vel = np.empty((len(times), 3)), np.empty((len(times), 3))
+        if hasattr(trajectory, "sample_into"):
+            trajectory.sample_into(times, pos, vel)
+        else:
+            sample = trajectory(times)
+            pos[:], vel[:] = sample.position, sample.velocity
+        controls, q_des, qd_des = np.zeros((n, m.nu)), np.empty((n, 3)), np.empty((n, 3))
+        kin, device, pdg = self._interval_args
+        if c is not None:
+            plan, delay_line, prepare, noise = c.interval_args(n_ticks)
+        else:
+            (plan, delay_line), prepare, noise = _NO_PATIENT, _NO_PREPARE, None
+        which, row = interval.prepare_interval(
+            pos, vel, n, kin, pdg[0], pdg[1], self._kernel_args[0], controls, q_des, qd_des,
+            c is not None, prepare,
+        )  # fmt: skip
+        if which != interval.REACHABLE:  # the reference's own error, with its message
+            if which == interval.DEVICE_OUT_OF_REACH:
+                self.device.kinematics.inverse(pos[row])
+            elif c is not None:
+                c.kin.inverse(pos[n + row])
+            raise RuntimeError(f"target {pos[row].tolist()} was found out of reach")
+        if c is not None:
+            c.rng.standard_normal(out=noise)  # type: ignore[union-attr]
+        states, sensors = np.empty((n, self._nstate)), np.empty((n, m.nsensordata))
+        initial = self._get_state()
+        self._run_compiled(
+            controls, states, sensors, n_ticks, t_start, None if c is None else (plan, delay_line)
+        )
+        if self.armband is not None:
+            carrier, emg_noise = self.armband.draw(n_ticks)
+            band = self.armband
+            kernel, z = self.emg_filter.compiled_args()
+            emg = (True, STEPS_PER_TICK, self._act_cols, carrier, emg_noise, band.gain,
+                   band.mixing_t, band.offset, kernel, z)  # fmt: skip
+        else:
+            emg = _NO_EMG
+        sums, emg_sum = np.empty(len(interval.SUMS)), np.empty(self.emg_filter.n_channels)
+        interval.finish_interval(
+            states, sensors, initial, pos, q_des, qd_des, device, pdg, (box.lo, box.hi), emg,
+            sums, emg_sum,
+        )  # fmt: skip
+        ticks = n_ticks if self.armband is not None else 0
+        return IntervalSummary.from_sums(
+            sums, emg_sum, n, ticks, len(self.index.muscle_act), pos[n - 1]
+        )
+
     def _run_compiled(
-        self, controls: Array, states: Array, sensors: Array, n_ticks: int, t_start: float
-    ) -> None:
-        """The blocks of :meth:`run` in one compiled call (same arithmetic as the reference)."""
+        self, controls: Array, states: Array, sensors: Array, n_ticks: int, t_start: float,
+        patient_args: tuple | None,  # type: ignore[type-arg]
+    ) -> None:  # fmt: skip
+        """The blocks of :meth:`run` in one compiled call (same arithmetic as the reference);
+        ``patient_args``: the plan and the delay line, ``None`` without a patient."""
         m, d, c = self.model, self.data, self.controller
         if c is not None:
-            patient_args = c.compiled_args(n_ticks)
             block, muscles, muscle_act = c.block_ticks, self.index.muscles, self.index.muscle_act
         else:
             patient_args, block = _NO_PATIENT, n_ticks

@@ -70,7 +70,7 @@ def test_bench_quick_smoke(capsys) -> None:
     # every profiled part was found, and the parts of the session lie within env.step
     assert all(p["s"] > 0 for p in parts.values()), parts
     assert parts["env.step, all"]["share"] == 1.0
-    assert parts["session: CoupledSession.run"]["s"] <= parts["env.step, all"]["s"]
+    assert parts["session: CoupledSession.run_interval"]["s"] <= parts["env.step, all"]["s"]
     for key in (
         "physics_limit",
         "environment",

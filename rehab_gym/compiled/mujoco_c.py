@@ -76,3 +76,35 @@ def mj_get_state(typingctx, model, data, state, spec):  # type: ignore[no-untype
         return context.get_dummy_value()
 
     return types.void(types.uint64, types.uint64, types.uint64, types.int64), codegen
+
+
+_F64 = ir.DoubleType()
+
+
+@intrinsic
+def mju_muscle_gain(typingctx, length, vel, lengthrange, acc0, prm):  # type: ignore[no-untyped-def]
+    """``mju_muscleGain(len, vel, lengthrange, acc0, prm)``: MuJoCo's active muscle gain;
+    ``lengthrange`` and ``prm`` are the addresses of float64 rows."""
+
+    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+        fnty = ir.FunctionType(_F64, [_F64, _F64, _I64, _F64, _I64])
+        return builder.call(
+            cgutils.get_or_insert_function(builder.module, fnty, "mju_muscleGain"), args
+        )
+
+    sig = types.float64(types.float64, types.float64, types.uint64, types.float64, types.uint64)
+    return sig, codegen
+
+
+@intrinsic
+def mju_muscle_bias(typingctx, length, lengthrange, acc0, prm):  # type: ignore[no-untyped-def]
+    """``mju_muscleBias(len, lengthrange, acc0, prm)``: MuJoCo's passive muscle force;
+    ``lengthrange`` and ``prm`` are the addresses of float64 rows."""
+
+    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+        fnty = ir.FunctionType(_F64, [_F64, _I64, _F64, _I64])
+        return builder.call(
+            cgutils.get_or_insert_function(builder.module, fnty, "mju_muscleBias"), args
+        )
+
+    return types.float64(types.float64, types.uint64, types.float64, types.uint64), codegen

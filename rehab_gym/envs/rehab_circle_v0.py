@@ -11,10 +11,10 @@ from gymnasium import spaces
 from numpy.typing import NDArray
 
 from rehab_gym import paper
+from rehab_gym.interval import IntervalSummary
 from rehab_gym.physiology.emg_filter import DEFAULT_TS_SAMPLES, kernel_dc_gain
-from rehab_gym.physiology.muscles import effort_truth
 from rehab_gym.physiology.patient import Patient, resolve_patients
-from rehab_gym.session import UNSTABLE_WARNINGS, CoupledSession, SessionLog
+from rehab_gym.session import UNSTABLE_WARNINGS, CoupledSession
 from rehab_gym.task.action_map import ActionMap
 from rehab_gym.task.circle_command import CircleCommand, MovingCircle
 from rehab_gym.task.reward import RewardWeights, reward_terms
@@ -252,13 +252,12 @@ class RehabCircleEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         s = self.session
         t0 = s.time
         path = self.command.plan(target_center, target_radius, t0, self.decision_s, self.omega)
-        log = SessionLog()
         reason = None
         try:
-            s.run(path, self.ticks_per_decision, log)
+            summary = s.run_interval(path, self.ticks_per_decision, self.box)
         except Exception as exc:  # a failure of the physics ends the session, it is not a crash
             reason = f"simulation failed: {type(exc).__name__}: {exc}"
-        arr = log.arrays()
+            summary = IntervalSummary.empty()
         if reason is None and not (
             np.all(np.isfinite(s.data.qpos)) and np.all(np.isfinite(s.data.qvel))
         ):
@@ -266,58 +265,42 @@ class RehabCircleEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         for bad in UNSTABLE_WARNINGS:  # MuJoCo resets the state when these occur
             if reason is None and s.data.warning[bad].number > 0:
                 reason = f"MuJoCo warning {bad.name}: the simulation became unstable"
-        obs, reward, info = self._score(arr, reason)
+        obs, reward, info = self._score(summary, reason)
         truncated = reason is not None or s.time >= self.session_s - 1e-9
         return obs, reward, False, truncated, info
 
-    def _score(self, arr: dict[str, NDArray], reason: str | None):  # type: ignore[no-untyped-def]
-        assert self.command is not None
-        if len(arr["time"]) == 0 or len(arr["n_emg"]) == 0:
-            arr = {k: np.zeros((1, 3)) if k in ("tip", "desired") else np.zeros((1,)) for k in arr}
-            arr["emg_filtered"] = np.zeros((1, 8))
-            arr["activation"] = np.zeros((1, 8))
-            arr["torque"] = np.zeros((1, 3))
-            arr["saturated"] = np.zeros((1, 3), dtype=bool)
-            arr["q"] = np.zeros((1, 3))
-        err = np.linalg.norm(arr["tip"] - arr["desired"], axis=1)
-        outside = ~self.box.contains(arr["desired"])
-        n_emg = float(np.mean(arr["n_emg"])) / self._mvc_norm
-        emg = np.mean(arr["emg_filtered"], axis=0) / self._mvc
+    def _score(self, summary: IntervalSummary, reason: str | None):  # type: ignore[no-untyped-def]
+        assert self.command is not None and self.session is not None
+        n_emg = summary.n_emg_mean / self._mvc_norm
+        emg = summary.emg_mean / self._mvc
         self._n_emg_sum += n_emg
         self._n_decisions += 1
-        tracking_mm = float(np.sqrt(np.mean(err**2)) * 1e3)
+        tracking_mm = summary.tracking_rmse_m * 1e3
         reward, terms = reward_terms(
             self.reward_weights,
             effort=n_emg,
             tracking_mm=tracking_mm,
             radius=self.command.radius,
             prescribed_radius=self.prescribed_radius,
-            outside_fraction=float(np.mean(outside)),
+            outside_fraction=summary.outside_fraction,
         )
-        force = (
-            self.session.device.kinematics.tip_force(arr["q"], arr["torque"])
-            if reason is None
-            else np.zeros((1, 3))
-        )  # type: ignore[union-attr]
-        self._last = {"emg": emg, "n_emg": n_emg, "target": arr["desired"][-1]}
+        self._last = {"emg": emg, "n_emg": n_emg, "target": summary.last_desired}
         obs = self._observation()
         if not np.isfinite(reward):
             reward, reason = -100.0, reason or "non-finite reward"
         info: dict[str, Any] = {
             "patient": self.patient.patient_id if self.patient else None,
             "reward_terms": terms,
-            "effort_truth": effort_truth(arr["activation"]),
+            "effort_truth": summary.effort_truth,
             "n_emg_mvc": n_emg,
             "tracking_rmse_mm": tracking_mm,
-            "tracking_rmse_xyz_mm": (
-                np.sqrt(np.mean((arr["tip"] - arr["desired"]) ** 2, axis=0)) * 1e3
-            ).tolist(),
+            "tracking_rmse_xyz_mm": [v * 1e3 for v in summary.tracking_rmse_xyz_m],
             "center_m": self.command.center.tolist(),
             "radius_m": float(self.command.radius),
-            "outside_box_fraction": float(np.mean(outside)),
-            "peak_force_n": float(np.max(np.linalg.norm(np.nan_to_num(force), axis=1))),
-            "saturation_fraction": float(arr["saturated"].any(axis=1).mean()),
-            "session_time_s": float(self.session.time),  # type: ignore[union-attr]
+            "outside_box_fraction": summary.outside_fraction,
+            "peak_force_n": summary.peak_force_n if reason is None else 0.0,
+            "saturation_fraction": summary.saturation_fraction,
+            "session_time_s": float(self.session.time),
         }
         if reason is not None:
             info["truncation_reason"] = reason

@@ -52,6 +52,23 @@ def mixing_matrix(rotation_rad: float = 0.0) -> NDArray[np.float64]:
     return depth[None, :] * np.exp(-(diff**2) / (2 * SPREAD_RAD**2))
 
 
+def armband_counts(
+    activation: NDArray[np.float64],
+    carrier: NDArray[np.float64],
+    noise: NDArray[np.float64],
+    gain: NDArray[np.float64],
+    mixing_t: NDArray[np.float64],
+    offset: NDArray[np.float64],
+) -> NDArray[np.int8]:
+    """Raw counts (n, 8 channels) from activations, unit carriers and sensor noise (n, 8)
+    (see the module docstring); ``mixing_t`` is ``W`` transposed.
+
+    Plain NumPy on purpose: the session's compiled interval compiles this same function.
+    """
+    raw = gain * ((AMPLITUDE_COUNTS * activation * carrier) @ mixing_t) + offset + noise
+    return np.minimum(np.maximum(np.rint(raw), COUNT_RANGE[0]), COUNT_RANGE[1]).astype(np.int8)
+
+
 class Armband:
     """Turns muscle activations into raw armband counts (200 Hz samples, one or a block).
 
@@ -66,6 +83,7 @@ class Armband:
     def __init__(self, patient: Patient, rng: np.random.Generator | None = None) -> None:
         self.rate_hz = EMG_SAMPLE_RATE_HZ
         self.mixing = mixing_matrix(patient.emg_rotation_rad)
+        self.mixing_t = np.ascontiguousarray(self.mixing.T)
         self.gain = np.asarray(patient.emg_gain, dtype=float)
         self.offset = np.asarray(patient.emg_offset_counts, dtype=float)
         self.noise_std = float(patient.emg_noise_counts)
@@ -104,7 +122,13 @@ class Armband:
     def samples(self, activation: NDArray[np.float64]) -> NDArray[np.int8]:
         """Raw samples (n, 8 counts) for a series of activations (n, 8 muscles), at 200 Hz."""
         act = np.asarray(activation, dtype=float)
-        n = len(act)
+        carrier, noise = self.draw(len(act))
+        return armband_counts(act, carrier, noise, self.gain, self.mixing_t, self.offset)
+
+    def draw(self, n: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """The random parts of the next ``n`` samples: the muscles' unit carriers (n, 8)
+        and the sensor noise (n, 8 counts). :meth:`samples` draws them and applies
+        :func:`armband_counts`; the session's compiled interval does the same."""
         carrier = np.empty((n, len(MUSCLE_NAMES)))
         filled = 0
         while filled < n:
@@ -114,12 +138,10 @@ class Armband:
             carrier[filled : filled + take] = self._block[self._pos : self._pos + take]
             self._pos += take
             filled += take
-        muscle_signal = AMPLITUDE_COUNTS * act * carrier
         if self._sensor_rng is None:
             raise RuntimeError("the armband has no generator: reset it with one")
         noise = self.noise_std * self._sensor_rng.standard_normal((n, EMG_CHANNELS))
-        raw = self.gain * (muscle_signal @ self.mixing.T) + self.offset + noise
-        return np.clip(np.rint(raw), *COUNT_RANGE).astype(np.int8)
+        return carrier, noise
 
     def mvc_amplitude(self) -> NDArray[np.float64]:
         """Expected rectified amplitude (counts) per channel with every muscle fully active.

@@ -225,6 +225,12 @@ class StreamingKernelFilter:
         """Return to the zero state (no past input)."""
         self._z[:] = 0.0
 
+    def compiled_args(self) -> tuple[tuple[float, float, float], NDArray[np.float64]]:
+        """``((b1, a1, a2), state)`` for compiled code that runs this filter's recursion
+        (:func:`rehab_gym.compiled.interval.finish_interval`): the nonzero coefficients
+        and the state array itself, which that code advances in place."""
+        return (float(self._b[1]), float(self._a[1]), float(self._a[2])), self._z
+
     def step(self, sample: ArrayLike) -> NDArray[np.float64]:
         """Feed one sample (shape ``(n_channels,)``) and return ``S`` at that sample."""
         x = np.asarray(sample, dtype=np.float64)

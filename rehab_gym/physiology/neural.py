@@ -86,6 +86,13 @@ class PatientController:
         self._coef_t = np.ascontiguousarray(self.coef.T)
         self._lower = np.full(len(MUSCLES), float(patient.co_contraction))
         self.curves = MuscleCurves(model, index.muscles)
+        # what MuJoCo's own muscle functions take, for the session's compiled interval
+        ids = np.asarray(index.muscles)
+        self._muscle_prm = tuple(
+            np.ascontiguousarray(a[ids])
+            for a in (model.actuator_lengthrange, model.actuator_acc0, model.actuator_gainprm,
+                      model.actuator_biasprm)
+        )  # fmt: skip
         self.delay_ticks = round(patient.feedback_delay_s / period)
         #: ticks :meth:`plan` can plan from measured states (the feedback is this old)
         self.block_ticks = self.delay_ticks + 1
@@ -122,17 +129,23 @@ class PatientController:
             self._hist_q[n], self._hist_qd[n] = row_q, row_qd
             self._hist_count[0] = n + 1
 
-    def _target_joints(
-        self, trajectory: Trajectory, t: Array, t_past: Array
-    ) -> tuple[Array, Array, Array, Array, Array]:
-        """Target joint position/velocity/acceleration at ``t``, position/velocity at ``t_past``.
+    def target_times(self, t: float, n_ticks: int) -> Array:
+        """The six times (ticks, 6) at which each of ``n_ticks`` ticks from ``t`` samples
+        the target: the planned time ``t_j + lead`` and the delayed time ``t_j - delay``,
+        each with its neighbours ``-+`` :data:`FD_STEP` (for central differences)."""
+        t_ticks = t + self.period * np.arange(n_ticks)
+        t_plan, t_past = t_ticks + self.lead, t_ticks - self.delay_ticks * self.period
+        h = FD_STEP
+        return np.stack([t_plan - h, t_plan, t_plan + h, t_past - h, t_past, t_past + h], axis=1)
 
-        One trajectory evaluation and one inverse kinematics for the six times each tick
-        needs; derivatives by central differences of step :data:`FD_STEP`. Rows: ticks.
+    def _target_joints(self, hand: Array) -> tuple[Array, Array, Array, Array, Array]:
+        """Target joint position/velocity/acceleration at the planned times, position and
+        velocity at the delayed times, from the target's positions ``hand`` (ticks, 6, 3)
+        at :meth:`target_times`: one inverse kinematics, then central differences of
+        step :data:`FD_STEP`. Rows: ticks.
         """
         h = FD_STEP
-        times = np.stack([t - h, t, t + h, t_past - h, t_past, t_past + h], axis=1)
-        q = self.kin.inverse(trajectory(times.ravel()).position).reshape(len(t), 6, 3)
+        q = self.kin.inverse(hand.reshape(-1, 3)).reshape(hand.shape)
         qd = (q[:, 2] - q[:, 0]) / (2 * h)
         qdd = (q[:, 2] - 2 * q[:, 1] + q[:, 0]) / h**2
         return q[:, 1], qd, qdd, q[:, 4], (q[:, 5] - q[:, 3]) / (2 * h)
@@ -150,11 +163,9 @@ class PatientController:
     def begin(self, trajectory: Trajectory, t: float, n_ticks: int) -> None:
         """Prepare the coming ``n_ticks`` ticks from time ``t``: the target's joint motion,
         and the muscles' gains at the planned states (they do not depend on the state)."""
-        t_ticks = t + self.period * np.arange(n_ticks)
-        delay = self.delay_ticks * self.period
-        q_t, qd_t, qdd_t, q_tp, qd_tp = self._target_joints(
-            trajectory, t_ticks + self.lead, t_ticks - delay
-        )
+        times = self.target_times(t, n_ticks)
+        hand = trajectory(times.ravel()).position.reshape(n_ticks, 6, 3)
+        q_t, qd_t, qdd_t, q_tp, qd_tp = self._target_joints(hand)
         gains, bias = self.muscle_gains(q_t, qd_t)  # the states the plan is for
         self._targets = (q_t, qd_t, qdd_t, q_tp, qd_tp, gains, bias @ self.coef)
         self._next = 0
@@ -176,17 +187,41 @@ class PatientController:
         q_t, qd_t, qdd_t, q_tp, qd_tp, gains, bias_torque = (x[j0:j1] for x in self._targets)
         targets = np.stack([q_t, qd_t, qdd_t, q_tp, qd_tp], axis=1)
         noise = self.rng.standard_normal((n_ticks, len(MUSCLES)))
+        return self._plan_args(targets, gains, bias_torque, noise), self.delay_line
+
+    def interval_args(self, n_ticks: int) -> tuple[tuple, tuple, tuple, Array]:  # type: ignore[type-arg]
+        """For the session's compiled interval (:mod:`rehab_gym.compiled.interval`): the
+        ``plan`` and the delay line of ``run_ticks``, what ``prepare_interval`` needs to
+        fill the plan's targets, gains and bias torques for ``n_ticks`` ticks (the arm's
+        geometry, the FD step, the tendon coefficients, MuJoCo's muscle parameters and
+        the arrays), and the motor-noise array, to be drawn once the ticks are prepared."""
+        n_m = len(MUSCLES)
+        targets, gains = np.empty((n_ticks, 5, 3)), np.empty((n_ticks, n_m))
+        bias_torque, noise = np.empty((n_ticks, 3)), np.empty((n_ticks, n_m))
+        arm = (*(float(v) for v in self.kin.shoulder), float(self.kin.upper), float(self.kin.lower))
+        prepare = (arm, FD_STEP, self.coef, *self._muscle_prm, targets, gains, bias_torque)
+        plan = self._plan_args(targets, gains, bias_torque, noise)
+        return plan, self.delay_line, prepare, noise
+
+    @property
+    def delay_line(self) -> tuple[Array, Array, NDArray[np.int64]]:
+        """The measured arm states, oldest first: ``(q rows, qd rows, [count])``."""
+        return self._hist_q, self._hist_qd, self._hist_count
+
+    def _plan_args(self, targets: Array, gains: Array, bias_torque: Array, noise: Array) -> tuple:  # type: ignore[type-arg]
+        """The ``plan`` tuple of :func:`rehab_gym.compiled.session_loop.run_ticks` for the
+        prepared ``targets`` (ticks, 5, 3), ``gains`` (ticks, 8), ``bias_torque``
+        (ticks, 3) and the motor ``noise`` (ticks, 8)."""
         p, ad = self.patient, self.arm_data
         params = (
             float(self.omega), float(p.damping_ratio), float(p.motor_noise), float(self.period),
             float(DEFAULT_MU), float(SOLVER_TOL), float(SOLVER_MAX_ITER),
         )  # fmt: skip
-        plan = (
+        return (
             np.uint64(self.arm_model._address), np.uint64(ad._address), ad.qpos, ad.qvel,
             ad.qacc, ad.qfrc_inverse, targets, gains, bias_torque, self._coef_t, self._lower,
             params, noise, self._multipliers, self.last_torque, self.last_activation_target,
         )  # fmt: skip
-        return plan, (self._hist_q, self._hist_qd, self._hist_count)
 
     def plan(self, data: mujoco.MjData, n_ticks: int) -> Array:
         """Excitations (``n_ticks`` x 8, 0-1) for the next ``n_ticks`` prepared ticks.

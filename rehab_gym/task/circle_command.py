@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from rehab_gym.compiled.interval import moving_circle
 from rehab_gym.trajectories import TrajectorySample
 
 Array = NDArray[np.float64]
@@ -50,6 +51,13 @@ class MovingCircle:
         vel = cd + self.radius_rate * u + r * du
         acc = 2 * self.radius_rate * du - r * self.omega**2 * u
         return TrajectorySample(pos, vel, acc)
+
+    def sample_into(self, t: Array, position: Array, velocity: Array) -> None:
+        """Position and velocity rows at the times ``t`` (n,) into (n, 3) arrays: the
+        same path as :meth:`__call__`, compiled (the session's compiled interval uses it)."""
+        params = (*self.center0, *self.center_rate, self.radius0, self.radius_rate, self.t0,
+                  self.omega)  # fmt: skip
+        moving_circle(tuple(float(v) for v in params), t, position, velocity)
 
 
 @dataclass

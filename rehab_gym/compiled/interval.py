@@ -1,0 +1,240 @@
+"""One stretch of a session, compiled: the desired path's joint motion, the patient's
+prepared ticks, and the stretch's summary.
+
+:meth:`rehab_gym.session.CoupledSession.run_interval` does in three compiled calls what
+:meth:`~rehab_gym.session.CoupledSession.run` with a log followed by
+:meth:`rehab_gym.interval.IntervalSummary.from_log` does in NumPy (the reference form,
+``compiled=False``; the tests compare the two):
+
+1. :func:`prepare_interval`: the device's inverse kinematics and joint velocities along
+   the desired path (the servos' controls ``Kp q_d + Kd qdot_d``), and the patient's
+   prepared ticks: the arm's inverse kinematics at the six times of each tick, central
+   differences, and MuJoCo's own muscle curves (``mju_muscleGain``, ``mju_muscleBias``);
+2. :func:`rehab_gym.compiled.session_loop.run_ticks`, the session's loop;
+3. :func:`finish_interval`: the armband's counts
+   (:func:`rehab_gym.physiology.emg.armband_counts`, compiled), the paper's kernel filter
+   by its exact recursion, and the sums the summary is made of (squared tracking error,
+   steps outside the box, saturated steps, the peak tip force, N_EMG, the filtered
+   channels, the squared activations).
+
+The random draws (motor noise, the armband's carriers and sensor noise) stay in Python,
+between the calls, in the reference form's order.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+from numba import njit
+
+from rehab_gym.compiled.mujoco_c import mju_muscle_bias, mju_muscle_gain
+from rehab_gym.compiled.session_loop import drop_stale_cache
+from rehab_gym.device.physics import gravity_at
+from rehab_gym.physiology.emg import armband_counts
+
+#: files (package-relative) whose functions and constants this module's cache contains
+DEPENDENCIES = ("compiled/mujoco_c.py", "device/physics.py", "physiology/emg.py")
+_PACKAGE = Path(__file__).resolve().parents[1]
+drop_stale_cache(Path(__file__), tuple(_PACKAGE / f for f in DEPENDENCIES))
+_gravity_at = njit(gravity_at)
+_armband_counts = njit(armband_counts)
+
+#: :func:`prepare_interval`'s ``which`` when every target is reachable, when one of the
+#: device's is not, and when one of the arm's is not
+REACHABLE, DEVICE_OUT_OF_REACH, ARM_OUT_OF_REACH = -1, 0, 1
+#: the sums :func:`finish_interval` writes, in order
+SUMS = (
+    "squared_error_x", "squared_error_y", "squared_error_z", "outside_steps",
+    "saturated_steps", "peak_force", "n_emg", "squared_activation",
+)  # fmt: skip
+_LARGEST = np.finfo(np.float64).max
+
+
+@njit(cache=True)
+def moving_circle(params, times, pos, vel):  # type: ignore[no-untyped-def]
+    """Position and velocity rows of :class:`rehab_gym.task.circle_command.MovingCircle`
+    at ``times``; ``params``: ``(c0 x, y, z, rate x, y, z, radius0, radius rate, t0, omega)``."""
+    c0x, c0y, c0z, cdx, cdy, cdz, r0, rd, t0, omega = params
+    for k in range(times.shape[0]):
+        t = times[k]
+        tau = t - t0
+        r = r0 + tau * rd
+        s, c = math.sin(omega * t), math.cos(omega * t)
+        pos[k, 0] = c0x + tau * cdx + r * s
+        pos[k, 1] = c0y + tau * cdy + r * 0.0
+        pos[k, 2] = c0z + tau * cdz + r * c
+        vel[k, 0] = cdx + rd * s + r * (c * omega)
+        vel[k, 1] = cdy + rd * 0.0 + r * (0.0 * omega)
+        vel[k, 2] = cdz + rd * c + r * (-s * omega)
+
+
+@njit(cache=True)
+def prepare_interval(  # type: ignore[no-untyped-def]
+    pos, vel, n_steps, kin, kp, kd, motors, controls, q_des, qd_des, has_patient, prepare
+):
+    """The servos' controls of the ``n_steps`` physics steps and the patient's ticks.
+
+    ``pos``, ``vel``: the desired path at the steps' times, then (with a patient) its
+    positions at the six times of each tick
+    (:meth:`rehab_gym.physiology.neural.PatientController.target_times`); ``kin``:
+    ``(l1, l2, shoulder x, y, z)`` of the device; ``prepare``: from
+    :meth:`~rehab_gym.physiology.neural.PatientController.interval_args`. Fills
+    ``q_des``, ``qd_des``, the servos' columns of ``controls`` and the plan's targets,
+    gains and bias torques. Returns ``(which, row)``: ``(REACHABLE, -1)``, or the first
+    target out of the device's reach (elbow-up branch, as
+    :meth:`rehab_gym.device.kinematics.DeviceKinematics.inverse`) or of the arm's (row
+    among the patient's), before anything is filled after it.
+    """
+    l1, l2, sx, sy, sz = kin
+    for k in range(n_steps):
+        dx, h, dz = pos[k, 0] - sx, pos[k, 1] - sy, pos[k, 2] - sz
+        r = math.hypot(dx, dz)
+        reach2 = r * r + h * h
+        reach = math.sqrt(reach2)
+        if not reach <= l1 + l2 or reach < abs(l1 - l2) + 1e-9 or r < 1e-9:
+            return DEVICE_OUT_OF_REACH, k
+        cos_beta = (l1 * l1 + reach2 - l2 * l2) / (2.0 * l1 * max(reach, 1e-300))
+        q1 = math.atan2(dx, dz)
+        q2 = math.atan2(h, r) + math.acos(min(max(cos_beta, -1.0), 1.0))
+        s2, c2 = math.sin(q2), math.cos(q2)
+        q3 = math.atan2(r - l1 * c2, -(h - l1 * s2))
+        # joint velocities: J(q) qd = v, solved in the turret's frame
+        s1, c1, s3, c3 = math.sin(q1), math.cos(q1), math.sin(q3), math.cos(q3)
+        vx, vy, vz = vel[k, 0], vel[k, 1], vel[k, 2]
+        radial, lateral = s1 * vx + c1 * vz, c1 * vx - s1 * vz
+        dr2, dr3 = -l1 * s2, l2 * c3
+        det = dr2 * l2 * s3 - dr3 * l1 * c2
+        qd = (lateral / (l1 * c2 + l2 * s3), (radial * l2 * s3 - dr3 * vy) / det,
+              (dr2 * vy - l1 * c2 * radial) / det)  # fmt: skip
+        q = (q1, q2, q3)
+        for i in range(3):
+            q_des[k, i] = q[i]
+            qd_des[k, i] = qd[i]
+            controls[k, motors[i]] = kp[i] * q[i] + kd[i] * qd[i]
+    if not has_patient:
+        return REACHABLE, -1
+    arm, fd, coef, lengthrange, acc0, gainprm, biasprm, targets, gains, bias_torque = prepare
+    ax, ay, az, upper, lower = arm
+    n_m = coef.shape[0]
+    q = np.empty((6, 3))
+    for j in range(targets.shape[0]):
+        for c in range(6):  # ArmKinematics.inverse at the tick's six times
+            row = n_steps + 6 * j + c
+            dx, dy, dz = pos[row, 0] - ax, pos[row, 1] - ay, pos[row, 2] - az
+            f, v = math.hypot(dx, dz), -dy
+            cos_e = (f * f + v * v - upper * upper - lower * lower) / (2 * upper * lower)
+            if not -1.0 < cos_e < 1.0:
+                return ARM_OUT_OF_REACH, 6 * j + c
+            e = math.acos(cos_e)
+            q[c, 0] = math.atan2(-dx, -dz)
+            q[c, 1] = math.atan2(f, v) - math.atan2(
+                lower * math.sin(e), upper + lower * math.cos(e)
+            )
+            q[c, 2] = e
+        for i in range(3):
+            targets[j, 0, i] = q[1, i]
+            targets[j, 1, i] = (q[2, i] - q[0, i]) / (2 * fd)
+            targets[j, 2, i] = (q[2, i] - 2 * q[1, i] + q[0, i]) / (fd * fd)
+            targets[j, 3, i] = q[4, i]
+            targets[j, 4, i] = (q[5, i] - q[3, i]) / (2 * fd)
+            bias_torque[j, i] = 0.0
+        for m in range(n_m):  # fixed tendons: L = C q; MuJoCo's muscle curves
+            length = velocity = 0.0
+            for i in range(3):
+                length += targets[j, 0, i] * coef[m, i]
+                velocity += targets[j, 1, i] * coef[m, i]
+            lr, a0 = lengthrange[m].ctypes.data, acc0[m]
+            gains[j, m] = mju_muscle_gain(length, velocity, lr, a0, gainprm[m].ctypes.data)
+            passive = mju_muscle_bias(length, lr, a0, biasprm[m].ctypes.data)
+            for i in range(3):
+                bias_torque[j, i] += passive * coef[m, i]
+    return REACHABLE, -1
+
+
+@njit(cache=True)
+def _tip_force_norm(l1, l2, q1, q2, q3, tau):  # type: ignore[no-untyped-def]
+    """``|J(q)^-T tau|`` (paper eq. 26), with NumPy's ``nan_to_num`` of the force."""
+    s1, c1, s2, c2 = math.sin(q1), math.cos(q1), math.sin(q2), math.cos(q2)
+    s3, c3 = math.sin(q3), math.cos(q3)
+    dr2, dr3 = -l1 * s2, l2 * c3
+    det = dr2 * l2 * s3 - dr3 * l1 * c2
+    lateral = tau[0] / (l1 * c2 + l2 * s3)
+    radial = (tau[1] * l2 * s3 - l1 * c2 * tau[2]) / det
+    fy = (dr2 * tau[2] - dr3 * tau[1]) / det
+    force = (s1 * radial + c1 * lateral, fy, c1 * radial - s1 * lateral)
+    total = 0.0
+    for f in force:
+        if math.isnan(f):
+            f = 0.0
+        elif math.isinf(f):
+            f = _LARGEST if f > 0 else -_LARGEST
+        total += f * f
+    return math.sqrt(total)
+
+
+@njit(cache=True)
+def finish_interval(  # type: ignore[no-untyped-def]
+    states, sensors, initial, desired, q_des, qd_des, device, pdg, box, emg, sums, emg_sum
+):
+    """The stretch's :data:`SUMS` and the filtered channels' sum, from every step's state
+    and sensors (``states``, ``sensors``; ``initial``: the state before the first step).
+
+    ``device``: the device's qpos and qvel columns in a state row, the tip's and the
+    motors' columns in a sensor row, ``(l1, l2)`` and the gravity parameters; ``pdg``:
+    ``(Kp, Kd, torque limits)``; ``box``: ``(lo, hi)``; ``emg``: ``(has_patient, steps
+    per tick, the muscles' activation columns, carriers, sensor noise, channel gains,
+    W transposed, offsets, the kernel's (b1, a1, a2), the filter's state)``, the state
+    is advanced. Per step: the tip's error to ``desired``, ``desired`` outside the box,
+    eq. (24) beyond a motor limit, the tip force of the applied torque (servo force plus
+    ``G(q)``); per tick: the armband's counts, the kernel filter, N_EMG (eq. 33).
+    """
+    qpos_cols, qvel_cols, tip_cols, force_cols, links, gravity = device
+    l1, l2 = links
+    kp, kd, limits = pdg
+    lo, hi = box
+    has_patient, steps_per_tick, act_cols, carrier, noise, gain, mixing_t, offset, kernel, z = emg
+    sums[:] = 0.0
+    emg_sum[:] = 0.0
+    tau = np.empty(3)
+    for s in range(states.shape[0]):
+        pre = initial if s == 0 else states[s - 1]
+        q = (pre[qpos_cols[0]], pre[qpos_cols[1]], pre[qpos_cols[1]] + pre[qpos_cols[2]])
+        qd = (pre[qvel_cols[0]], pre[qvel_cols[1]], pre[qvel_cols[1]] + pre[qvel_cols[2]])
+        g2, g3 = _gravity_at(gravity, q[1], q[2])
+        g = (0.0, g2, g3)
+        saturated = False
+        outside = False
+        for i in range(3):
+            cmd = -kp[i] * (q[i] - q_des[s, i]) - kd[i] * (qd[i] - qd_des[s, i]) + g[i]
+            saturated = saturated or abs(cmd) > limits[i]
+            tau[i] = sensors[s, force_cols[i]] + g[i]
+            err = sensors[s, tip_cols[i]] - desired[s, i]
+            sums[i] += err * err
+            outside = outside or desired[s, i] < lo[i] - 1e-12 or desired[s, i] > hi[i] + 1e-12
+        if outside:
+            sums[3] += 1.0
+        if saturated:
+            sums[4] += 1.0
+        sums[5] = max(sums[5], _tip_force_norm(l1, l2, q[0], q[1], q[2], tau))
+    if not has_patient:
+        return
+    n_ticks = carrier.shape[0]
+    act = np.empty((n_ticks, act_cols.shape[0]))
+    for j in range(n_ticks):
+        for m in range(act_cols.shape[0]):
+            act[j, m] = states[(j + 1) * steps_per_tick - 1, act_cols[m]]
+            sums[7] += act[j, m] * act[j, m]
+    raw = _armband_counts(act, carrier, noise, gain, mixing_t, offset)
+    b1, a1, a2 = kernel
+    for j in range(n_ticks):  # scipy's lfilter (transposed direct form II), b0 = b2 = 0
+        square = 0.0
+        for c in range(raw.shape[1]):
+            y = z[0, c]
+            x = abs(float(raw[j, c]))
+            z[0, c] = z[1, c] + x * b1 - y * a1
+            z[1, c] = -(y * a2)
+            emg_sum[c] += y
+            square += y * y
+        sums[6] += math.sqrt(square)
