@@ -36,6 +36,7 @@ class IntervalSummary:
         emg_mean: mean of each filtered channel (eq. 2-4), shape (8,).
         effort_truth: mean squared muscle activation (ground truth, evaluation only).
         last_desired: the desired point at the last step, shape (3,).
+        tip_velocity: the tip's velocity ``J(q) qdot`` at the end, shape (3,).
     """
 
     steps: int
@@ -49,19 +50,26 @@ class IntervalSummary:
     emg_mean: Array
     effort_truth: float
     last_desired: Array
+    tip_velocity: Array
 
     @classmethod
     def empty(cls, n_channels: int = 8) -> IntervalSummary:
         """The summary of a stretch that did not run (every figure zero)."""
         return cls(
-            0, 0, 0.0, (0.0, 0.0, 0.0), 0.0, 0.0, 0.0, 0.0, np.zeros(n_channels), 0.0, np.zeros(3)
-        )
+            0, 0, 0.0, (0.0, 0.0, 0.0), 0.0, 0.0, 0.0, 0.0, np.zeros(n_channels), 0.0,
+            np.zeros(3), np.zeros(3),
+        )  # fmt: skip
 
     @classmethod
     def from_log(
-        cls, arrays: dict[str, NDArray], box: Box, kinematics: DeviceKinematics
+        cls,
+        arrays: dict[str, NDArray],
+        box: Box,
+        kinematics: DeviceKinematics,
+        tip_velocity: Array,
     ) -> IntervalSummary:
-        """The reference: from :meth:`rehab_gym.session.SessionLog.arrays` of the stretch."""
+        """The reference: from :meth:`rehab_gym.session.SessionLog.arrays` of the stretch
+        and the tip's velocity at its end."""
         if len(arrays["time"]) == 0:
             return cls.empty(arrays["emg_filtered"].shape[1])
         diff = arrays["tip"] - arrays["desired"]
@@ -81,12 +89,13 @@ class IntervalSummary:
             emg_mean=np.mean(filtered, axis=0) if ticks else np.zeros(filtered.shape[1]),
             effort_truth=effort_truth(arrays["activation"]) if ticks else 0.0,
             last_desired=arrays["desired"][-1].copy(),
+            tip_velocity=np.array(tip_velocity, dtype=float),
         )
 
     @classmethod
     def from_sums(
         cls, sums: Array, emg_sum: Array, steps: int, ticks: int, muscles: int,
-        last_desired: Array,
+        last_desired: Array, tip_velocity: Array,
     ) -> IntervalSummary:  # fmt: skip
         """From the sums of :func:`rehab_gym.compiled.interval.finish_interval`."""
         sq_x, sq_y, sq_z, outside, saturated, peak, n_emg, sq_act = sums.tolist()
@@ -107,4 +116,5 @@ class IntervalSummary:
             emg_mean=emg_sum * per_tick,
             effort_truth=sq_act * per_tick / muscles if ticks else 0.0,
             last_desired=last_desired.copy(),
+            tip_velocity=tip_velocity.copy(),
         )

@@ -22,6 +22,8 @@ armband draw from streams spawned from it at each reset.
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import mujoco
 import numpy as np
 from mujoco import rollout
@@ -49,6 +51,8 @@ STEPS_PER_TICK = 5
 #: predicted half-way to the next shift (see :func:`rehab_gym.scene.make_pdg_servos`);
 #: in the reference form each such stretch is one rollout
 LIMIT_UPDATE_TICKS = 5
+#: interval lengths whose arrays :meth:`CoupledSession.run_interval` keeps
+MAX_KEPT_BUFFERS = 4
 #: the state MuJoCo's rollout returns for every step
 STATE_SPEC = int(mujoco.mjtState.mjSTATE_FULLPHYSICS)
 
@@ -100,6 +104,14 @@ _NO_EMG = (
     False, STEPS_PER_TICK, np.zeros(0, np.int64), np.zeros((0, 8)), np.zeros((0, 8)),
     np.zeros(8), np.zeros((8, 8)), np.zeros(8), (0.0, 0.0, 0.0), np.zeros((2, 8)),
 )  # fmt: skip
+
+
+_UNSTABLE = np.array([int(w) for w in UNSTABLE_WARNINGS])
+
+
+def unstable_warnings(data: mujoco.MjData) -> int:
+    """How often MuJoCo has warned of a diverging state (:data:`UNSTABLE_WARNINGS`)."""
+    return int(data.warning.number[_UNSTABLE].sum())
 
 
 class UnstableSimulation(RuntimeError):
@@ -226,12 +238,19 @@ class CoupledSession:
         )
         kin, gains = self.device.kinematics, self.pdg.gains
         self._act_cols = np.asarray(self._muscle_act_cols, np.int64)
+        self._interval_buffers: dict[int, SimpleNamespace] = {}
+        d = self.data
+        self._scene_args = (
+            np.uint64(m._address), np.uint64(d._address), d.ctrl, d.qpos, d.qvel, d.act,
+            d.sensordata, m.actuator_forcerange,
+        )  # fmt: skip
         self._interval_args = (
             (float(kin.l1), float(kin.l2), *(float(v) for v in kin.shoulder)),
             (
                 self._device_qpos_cols.astype(np.int64), self._device_qvel_cols.astype(np.int64),
                 self._tip_cols.astype(np.int64), self._motor_force_cols.astype(np.int64),
-                (float(kin.l1), float(kin.l2)), self.device.gravity.params,
+                (float(kin.l1), float(kin.l2)), self.device.gravity.params, self.data.qpos,
+                self.data.qvel, idx.device_qpos.astype(np.int64), idx.device_dof.astype(np.int64),
             ),
             (gains.kp_array, gains.kd_array, np.asarray(self._limits, np.float64)),
         )  # fmt: skip
@@ -347,42 +366,34 @@ class CoupledSession:
         if not self.compiled or n_ticks <= 0:
             log = SessionLog()
             self.run(trajectory, n_ticks, log)
-            return IntervalSummary.from_log(log.arrays(), box, self.device.kinematics)
-        m, d, c = self.model, self.data, self.controller
-        n = n_ticks * STEPS_PER_TICK
-        t_start = float(d.time)
-        times = t_start + self.dt * np.arange(n)
+            return IntervalSummary.from_log(
+                log.arrays(), box, self.device.kinematics, self.device.tip_velocity
+            )
+        d, c, b = self.data, self.controller, self._buffers(n_ticks)
+        n, t_start = b.steps, float(d.time)
+        np.add(t_start, b.offsets, out=b.times[:n])
         if c is not None:
-            times = np.concatenate([times, c.target_times(t_start, n_ticks).ravel()])
-        pos, vel = np.empty((len(times), 3)), np.empty((len(times), 3))
+            c.target_times(t_start, n_ticks, out=b.times[n:].reshape(n_ticks, 6))
         if hasattr(trajectory, "sample_into"):
-            trajectory.sample_into(times, pos, vel)
+            trajectory.sample_into(b.times, b.pos, b.vel)
         else:
-            sample = trajectory(times)
-            pos[:], vel[:] = sample.position, sample.velocity
-        controls, q_des, qd_des = np.zeros((n, m.nu)), np.empty((n, 3)), np.empty((n, 3))
+            sample = trajectory(b.times)
+            b.pos[:], b.vel[:] = sample.position, sample.velocity
         kin, device, pdg = self._interval_args
-        if c is not None:
-            plan, delay_line, prepare, noise = c.interval_args(n_ticks)
-        else:
-            (plan, delay_line), prepare, noise = _NO_PATIENT, _NO_PREPARE, None
         which, row = interval.prepare_interval(
-            pos, vel, n, kin, pdg[0], pdg[1], self._kernel_args[0], controls, q_des, qd_des,
-            c is not None, prepare,
+            b.pos, b.vel, n, kin, pdg[0], pdg[1], self._kernel_args[0], b.controls, b.q_des,
+            b.qd_des, c is not None, b.prepare,
         )  # fmt: skip
         if which != interval.REACHABLE:  # the reference's own error, with its message
             if which == interval.DEVICE_OUT_OF_REACH:
-                self.device.kinematics.inverse(pos[row])
+                self.device.kinematics.inverse(b.pos[row])
             elif c is not None:
-                c.kin.inverse(pos[n + row])
-            raise RuntimeError(f"target {pos[row].tolist()} was found out of reach")
+                c.kin.inverse(b.pos[n + row])
+            raise RuntimeError(f"target {b.pos[row].tolist()} was found out of reach")
         if c is not None:
-            c.rng.standard_normal(out=noise)  # type: ignore[union-attr]
-        states, sensors = np.empty((n, self._nstate)), np.empty((n, m.nsensordata))
-        initial = self._get_state()
-        self._run_compiled(
-            controls, states, sensors, n_ticks, t_start, None if c is None else (plan, delay_line)
-        )
+            c.rng.standard_normal(out=b.noise)  # type: ignore[union-attr]
+        mujoco.mj_getState(self.model, d, b.initial, STATE_SPEC)
+        self._run_compiled(b.controls, b.states, b.sensors, n_ticks, t_start, b.patient)
         if self.armband is not None:
             carrier, emg_noise = self.armband.draw(n_ticks)
             band = self.armband
@@ -391,15 +402,36 @@ class CoupledSession:
                    band.mixing_t, band.offset, kernel, z)  # fmt: skip
         else:
             emg = _NO_EMG
-        sums, emg_sum = np.empty(len(interval.SUMS)), np.empty(self.emg_filter.n_channels)
         interval.finish_interval(
-            states, sensors, initial, pos, q_des, qd_des, device, pdg, (box.lo, box.hi), emg,
-            sums, emg_sum,
+            b.states, b.sensors, b.initial, b.pos, b.q_des, b.qd_des, device, pdg,
+            (box.lo, box.hi), emg, b.sums, b.emg_sum, b.tip_velocity,
         )  # fmt: skip
-        ticks = n_ticks if self.armband is not None else 0
         return IntervalSummary.from_sums(
-            sums, emg_sum, n, ticks, len(self.index.muscle_act), pos[n - 1]
-        )
+            b.sums, b.emg_sum, n, n_ticks if self.armband is not None else 0,
+            len(self._act_cols), b.pos[n - 1], b.tip_velocity,
+        )  # fmt: skip
+
+    def _buffers(self, n_ticks: int) -> SimpleNamespace:
+        """The arrays :meth:`run_interval` fills, kept for intervals of ``n_ticks`` ticks."""
+        if n_ticks in self._interval_buffers:
+            return self._interval_buffers[n_ticks]
+        n, m, c = n_ticks * STEPS_PER_TICK, self.model, self.controller
+        rows = n + (6 * n_ticks if c is not None else 0)
+        b = SimpleNamespace(
+            steps=n, offsets=self.dt * np.arange(n), times=np.empty(rows),
+            pos=np.empty((rows, 3)), vel=np.empty((rows, 3)), controls=np.zeros((n, m.nu)),
+            q_des=np.empty((n, 3)), qd_des=np.empty((n, 3)), initial=np.empty(self._nstate),
+            states=np.empty((n, self._nstate)), sensors=np.empty((n, m.nsensordata)),
+            sums=np.empty(len(interval.SUMS)), emg_sum=np.empty(self.emg_filter.n_channels),
+            tip_velocity=np.empty(3), patient=None, prepare=_NO_PREPARE, noise=None,
+        )  # fmt: skip
+        if c is not None:
+            plan, delay_line, b.prepare, b.noise = c.interval_args(n_ticks)
+            b.patient = (plan, delay_line)
+        if len(self._interval_buffers) >= MAX_KEPT_BUFFERS:
+            self._interval_buffers.clear()
+        self._interval_buffers[n_ticks] = b
+        return b
 
     def _run_compiled(
         self, controls: Array, states: Array, sensors: Array, n_ticks: int, t_start: float,
@@ -407,24 +439,22 @@ class CoupledSession:
     ) -> None:  # fmt: skip
         """The blocks of :meth:`run` in one compiled call (same arithmetic as the reference);
         ``patient_args``: the plan and the delay line, ``None`` without a patient."""
-        m, d, c = self.model, self.data, self.controller
+        d, c = self.data, self.controller
         if c is not None:
             block, muscles, muscle_act = c.block_ticks, self.index.muscles, self.index.muscle_act
         else:
             patient_args, block = _NO_PATIENT, n_ticks
             muscles = muscle_act = np.zeros(0, np.int64)
         motors, limits, gravity, device_cols = self._kernel_args
-        warnings = [d.warning[w].number for w in UNSTABLE_WARNINGS]
+        warnings = unstable_warnings(d)
         status = session_loop.run_ticks(
-            np.uint64(m._address), np.uint64(d._address), d.ctrl, d.qpos, d.qvel, d.act,
-            d.sensordata, m.actuator_forcerange, controls, states, sensors, STATE_SPEC,
+            *self._scene_args, controls, states, sensors, STATE_SPEC,
             n_ticks, STEPS_PER_TICK, block, LIMIT_UPDATE_TICKS, self.dt, t_start, motors,
             limits, gravity, device_cols, c is not None, *patient_args, self._arm_cols,
             muscles, muscle_act,
         )  # fmt: skip
         if status == session_loop.COMPLETED:  # a reset at the first step keeps the time
-            reset = [d.warning[w].number for w in UNSTABLE_WARNINGS] != warnings
-            status = 0 if reset else status
+            status = 0 if unstable_warnings(d) != warnings else status
         if status != session_loop.COMPLETED:
             raise UnstableSimulation.near(t_start + status * self.dt)
 

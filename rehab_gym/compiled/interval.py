@@ -176,13 +176,17 @@ def _tip_force_norm(l1, l2, q1, q2, q3, tau):  # type: ignore[no-untyped-def]
 
 @njit(cache=True)
 def finish_interval(  # type: ignore[no-untyped-def]
-    states, sensors, initial, desired, q_des, qd_des, device, pdg, box, emg, sums, emg_sum
-):
+    states, sensors, initial, desired, q_des, qd_des, device, pdg, box, emg, sums, emg_sum,
+    tip_velocity,
+):  # fmt: skip
     """The stretch's :data:`SUMS` and the filtered channels' sum, from every step's state
     and sensors (``states``, ``sensors``; ``initial``: the state before the first step).
 
     ``device``: the device's qpos and qvel columns in a state row, the tip's and the
-    motors' columns in a sensor row, ``(l1, l2)`` and the gravity parameters; ``pdg``:
+    motors' columns in a sensor row, ``(l1, l2)``, the gravity parameters, and MuJoCo's
+    ``qpos``, ``qvel`` with the device's addresses in them (for ``tip_velocity``, the
+    tip's velocity ``J(q) qdot`` at the end, as
+    :attr:`rehab_gym.device.physics.DevicePhysics.tip_velocity`); ``pdg``:
     ``(Kp, Kd, torque limits)``; ``box``: ``(lo, hi)``; ``emg``: ``(has_patient, steps
     per tick, the muscles' activation columns, carriers, sensor noise, channel gains,
     W transposed, offsets, the kernel's (b1, a1, a2), the filter's state)``, the state
@@ -190,8 +194,16 @@ def finish_interval(  # type: ignore[no-untyped-def]
     eq. (24) beyond a motor limit, the tip force of the applied torque (servo force plus
     ``G(q)``); per tick: the armband's counts, the kernel filter, N_EMG (eq. 33).
     """
-    qpos_cols, qvel_cols, tip_cols, force_cols, links, gravity = device
+    qpos_cols, qvel_cols, tip_cols, force_cols, links, gravity, qpos, qvel, qadr, dadr = device
     l1, l2 = links
+    q1, q2, q3 = qpos[qadr[0]], qpos[qadr[1]], qpos[qadr[1]] + qpos[qadr[2]]
+    qd1, qd2, qd3 = qvel[dadr[0]], qvel[dadr[1]], qvel[dadr[1]] + qvel[dadr[2]]
+    s1, c1, s2, c2 = math.sin(q1), math.cos(q1), math.sin(q2), math.cos(q2)
+    s3, c3 = math.sin(q3), math.cos(q3)
+    reach, dr2, dr3 = l1 * c2 + l2 * s3, -l1 * s2, l2 * c3
+    tip_velocity[0] = reach * c1 * qd1 + dr2 * s1 * qd2 + dr3 * s1 * qd3
+    tip_velocity[1] = 0.0 * qd1 + l1 * c2 * qd2 + l2 * s3 * qd3
+    tip_velocity[2] = -reach * s1 * qd1 + dr2 * c1 * qd2 + dr3 * c1 * qd3
     kp, kd, limits = pdg
     lo, hi = box
     has_patient, steps_per_tick, act_cols, carrier, noise, gain, mixing_t, offset, kernel, z = emg

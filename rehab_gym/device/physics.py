@@ -165,6 +165,11 @@ class DevicePhysics:
         return T_DEVICE_FROM_MJ @ self.data.qvel[self._dadr]
 
     @property
+    def tip_velocity(self) -> Array:
+        """Tip velocity ``J(q) qdot`` (m/s) from the device's joint state."""
+        return self.kinematics.jacobian(self.q) @ self.qdot
+
+    @property
     def tip_position(self) -> Array:
         """Tip site position ``(x, y, z)`` from MuJoCo (m)."""
         return self.data.site_xpos[self._tip].copy()

@@ -14,7 +14,7 @@ from rehab_gym import paper
 from rehab_gym.interval import IntervalSummary
 from rehab_gym.physiology.emg_filter import DEFAULT_TS_SAMPLES, kernel_dc_gain
 from rehab_gym.physiology.patient import Patient, resolve_patients
-from rehab_gym.session import UNSTABLE_WARNINGS, CoupledSession
+from rehab_gym.session import UNSTABLE_WARNINGS, CoupledSession, unstable_warnings
 from rehab_gym.task.action_map import ActionMap
 from rehab_gym.task.circle_command import CircleCommand, MovingCircle
 from rehab_gym.task.reward import RewardWeights, reward_terms
@@ -177,6 +177,7 @@ class RehabCircleEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self.action_space = spaces.Box(-1.0, 1.0, (4,), np.float32)
         self.observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, (len(OBS_FIELDS),), np.float32)
         self._scales = np.array([s for _, s in OBS_FIELDS])
+        self._raw = np.empty(len(OBS_FIELDS))  # the observation before scaling
         self._action_map = ActionMap(
             self.box, self.min_radius, self.max_radius, self.prescribed_radius,
             self.session_s, self.decision_s,
@@ -217,7 +218,10 @@ class RehabCircleEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self._mvc_norm = float(np.linalg.norm(self._mvc))
         self._n_emg_sum = 0.0
         self._n_decisions = 0
-        self._last = {"emg": np.zeros(8), "n_emg": 0.0, "target": start(0.0).position}
+        self._last = {
+            "emg": np.zeros(8), "n_emg": 0.0, "target": start(0.0).position,
+            "velocity": self.session.device.tip_velocity,
+        }  # fmt: skip
         return self._observation(), {"patient": patient.patient_id}
 
     def _session_for(self, patient: Patient) -> CoupledSession:
@@ -262,9 +266,9 @@ class RehabCircleEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             np.all(np.isfinite(s.data.qpos)) and np.all(np.isfinite(s.data.qvel))
         ):
             reason = "physics diverged (non-finite state)"
-        for bad in UNSTABLE_WARNINGS:  # MuJoCo resets the state when these occur
-            if reason is None and s.data.warning[bad].number > 0:
-                reason = f"MuJoCo warning {bad.name}: the simulation became unstable"
+        if reason is None and unstable_warnings(s.data) > 0:  # MuJoCo then resets the state
+            bad = next(w for w in UNSTABLE_WARNINGS if s.data.warning[w].number > 0)
+            reason = f"MuJoCo warning {bad.name}: the simulation became unstable"
         obs, reward, info = self._score(summary, reason)
         truncated = reason is not None or s.time >= self.session_s - 1e-9
         return obs, reward, False, truncated, info
@@ -284,7 +288,10 @@ class RehabCircleEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             prescribed_radius=self.prescribed_radius,
             outside_fraction=summary.outside_fraction,
         )
-        self._last = {"emg": emg, "n_emg": n_emg, "target": summary.last_desired}
+        velocity = summary.tip_velocity if summary.steps else self.session.device.tip_velocity
+        self._last = {
+            "emg": emg, "n_emg": n_emg, "target": summary.last_desired, "velocity": velocity
+        }  # fmt: skip
         obs = self._observation()
         if not np.isfinite(reward):
             reward, reason = -100.0, reason or "non-finite reward"
@@ -308,16 +315,15 @@ class RehabCircleEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
 
     def _observation(self) -> NDArray[np.float32]:
         assert self.session is not None and self.command is not None
-        s = self.session
-        q, qd = s.device.q, s.device.qdot
-        tip = s.device.tip_position
-        vel = s.device.kinematics.jacobian(q) @ qd
-        circle_n = self.action_map.circle_to_action(self.command.center, self.command.radius)
-        session_mean = self._n_emg_sum / max(self._n_decisions, 1)
-        raw = np.concatenate([
-            tip, vel, self._last["target"], circle_n, self._last["emg"],
-            [self._last["n_emg"], session_mean, s.time / self.session_s],
-        ])  # fmt: skip
+        s, last, raw = self.session, self._last, self._raw
+        raw[0:3] = s.device.tip_position
+        raw[3:6] = last["velocity"]
+        raw[6:9] = last["target"]
+        raw[9:13] = self.action_map.circle_to_action(self.command.center, self.command.radius)
+        raw[13:21] = last["emg"]
+        raw[21] = last["n_emg"]
+        raw[22] = self._n_emg_sum / max(self._n_decisions, 1)
+        raw[23] = s.time / self.session_s
         obs = raw / self._scales
         obs[np.isnan(obs)] = 0.0
         return np.minimum(np.maximum(obs, -OBS_BOUND), OBS_BOUND).astype(np.float32)

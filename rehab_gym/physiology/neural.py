@@ -106,6 +106,7 @@ class PatientController:
         self.last_torque = np.zeros(3)
         self.last_activation_target = np.zeros(len(MUSCLES))
         self._multipliers = np.zeros(3)  # static optimisation's warm start
+        self._interval_args: dict[int, tuple] = {}  # type: ignore[type-arg]
 
     def reset(self, data: mujoco.MjData) -> None:
         self._hist_count[0] = 0
@@ -129,14 +130,20 @@ class PatientController:
             self._hist_q[n], self._hist_qd[n] = row_q, row_qd
             self._hist_count[0] = n + 1
 
-    def target_times(self, t: float, n_ticks: int) -> Array:
+    def target_times(self, t: float, n_ticks: int, out: Array | None = None) -> Array:
         """The six times (ticks, 6) at which each of ``n_ticks`` ticks from ``t`` samples
         the target: the planned time ``t_j + lead`` and the delayed time ``t_j - delay``,
-        each with its neighbours ``-+`` :data:`FD_STEP` (for central differences)."""
+        each with its neighbours ``-+`` :data:`FD_STEP` (for central differences);
+        written into ``out`` if given."""
         t_ticks = t + self.period * np.arange(n_ticks)
         t_plan, t_past = t_ticks + self.lead, t_ticks - self.delay_ticks * self.period
-        h = FD_STEP
-        return np.stack([t_plan - h, t_plan, t_plan + h, t_past - h, t_past, t_past + h], axis=1)
+        out = np.empty((n_ticks, 6)) if out is None else out
+        for col, (base, step) in enumerate(
+            ((t_plan, -FD_STEP), (t_plan, 0.0), (t_plan, FD_STEP),
+             (t_past, -FD_STEP), (t_past, 0.0), (t_past, FD_STEP))
+        ):  # fmt: skip
+            np.add(base, step, out=out[:, col])
+        return out
 
     def _target_joints(self, hand: Array) -> tuple[Array, Array, Array, Array, Array]:
         """Target joint position/velocity/acceleration at the planned times, position and
@@ -194,14 +201,18 @@ class PatientController:
         ``plan`` and the delay line of ``run_ticks``, what ``prepare_interval`` needs to
         fill the plan's targets, gains and bias torques for ``n_ticks`` ticks (the arm's
         geometry, the FD step, the tendon coefficients, MuJoCo's muscle parameters and
-        the arrays), and the motor-noise array, to be drawn once the ticks are prepared."""
+        the arrays), and the motor-noise array, to be drawn once the ticks are prepared.
+        The arrays are kept and reused for the next interval of as many ticks."""
+        if n_ticks in self._interval_args:
+            return self._interval_args[n_ticks]
         n_m = len(MUSCLES)
         targets, gains = np.empty((n_ticks, 5, 3)), np.empty((n_ticks, n_m))
         bias_torque, noise = np.empty((n_ticks, 3)), np.empty((n_ticks, n_m))
         arm = (*(float(v) for v in self.kin.shoulder), float(self.kin.upper), float(self.kin.lower))
         prepare = (arm, FD_STEP, self.coef, *self._muscle_prm, targets, gains, bias_torque)
         plan = self._plan_args(targets, gains, bias_torque, noise)
-        return plan, self.delay_line, prepare, noise
+        self._interval_args[n_ticks] = plan, self.delay_line, prepare, noise
+        return self._interval_args[n_ticks]
 
     @property
     def delay_line(self) -> tuple[Array, Array, NDArray[np.int64]]:
