@@ -119,6 +119,7 @@ class RehabCircleEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     | ``reward_weights`` | ``None`` | a ``RewardWeights``; ``None`` gives its defaults |
     | ``ts_samples`` | ``10.0`` | the paper's kernel time constant Ts (EMG samples) |
     | ``render_mode`` | ``None`` | ``"rgb_array"`` renders offscreen (MUJOCO_GL=egl) |
+    | ``compiled`` | ``True`` | compiled decisions; ``False``: the reference form (same numbers) |
 
     ## Version History
     * v0: initial version.
@@ -140,6 +141,7 @@ class RehabCircleEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         reward_weights: RewardWeights | None = None,
         ts_samples: float = DEFAULT_TS_SAMPLES,
         render_mode: str | None = None,
+        compiled: bool = True,
     ) -> None:
         self._pool = resolve_patients(patients)
         for name, value in (
@@ -173,6 +175,7 @@ class RehabCircleEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self.reward_weights = reward_weights or RewardWeights()
         self.ts_samples = float(ts_samples)
         self.render_mode = render_mode
+        self.compiled = bool(compiled)
         self.box = paper.admissible_box()
         self.action_space = spaces.Box(-1.0, 1.0, (4,), np.float32)
         self.observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, (len(OBS_FIELDS),), np.float32)
@@ -236,8 +239,9 @@ class RehabCircleEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             # built with a generator of its own: the episode's generator goes only to the
             # reset that follows, so a new session and a kept one draw the same streams
             self._sessions[key] = CoupledSession(
-                patient, np.random.default_rng(0), ts_samples=self.ts_samples
-            )
+                patient, np.random.default_rng(0), ts_samples=self.ts_samples,
+                compiled=self.compiled,
+            )  # fmt: skip
             while len(self._sessions) > MAX_CACHED_SESSIONS:
                 self._sessions.popitem(last=False)
         return self._sessions[key]
