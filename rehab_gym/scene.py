@@ -122,7 +122,11 @@ def build_arm_model(patient: Patient) -> mujoco.MjModel:
     tool.inertia = [1e-6, 1e-6, 1e-6]
     tool.explicitinertial = True
     tool.gravcomp = 1.0  # the device compensates its own weight: the tool has inertia only
-    return spec.compile()
+    model = spec.compile()
+    if not np.any(model.geom_contype | model.geom_conaffinity):
+        # no geom can touch another: collision detection would only find nothing
+        model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+    return model
 
 
 @dataclass(frozen=True)

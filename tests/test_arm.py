@@ -9,7 +9,7 @@ import pytest
 from rehab_gym.physiology.arm import ARM_JOINT_RANGES, ArmKinematics, ArmReachError
 from rehab_gym.physiology.muscles import MUSCLES
 from rehab_gym.physiology.patient import DEFAULT_PATIENT, get_patient
-from rehab_gym.scene import SceneIndex, build_scene, place_arm_at_tip
+from rehab_gym.scene import SceneIndex, build_arm_model, build_scene, place_arm_at_tip
 
 
 @pytest.fixture(scope="module")
@@ -94,3 +94,21 @@ def test_arm_masses_follow_winter(scene) -> None:
     fore = model.body("forearm_h").mass[0]
     assert upper == pytest.approx(0.028 * DEFAULT_PATIENT.mass_kg)
     assert fore == pytest.approx(0.022 * DEFAULT_PATIENT.mass_kg)
+
+
+def test_the_arm_models_inverse_dynamics_skip_collision_detection_unchanged(rng) -> None:
+    """The controller's arm model has no geom that can touch another, so collision
+    detection is off; its inverse dynamics are exactly those with it on."""
+    fast = build_arm_model(DEFAULT_PATIENT)
+    full = build_arm_model(DEFAULT_PATIENT)
+    contact = int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+    assert fast.opt.disableflags & contact
+    full.opt.disableflags &= ~contact
+    d_fast, d_full = mujoco.MjData(fast), mujoco.MjData(full)
+    for _ in range(50):
+        q, qd, qdd = rng.uniform(0.0, 1.5, 3), rng.normal(size=3), rng.normal(size=3) * 10
+        for d in (d_fast, d_full):
+            d.qpos[:], d.qvel[:], d.qacc[:] = q, qd, qdd
+        mujoco.mj_inverse(fast, d_fast)
+        mujoco.mj_inverse(full, d_full)
+        assert np.array_equal(d_fast.qfrc_inverse, d_full.qfrc_inverse)

@@ -7,9 +7,10 @@ import dataclasses
 import numpy as np
 import pytest
 
+from rehab_gym.physiology import emg
 from rehab_gym.physiology.emg import COUNT_RANGE, Armband, mixing_matrix
 from rehab_gym.physiology.muscles import MUSCLE_NAMES
-from rehab_gym.physiology.patient import DEFAULT_PATIENT
+from rehab_gym.physiology.patient import DEFAULT_PATIENT, get_patient
 
 
 def record(armband: Armband, activation: np.ndarray, n: int) -> np.ndarray:
@@ -56,3 +57,15 @@ def test_same_generator_state_same_signal() -> None:
     c = record(Armband(DEFAULT_PATIENT, np.random.default_rng(6)), np.full(8, 0.2), 300)
     assert np.array_equal(a, b)
     assert not np.array_equal(a, c)
+
+
+def test_the_samples_do_not_depend_on_the_carriers_block_size(monkeypatch) -> None:
+    """The carriers are one stream through one filter state: the block size in which
+    they are generated changes the cost, never a sample."""
+    act = np.random.default_rng(1).uniform(0.0, 1.0, (3000, 8))
+    out = []
+    for block in (emg.BLOCK, 200, 7):
+        monkeypatch.setattr(emg, "BLOCK", block)
+        band = emg.Armband(get_patient("test-003"), np.random.default_rng(9))
+        out.append(np.concatenate([band.samples(act[i : i + 20]) for i in range(0, 3000, 20)]))
+    assert np.array_equal(out[0], out[1]) and np.array_equal(out[0], out[2])

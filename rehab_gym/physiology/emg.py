@@ -39,8 +39,11 @@ SPREAD_RAD = 0.6
 AMPLITUDE_COUNTS = 60.0
 BAND_HZ = (20.0, 90.0)
 COUNT_RANGE = (-128, 127)
-#: noise is generated in blocks of this many samples (1 s at 200 Hz)
-BLOCK = 200
+#: the band-pass filter settles on this many samples (1 s at 200 Hz) before a recording
+SETTLE_SAMPLES = 200
+#: the carriers are generated in blocks of this many samples (10 s at 200 Hz); the
+#: samples do not depend on it (one stream, one filter state), only the cost per sample
+BLOCK = 2000
 
 
 def mixing_matrix(rotation_rad: float = 0.0) -> NDArray[np.float64]:
@@ -105,7 +108,7 @@ class Armband:
         self._block = np.empty((0, len(MUSCLE_NAMES)))
         self._pos = 0
         # settle the band-pass filter so the first samples already have full variance
-        self._carriers(BLOCK)
+        self._carriers(SETTLE_SAMPLES)
         self._pos = len(self._block)
 
     def _carriers(self, n: int) -> None:

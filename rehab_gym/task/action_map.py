@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -26,17 +27,21 @@ class ActionMap:
     session_s: float
     decision_s: float
 
+    @cached_property
+    def _box_lo_span(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        return self.box.lo, self.box.hi - self.box.lo
+
     def to_circle(self, action: Any) -> tuple[NDArray[np.float64], float]:
         a = np.clip(np.asarray(action, dtype=float), -1.0, 1.0)
-        center = self.box.lo + (a[..., :3] + 1.0) / 2.0 * (self.box.hi - self.box.lo)
+        lo, span = self._box_lo_span
+        center = lo + (a[..., :3] + 1.0) / 2.0 * span
         radius = self.min_radius + (a[..., 3] + 1.0) / 2.0 * (self.max_radius - self.min_radius)
         return center, radius  # type: ignore[return-value]
 
     def circle_to_action(self, center: Any, radius: float) -> NDArray[np.float32]:
+        lo, span = self._box_lo_span
         out = np.empty(4)
-        out[:3] = (
-            2.0 * (np.asarray(center, dtype=float) - self.box.lo) / (self.box.hi - self.box.lo)
-        )
+        out[:3] = 2.0 * (np.asarray(center, dtype=float) - lo) / span
         out[3] = 2.0 * (radius - self.min_radius) / (self.max_radius - self.min_radius)
         out -= 1.0
         return np.minimum(np.maximum(out, -1.0), 1.0).astype(np.float32)

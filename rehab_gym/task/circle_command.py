@@ -13,6 +13,7 @@ acceleration (the parameters' own motion included).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -80,24 +81,27 @@ class CircleCommand:
         self, target_center: ArrayLike, target_radius: float, t0: float, dt: float, omega: float
     ) -> MovingCircle:
         """The path for the interval ``[t0, t0 + dt]`` toward the target; advances the state."""
-        target = np.asarray(target_center, dtype=float)
-        delta = target - self.center
-        dist = float(np.linalg.norm(delta))
+        # plain floats: it runs once per decision, on three numbers
+        tx, ty, tz = np.asarray(target_center, dtype=float).tolist()
+        cx, cy, cz = self.center.tolist()
+        dx, dy, dz = tx - cx, ty - cy, tz - cz
+        dist = math.sqrt(dx * dx + dy * dy + dz * dz)
         step = min(dist, self.max_center_speed * dt)
-        rate = delta / dist * step / dt if dist > 0 else np.zeros(3)
-        dr = float(
-            np.clip(
-                target_radius - self.radius, -self.max_radius_rate * dt, self.max_radius_rate * dt
-            )
+        rate = (
+            (dx / dist * step / dt, dy / dist * step / dt, dz / dist * step / dt)
+            if dist > 0
+            else (0.0, 0.0, 0.0)
         )
+        limit = self.max_radius_rate * dt
+        dr = min(max(float(target_radius) - self.radius, -limit), limit)
         path = MovingCircle(
-            tuple(float(v) for v in self.center),  # type: ignore[arg-type]
-            tuple(float(v) for v in rate),  # type: ignore[arg-type]
+            (cx, cy, cz),
+            rate,
             float(self.radius),
             dr / dt,
             t0,
-            omega,
+            omega,  # type: ignore[arg-type]
         )
-        self.center = self.center + rate * dt
+        self.center = np.array([cx + rate[0] * dt, cy + rate[1] * dt, cz + rate[2] * dt])
         self.radius = self.radius + dr
         return path
