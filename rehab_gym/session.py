@@ -38,7 +38,7 @@ from rehab_gym.interval import IntervalSummary
 from rehab_gym.physiology.emg import Armband
 from rehab_gym.physiology.emg_filter import DEFAULT_TS_SAMPLES, StreamingKernelFilter
 from rehab_gym.physiology.muscles import effort_truth
-from rehab_gym.physiology.neural import PatientController
+from rehab_gym.physiology.neural import FD_STEP, PatientController
 from rehab_gym.physiology.patient import Patient
 from rehab_gym.scene import SceneIndex, build_scene, place_arm_at_tip
 from rehab_gym.trajectories import Trajectory
@@ -371,9 +371,12 @@ class CoupledSession:
             )
         d, c, b = self.data, self.controller, self._buffers(n_ticks)
         n, t_start = b.steps, float(d.time)
-        np.add(t_start, b.offsets, out=b.times[:n])
         if c is not None:
-            c.target_times(t_start, n_ticks, out=b.times[n:].reshape(n_ticks, 6))
+            interval.interval_times(
+                t_start, self.dt, n, c.period, c.lead, c.delay, FD_STEP, b.times
+            )  # fmt: skip
+        else:
+            interval.interval_times(t_start, self.dt, n, 0.0, 0.0, 0.0, 0.0, b.times)
         if hasattr(trajectory, "sample_into"):
             trajectory.sample_into(b.times, b.pos, b.vel)
         else:
@@ -418,7 +421,7 @@ class CoupledSession:
         n, m, c = n_ticks * STEPS_PER_TICK, self.model, self.controller
         rows = n + (6 * n_ticks if c is not None else 0)
         b = SimpleNamespace(
-            steps=n, offsets=self.dt * np.arange(n), times=np.empty(rows),
+            steps=n, times=np.empty(rows),
             pos=np.empty((rows, 3)), vel=np.empty((rows, 3)), controls=np.zeros((n, m.nu)),
             q_des=np.empty((n, 3)), qd_des=np.empty((n, 3)), initial=np.empty(self._nstate),
             states=np.empty((n, self._nstate)), sensors=np.empty((n, m.nsensordata)),

@@ -127,7 +127,7 @@ def test_a_non_finite_request_never_counts_as_converged(rng) -> None:
 
 
 def test_the_loops_cache_is_dropped_when_a_file_it_compiles_in_changes(tmp_path) -> None:
-    from rehab_gym.compiled.session_loop import drop_stale_cache
+    from rehab_gym.compiled.cache import drop_stale_cache
 
     module, dep = tmp_path / "loop.py", tmp_path / "dep.py"
     module.write_text("# the loop")

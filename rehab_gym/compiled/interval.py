@@ -29,8 +29,8 @@ from pathlib import Path
 import numpy as np
 from numba import njit
 
+from rehab_gym.compiled.cache import drop_stale_cache
 from rehab_gym.compiled.mujoco_c import mju_muscle_bias, mju_muscle_gain
-from rehab_gym.compiled.session_loop import drop_stale_cache
 from rehab_gym.device.physics import gravity_at
 from rehab_gym.physiology.emg import armband_counts
 
@@ -50,6 +50,23 @@ SUMS = (
     "saturated_steps", "peak_force", "n_emg", "squared_activation",
 )  # fmt: skip
 _LARGEST = np.finfo(np.float64).max
+
+
+@njit(cache=True)
+def interval_times(t_start, dt, n_steps, period, lead, delay, fd, out):  # type: ignore[no-untyped-def]
+    """The times at which an interval samples its path, into ``out``: the ``n_steps``
+    physics steps' ``t_start + k dt``, then for each tick ``t_j = t_start + j period``
+    (as many as rows remain, in sixes) the planned time ``t_j + lead`` and the delayed
+    time ``t_j - delay``, each with its neighbours ``-+ fd`` (see
+    :meth:`rehab_gym.physiology.neural.PatientController.target_times`)."""
+    for k in range(n_steps):
+        out[k] = t_start + dt * k
+    for j in range((out.shape[0] - n_steps) // 6):
+        t = t_start + period * j
+        t_plan, t_past = t + lead, t - delay
+        row = n_steps + 6 * j
+        out[row], out[row + 1], out[row + 2] = t_plan + -fd, t_plan, t_plan + fd
+        out[row + 3], out[row + 4], out[row + 5] = t_past + -fd, t_past, t_past + fd
 
 
 @njit(cache=True)
@@ -99,9 +116,12 @@ def prepare_interval(  # type: ignore[no-untyped-def]
         q1 = math.atan2(dx, dz)
         q2 = math.atan2(h, r) + math.acos(min(max(cos_beta, -1.0), 1.0))
         s2, c2 = math.sin(q2), math.cos(q2)
-        q3 = math.atan2(r - l1 * c2, -(h - l1 * s2))
-        # joint velocities: J(q) qd = v, solved in the turret's frame
-        s1, c1, s3, c3 = math.sin(q1), math.cos(q1), math.sin(q3), math.cos(q3)
+        fore_r, fore_h = r - l1 * c2, -(h - l1 * s2)  # the forearm's reach and drop
+        q3 = math.atan2(fore_r, fore_h)
+        # joint velocities: J(q) qd = v, solved in the turret's frame; the sines and
+        # cosines of q1 and q3 are those of the angles' own atan2 arguments
+        fore = math.hypot(fore_r, fore_h)
+        s1, c1, s3, c3 = dx / r, dz / r, fore_r / fore, fore_h / fore
         vx, vy, vz = vel[k, 0], vel[k, 1], vel[k, 2]
         radial, lateral = s1 * vx + c1 * vz, c1 * vx - s1 * vz
         dr2, dr3 = -l1 * s2, l2 * c3

@@ -15,12 +15,12 @@ that both forms give the same session.
 
 from __future__ import annotations
 
-import hashlib
 from pathlib import Path
 
 import numpy as np
 from numba import njit
 
+from rehab_gym.compiled.cache import drop_stale_cache
 from rehab_gym.compiled.mujoco_c import mj_get_state, mj_inverse, mj_step
 from rehab_gym.compiled.static_optimization import min_activation
 from rehab_gym.device.physics import gravity_at
@@ -32,28 +32,6 @@ DEPENDENCIES = (
     "compiled/mujoco_c.py", "compiled/static_optimization.py", "device/physics.py",
     "physiology/neural.py", "physiology/muscles.py",
 )  # fmt: skip
-
-
-def drop_stale_cache(module: Path, dependencies: tuple[Path, ...]) -> bool:
-    """numba recompiles a cached function when its own source file changes, not when a
-    function it calls from another file does: drop ``module``'s numba cache when one of
-    ``dependencies`` changed since the cache was written. Returns True if it dropped it."""
-    digest = hashlib.sha256(b"".join(f.read_bytes() for f in dependencies)).hexdigest()
-    cache = module.with_name("__pycache__")
-    stamp = cache / f"{module.stem}.dependencies.sha256"
-    try:
-        if stamp.read_text() == digest:
-            return False
-    except OSError:
-        pass
-    try:
-        for stale in cache.glob(f"{module.stem}.*.nb[ic]"):
-            stale.unlink()
-        cache.mkdir(exist_ok=True)
-        stamp.write_text(digest)
-    except OSError:  # a read-only installation: its sources do not change
-        pass
-    return True
 
 
 _PACKAGE = Path(__file__).resolve().parents[1]

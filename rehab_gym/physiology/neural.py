@@ -43,6 +43,7 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
+from rehab_gym.compiled.interval import interval_times
 from rehab_gym.physiology.arm import ArmKinematics
 from rehab_gym.physiology.muscles import ACTIVATION_TIME_CONSTANTS, MUSCLES, MuscleCurves
 from rehab_gym.physiology.patient import Patient
@@ -94,6 +95,8 @@ class PatientController:
                       model.actuator_biasprm)
         )  # fmt: skip
         self.delay_ticks = round(patient.feedback_delay_s / period)
+        #: the feedback's delay (s), a whole number of periods
+        self.delay = self.delay_ticks * period
         #: ticks :meth:`plan` can plan from measured states (the feedback is this old)
         self.block_ticks = self.delay_ticks + 1
         self.omega = 2 * np.pi * patient.stiffness_hz
@@ -130,20 +133,13 @@ class PatientController:
             self._hist_q[n], self._hist_qd[n] = row_q, row_qd
             self._hist_count[0] = n + 1
 
-    def target_times(self, t: float, n_ticks: int, out: Array | None = None) -> Array:
+    def target_times(self, t: float, n_ticks: int) -> Array:
         """The six times (ticks, 6) at which each of ``n_ticks`` ticks from ``t`` samples
         the target: the planned time ``t_j + lead`` and the delayed time ``t_j - delay``,
-        each with its neighbours ``-+`` :data:`FD_STEP` (for central differences);
-        written into ``out`` if given."""
-        t_ticks = t + self.period * np.arange(n_ticks)
-        t_plan, t_past = t_ticks + self.lead, t_ticks - self.delay_ticks * self.period
-        out = np.empty((n_ticks, 6)) if out is None else out
-        for col, (base, step) in enumerate(
-            ((t_plan, -FD_STEP), (t_plan, 0.0), (t_plan, FD_STEP),
-             (t_past, -FD_STEP), (t_past, 0.0), (t_past, FD_STEP))
-        ):  # fmt: skip
-            np.add(base, step, out=out[:, col])
-        return out
+        each with its neighbours ``-+`` :data:`FD_STEP` (for central differences)."""
+        out = np.empty(6 * n_ticks)
+        interval_times(t, 0.0, 0, self.period, self.lead, self.delay, FD_STEP, out)
+        return out.reshape(n_ticks, 6)
 
     def _target_joints(self, hand: Array) -> tuple[Array, Array, Array, Array, Array]:
         """Target joint position/velocity/acceleration at the planned times, position and

@@ -28,23 +28,30 @@ class ActionMap:
     decision_s: float
 
     @cached_property
-    def _box_lo_span(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        return self.box.lo, self.box.hi - self.box.lo
+    def _box_lo_span(self) -> tuple[list[float], list[float]]:
+        return self.box.lo.tolist(), (self.box.hi - self.box.lo).tolist()
 
     def to_circle(self, action: Any) -> tuple[NDArray[np.float64], float]:
-        a = np.clip(np.asarray(action, dtype=float), -1.0, 1.0)
+        """Target centre (3,) and radius of an action (4,), or of a batch (..., 4)."""
+        a = np.asarray(action, dtype=float)
         lo, span = self._box_lo_span
-        center = lo + (a[..., :3] + 1.0) / 2.0 * span
-        radius = self.min_radius + (a[..., 3] + 1.0) / 2.0 * (self.max_radius - self.min_radius)
-        return center, radius  # type: ignore[return-value]
+        r_lo, r_span = self.min_radius, self.max_radius - self.min_radius
+        if a.shape == (4,):  # one action (every env.step): plain floats
+            x, y, z, r = (min(max(v, -1.0), 1.0) for v in a.tolist())
+            center = [lo[i] + (v + 1.0) / 2.0 * span[i] for i, v in enumerate((x, y, z))]
+            return np.array(center), r_lo + (r + 1.0) / 2.0 * r_span
+        a = np.clip(a, -1.0, 1.0)
+        center = np.asarray(lo) + (a[..., :3] + 1.0) / 2.0 * np.asarray(span)
+        return center, r_lo + (a[..., 3] + 1.0) / 2.0 * r_span  # type: ignore[return-value]
 
     def circle_to_action(self, center: Any, radius: float) -> NDArray[np.float32]:
+        """The action (4,) whose target is the circle ``center`` (3,), ``radius``."""
         lo, span = self._box_lo_span
-        out = np.empty(4)
-        out[:3] = 2.0 * (np.asarray(center, dtype=float) - lo) / span
-        out[3] = 2.0 * (radius - self.min_radius) / (self.max_radius - self.min_radius)
-        out -= 1.0
-        return np.minimum(np.maximum(out, -1.0), 1.0).astype(np.float32)
+        c = np.asarray(center, dtype=float).tolist()
+        r_span = self.max_radius - self.min_radius
+        out = [2.0 * (c[i] - lo[i]) / span[i] - 1.0 for i in range(3)]
+        out.append(2.0 * (float(radius) - self.min_radius) / r_span - 1.0)
+        return np.array([min(max(v, -1.0), 1.0) for v in out], dtype=np.float32)
 
     @classmethod
     def of(cls, env: Any) -> ActionMap:

@@ -1,0 +1,28 @@
+"""numba's on-disk cache, kept in step with the files a compiled module compiles in."""
+
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+
+
+def drop_stale_cache(module: Path, dependencies: tuple[Path, ...]) -> bool:
+    """numba recompiles a cached function when its own source file changes, not when a
+    function it calls from another file does: drop ``module``'s numba cache when one of
+    ``dependencies`` changed since the cache was written. Returns True if it dropped it."""
+    digest = hashlib.sha256(b"".join(f.read_bytes() for f in dependencies)).hexdigest()
+    cache = module.with_name("__pycache__")
+    stamp = cache / f"{module.stem}.dependencies.sha256"
+    try:
+        if stamp.read_text() == digest:
+            return False
+    except OSError:
+        pass
+    try:
+        for stale in cache.glob(f"{module.stem}.*.nb[ic]"):
+            stale.unlink()
+        cache.mkdir(exist_ok=True)
+        stamp.write_text(digest)
+    except OSError:  # a read-only installation: its sources do not change
+        pass
+    return True
