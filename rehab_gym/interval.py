@@ -8,6 +8,7 @@ full log by :meth:`IntervalSummary.from_log`. The tests check that both agree.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -37,6 +38,7 @@ class IntervalSummary:
         effort_truth: mean squared muscle activation (ground truth, evaluation only).
         last_desired: the desired point at the last step, shape (3,).
         tip_velocity: the tip's velocity ``J(q) qdot`` at the end, shape (3,).
+        finite_state: whether MuJoCo's positions and velocities are finite at the end.
     """
 
     steps: int
@@ -51,13 +53,14 @@ class IntervalSummary:
     effort_truth: float
     last_desired: Array
     tip_velocity: Array
+    finite_state: bool
 
     @classmethod
     def empty(cls, n_channels: int = 8) -> IntervalSummary:
         """The summary of a stretch that did not run (every figure zero)."""
         return cls(
             0, 0, 0.0, (0.0, 0.0, 0.0), 0.0, 0.0, 0.0, 0.0, np.zeros(n_channels), 0.0,
-            np.zeros(3), np.zeros(3),
+            np.zeros(3), np.zeros(3), True,
         )  # fmt: skip
 
     @classmethod
@@ -67,9 +70,10 @@ class IntervalSummary:
         box: Box,
         kinematics: DeviceKinematics,
         tip_velocity: Array,
+        finite_state: bool,
     ) -> IntervalSummary:
-        """The reference: from :meth:`rehab_gym.session.SessionLog.arrays` of the stretch
-        and the tip's velocity at its end."""
+        """The reference: from :meth:`rehab_gym.session.SessionLog.arrays` of the stretch,
+        the tip's velocity at its end and whether the state is finite there."""
         if len(arrays["time"]) == 0:
             return cls.empty(arrays["emg_filtered"].shape[1])
         diff = arrays["tip"] - arrays["desired"]
@@ -90,12 +94,13 @@ class IntervalSummary:
             effort_truth=effort_truth(arrays["activation"]) if ticks else 0.0,
             last_desired=arrays["desired"][-1].copy(),
             tip_velocity=np.array(tip_velocity, dtype=float),
+            finite_state=bool(finite_state),
         )
 
     @classmethod
     def from_sums(
         cls, sums: Array, emg_sum: Array, steps: int, ticks: int, muscles: int,
-        last_desired: Array, tip_velocity: Array,
+        last_desired: Array, tip_velocity: Array, finite_state: bool,
     ) -> IntervalSummary:  # fmt: skip
         """From the sums of :func:`rehab_gym.compiled.interval.finish_interval`."""
         sq_x, sq_y, sq_z, outside, saturated, peak, n_emg, sq_act = sums.tolist()
@@ -103,18 +108,19 @@ class IntervalSummary:
         return cls(
             steps=steps,
             ticks=ticks,
-            tracking_rmse_m=float(np.sqrt((sq_x + sq_y + sq_z) / steps)),
+            tracking_rmse_m=math.sqrt((sq_x + sq_y + sq_z) / steps),
             tracking_rmse_xyz_m=(
-                float(np.sqrt(sq_x / steps)),
-                float(np.sqrt(sq_y / steps)),
-                float(np.sqrt(sq_z / steps)),
+                math.sqrt(sq_x / steps),
+                math.sqrt(sq_y / steps),
+                math.sqrt(sq_z / steps),
             ),
             outside_fraction=outside / steps,
             saturation_fraction=saturated / steps,
             peak_force_n=peak,
             n_emg_mean=n_emg * per_tick,
             emg_mean=emg_sum * per_tick,
-            effort_truth=sq_act * per_tick / muscles if ticks else 0.0,
+            effort_truth=sq_act * per_tick / muscles if muscles else 0.0,
             last_desired=last_desired.copy(),
             tip_velocity=tip_velocity.copy(),
+            finite_state=finite_state,
         )

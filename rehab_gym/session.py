@@ -106,12 +106,13 @@ _NO_EMG = (
 )  # fmt: skip
 
 
-_UNSTABLE = np.array([int(w) for w in UNSTABLE_WARNINGS])
+_UNSTABLE = tuple(int(w) for w in UNSTABLE_WARNINGS)
 
 
 def unstable_warnings(data: mujoco.MjData) -> int:
     """How often MuJoCo has warned of a diverging state (:data:`UNSTABLE_WARNINGS`)."""
-    return int(data.warning.number[_UNSTABLE].sum())
+    number = data.warning.number.tolist()
+    return sum(number[w] for w in _UNSTABLE)
 
 
 class UnstableSimulation(RuntimeError):
@@ -239,6 +240,7 @@ class CoupledSession:
         kin, gains = self.device.kinematics, self.pdg.gains
         self._act_cols = np.asarray(self._muscle_act_cols, np.int64)
         self._interval_buffers: dict[int, SimpleNamespace] = {}
+        self._box: tuple = (None, None)  # type: ignore[type-arg]  # the last box, its corners
         d = self.data
         self._scene_args = (
             np.uint64(m._address), np.uint64(d._address), d.ctrl, d.qpos, d.qvel, d.act,
@@ -366,8 +368,11 @@ class CoupledSession:
         if not self.compiled or n_ticks <= 0:
             log = SessionLog()
             self.run(trajectory, n_ticks, log)
+            finite = bool(
+                np.all(np.isfinite(self.data.qpos)) and np.all(np.isfinite(self.data.qvel))
+            )
             return IntervalSummary.from_log(
-                log.arrays(), box, self.device.kinematics, self.device.tip_velocity
+                log.arrays(), box, self.device.kinematics, self.device.tip_velocity, finite
             )
         d, c, b = self.data, self.controller, self._buffers(n_ticks)
         n, t_start = b.steps, float(d.time)
@@ -405,13 +410,15 @@ class CoupledSession:
                    band.mixing_t, band.offset, kernel, z)  # fmt: skip
         else:
             emg = _NO_EMG
-        interval.finish_interval(
+        if self._box[0] is not box:
+            self._box = (box, (box.lo, box.hi))
+        finite = interval.finish_interval(
             b.states, b.sensors, b.initial, b.pos, b.q_des, b.qd_des, device, pdg,
-            (box.lo, box.hi), emg, b.sums, b.emg_sum, b.tip_velocity,
+            self._box[1], emg, b.sums, b.emg_sum, b.tip_velocity,
         )  # fmt: skip
         return IntervalSummary.from_sums(
             b.sums, b.emg_sum, n, n_ticks if self.armband is not None else 0,
-            len(self._act_cols), b.pos[n - 1], b.tip_velocity,
+            len(self._act_cols), b.pos[n - 1], b.tip_velocity, finite,
         )  # fmt: skip
 
     def _buffers(self, n_ticks: int) -> SimpleNamespace:

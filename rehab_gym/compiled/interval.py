@@ -213,6 +213,7 @@ def finish_interval(  # type: ignore[no-untyped-def]
     is advanced. Per step: the tip's error to ``desired``, ``desired`` outside the box,
     eq. (24) beyond a motor limit, the tip force of the applied torque (servo force plus
     ``G(q)``); per tick: the armband's counts, the kernel filter, N_EMG (eq. 33).
+    Returns whether MuJoCo's ``qpos`` and ``qvel`` are finite.
     """
     qpos_cols, qvel_cols, tip_cols, force_cols, links, gravity, qpos, qvel, qadr, dadr = device
     l1, l2 = links
@@ -224,6 +225,11 @@ def finish_interval(  # type: ignore[no-untyped-def]
     tip_velocity[0] = reach * c1 * qd1 + dr2 * s1 * qd2 + dr3 * s1 * qd3
     tip_velocity[1] = 0.0 * qd1 + l1 * c2 * qd2 + l2 * s3 * qd3
     tip_velocity[2] = -reach * s1 * qd1 + dr2 * c1 * qd2 + dr3 * c1 * qd3
+    finite = True
+    for v in qpos:
+        finite = finite and math.isfinite(v)
+    for v in qvel:
+        finite = finite and math.isfinite(v)
     kp, kd, limits = pdg
     lo, hi = box
     has_patient, steps_per_tick, act_cols, carrier, noise, gain, mixing_t, offset, kernel, z = emg
@@ -251,7 +257,7 @@ def finish_interval(  # type: ignore[no-untyped-def]
             sums[4] += 1.0
         sums[5] = max(sums[5], _tip_force_norm(l1, l2, q[0], q[1], q[2], tau))
     if not has_patient:
-        return
+        return finite
     n_ticks = carrier.shape[0]
     act = np.empty((n_ticks, act_cols.shape[0]))
     for j in range(n_ticks):
@@ -270,3 +276,4 @@ def finish_interval(  # type: ignore[no-untyped-def]
             emg_sum[c] += y
             square += y * y
         sums[6] += math.sqrt(square)
+    return finite

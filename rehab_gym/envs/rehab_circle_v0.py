@@ -266,9 +266,7 @@ class RehabCircleEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         except Exception as exc:  # a failure of the physics ends the session, it is not a crash
             reason = f"simulation failed: {type(exc).__name__}: {exc}"
             summary = IntervalSummary.empty()
-        if reason is None and not (
-            np.all(np.isfinite(s.data.qpos)) and np.all(np.isfinite(s.data.qvel))
-        ):
+        if reason is None and not summary.finite_state:
             reason = "physics diverged (non-finite state)"
         if reason is None and unstable_warnings(s.data) > 0:  # MuJoCo then resets the state
             bad = next(w for w in UNSTABLE_WARNINGS if s.data.warning[w].number > 0)

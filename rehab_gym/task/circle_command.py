@@ -58,7 +58,7 @@ class MovingCircle:
         same path as :meth:`__call__`, compiled (the session's compiled interval uses it)."""
         params = (*self.center0, *self.center_rate, self.radius0, self.radius_rate, self.t0,
                   self.omega)  # fmt: skip
-        moving_circle(tuple(float(v) for v in params), t, position, velocity)
+        moving_circle(tuple(map(float, params)), t, position, velocity)
 
 
 @dataclass
