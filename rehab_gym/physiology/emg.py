@@ -129,21 +129,27 @@ class Armband:
         return armband_counts(act, carrier, noise, self.gain, self.mixing_t, self.offset)
 
     def draw(self, n: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """The random parts of the next ``n`` samples: the muscles' unit carriers (n, 8)
-        and the sensor noise (n, 8 counts). :meth:`samples` draws them and applies
+        """The random parts of the next ``n`` samples: the muscles' unit carriers (n, 8;
+        read-only: it may be a view of the generated block) and the sensor noise (n, 8
+        counts). :meth:`samples` draws them and applies
         :func:`armband_counts`; the session's compiled interval does the same."""
-        carrier = np.empty((n, len(MUSCLE_NAMES)))
-        filled = 0
-        while filled < n:
-            if self._pos >= len(self._block):
-                self._carriers(BLOCK)
-            take = min(n - filled, len(self._block) - self._pos)
-            carrier[filled : filled + take] = self._block[self._pos : self._pos + take]
-            self._pos += take
-            filled += take
+        if self._pos + n <= len(self._block):  # within the current block: a view of it
+            carrier = self._block[self._pos : self._pos + n]
+            self._pos += n
+        else:
+            carrier = np.empty((n, len(MUSCLE_NAMES)))
+            filled = 0
+            while filled < n:
+                if self._pos >= len(self._block):
+                    self._carriers(BLOCK)
+                take = min(n - filled, len(self._block) - self._pos)
+                carrier[filled : filled + take] = self._block[self._pos : self._pos + take]
+                self._pos += take
+                filled += take
         if self._sensor_rng is None:
             raise RuntimeError("the armband has no generator: reset it with one")
-        noise = self.noise_std * self._sensor_rng.standard_normal((n, EMG_CHANNELS))
+        noise = self._sensor_rng.standard_normal((n, EMG_CHANNELS))
+        noise *= self.noise_std
         return carrier, noise
 
     def mvc_amplitude(self) -> NDArray[np.float64]:
