@@ -30,11 +30,15 @@ def _stat(values: list[float]) -> dict[str, float]:
     return {"median": statistics.median(values), "min": min(values), "max": max(values)}
 
 
-def physics_limit(session_s: float, repeats: int) -> dict[str, Any]:
-    """The env's own compiled model (device servos + arm) stepped by ``mj_step``, fixed controls.
+#: the physics limit and the environment alternate in slices of this much simulated time
+SLICE_S = 1.0
 
-    The servos hold the home pose (``u = Kp q_home``) and every muscle gets 0.1.
-    """
+
+def _physics_limit_slices(session_s: float) -> tuple[Callable[[int], None], int, int]:
+    """The physics limit: the env's own compiled model (device servos + arm) stepped by
+    ``mj_step`` under fixed controls; the servos hold the home pose (``u = Kp q_home``)
+    and every muscle gets 0.1. Returns ``run(k)``, which runs slice ``k`` of a session
+    (slice 0 starts it), the number of slices and the session's physics steps."""
     from rehab_gym import paper
     from rehab_gym.device.physics import DevicePhysics
     from rehab_gym.physiology.patient import DEFAULT_PATIENT
@@ -46,44 +50,80 @@ def physics_limit(session_s: float, repeats: int) -> dict[str, Any]:
     idx = SceneIndex.of(model)
     device = DevicePhysics(model, data)
     n = round(session_s / model.opt.timestep)
+    per_slice = max(1, round(SLICE_S / model.opt.timestep))
+    slices = -(-n // per_slice)
 
-    def run() -> None:
-        device.reset()
-        place_arm_at_tip(model, data, DEFAULT_PATIENT, idx)
-        data.ctrl[idx.motors] = gains.kp_array * device.kinematics.home
-        data.ctrl[idx.muscles] = 0.1
-        mujoco.mj_step(model, data, n)
+    def run(k: int) -> None:
+        if k == 0:
+            device.reset()
+            place_arm_at_tip(model, data, DEFAULT_PATIENT, idx)
+            data.ctrl[idx.motors] = gains.kp_array * device.kinematics.home
+            data.ctrl[idx.muscles] = 0.1
+        mujoco.mj_step(model, data, min(per_slice, n - k * per_slice))
 
-    walls = _timed(run, repeats)
-    return {
-        "wall_s": _stat(walls),
-        "sim_s_per_wall_s": _stat([session_s / w for w in walls]),
-        "physics_steps": n,
-    }
+    return run, slices, n
 
 
-def environment(session_s: float, repeats: int) -> dict[str, Any]:
-    """``RehabCircle-v0`` under the fixed-circle policy for the same simulated time."""
+def _environment_slices(session_s: float, slices: int) -> tuple[Callable[[int], None], int]:
+    """One session of ``RehabCircle-v0`` under the fixed-circle policy, in ``slices``
+    slices (slice 0 resets); returns ``run(k)`` and the session's ``env.step`` count.
+    The scene is compiled and the compiled code loaded outside the timing."""
     from rehab_gym.agents.policies import FixedCircle
     from rehab_gym.envs.rehab_circle_v0 import RehabCircleEnv
 
     env = RehabCircleEnv(patients="default", session_s=session_s)
     policy = FixedCircle(env.action_map)
     steps = round(session_s / env.decision_s)
+    bounds = np.linspace(0, steps, slices + 1).round().astype(int)
+    state: dict[str, Any] = {}
 
-    def run() -> None:
-        obs, _ = env.reset(seed=0)
-        for _ in range(steps):
+    def run(k: int) -> None:
+        if k == 0:
+            state["obs"], _ = env.reset(seed=0)
+        obs = state["obs"]
+        for _ in range(bounds[k + 1] - bounds[k]):
             action, _ = policy.predict(obs)
             obs, *_ = env.step(action)
+        state["obs"] = obs
 
-    env.reset(seed=0)  # compile the scene outside the timing
-    walls = _timed(run, repeats)
+    for k in range(slices):  # a first session outside the timing
+        run(k)
+    return run, steps
+
+
+def physics_and_environment(session_s: float, repeats: int) -> dict[str, Any]:
+    """The physics limit and the environment for the same simulated time, interleaved.
+
+    Each repetition runs one session of each, alternating in slices of :data:`SLICE_S`
+    simulated seconds, and sums each one's wall time: both see the machine in the same
+    states, which matters on a shared machine whose speed drifts. The overhead ratio
+    (environment wall time / physics-limit wall time) is computed per repetition.
+    """
+    physics, slices, n = _physics_limit_slices(session_s)
+    env, steps = _environment_slices(session_s, slices)
+    p_walls, e_walls = [], []
+    for _ in range(repeats):
+        p_wall = e_wall = 0.0
+        for k in range(slices):
+            p_wall += _timed(lambda k=k: physics(k), 1)[0]
+            e_wall += _timed(lambda k=k: env(k), 1)[0]
+        p_walls.append(p_wall)
+        e_walls.append(e_wall)
+    ratios = [e / p for e, p in zip(e_walls, p_walls, strict=True)]
     return {
-        "wall_s": _stat(walls),
-        "sim_s_per_wall_s": _stat([session_s / w for w in walls]),
-        "env_steps_per_s": _stat([steps / w for w in walls]),
-        "env_steps": steps,
+        "physics_limit": {
+            "wall_s": _stat(p_walls),
+            "sim_s_per_wall_s": _stat([session_s / w for w in p_walls]),
+            "physics_steps": n,
+        },
+        "environment": {
+            "wall_s": _stat(e_walls),
+            "sim_s_per_wall_s": _stat([session_s / w for w in e_walls]),
+            "env_steps_per_s": _stat([steps / w for w in e_walls]),
+            "env_steps": steps,
+        },
+        "slice_s": SLICE_S,
+        "overhead_ratio": _stat(ratios),
     }
 
 
@@ -223,13 +263,9 @@ def peak_memory_mb() -> float:
 
 def run_all(quick: bool = False, profile: bool = False) -> dict[str, Any]:
     session = 5.0 if quick else 60.0
-    reps = 2 if quick else 5
+    reps = 2 if quick else 7
     res: dict[str, Any] = {"quick": quick, "session_s": session, "repeats": reps}
-    res["physics_limit"] = physics_limit(session, reps)
-    res["environment"] = environment(session, reps)
-    res["overhead_ratio"] = (
-        res["environment"]["wall_s"]["median"] / res["physics_limit"]["wall_s"]["median"]
-    )
+    res.update(physics_and_environment(session, reps))
     res["peak_memory_one_env_mb"] = peak_memory_mb()
     res["vectorised"] = vectorised(50 if quick else 300, reps)
     res["reference_reacher_v5"] = reference_reacher(500 if quick else 5000, reps)

@@ -82,6 +82,9 @@ def test_bench_quick_smoke(capsys) -> None:
         "peak_memory_one_env_mb",
     ):
         assert key in out
+    ratio = out["overhead_ratio"]
+    assert 0 < ratio["min"] <= ratio["median"] <= ratio["max"]
+    assert out["physics_limit"]["physics_steps"] == 5000 and out["environment"]["env_steps"] == 50
 
 
 @pytest.mark.parametrize("suffix", [".gif", ".mp4"])

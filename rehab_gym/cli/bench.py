@@ -25,10 +25,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
 
 
-def _fmt(d: dict[str, float], unit: str, scale: float = 1.0) -> str:
-    return (
-        f"{d['median'] * scale:,.1f} {unit}  [{d['min'] * scale:,.1f} .. {d['max'] * scale:,.1f}]"
-    )
+def _fmt(d: dict[str, float], unit: str, scale: float = 1.0, digits: int = 1) -> str:
+    lo, mid, hi = (f"{d[k] * scale:,.{digits}f}" for k in ("min", "median", "max"))
+    return f"{mid}{' ' + unit if unit else ''}  [{lo} .. {hi}]"
 
 
 def run(args: argparse.Namespace) -> int:
@@ -46,7 +45,7 @@ def run(args: argparse.Namespace) -> int:
         ),
         ("environment (fixed circle)", _fmt(r["environment"]["sim_s_per_wall_s"], "x real time")),
         ("environment env.step calls", _fmt(r["environment"]["env_steps_per_s"], "/s")),
-        ("overhead ratio (env / physics wall time)", f"{r['overhead_ratio']:.2f}"),
+        ("overhead ratio (env / physics wall time)", _fmt(r["overhead_ratio"], "", 1.0, 2)),
         ("SubprocVecEnv, 2 workers", _fmt(r["vectorised"]["steps_per_s"], "steps/s")),
         (
             "reference: Reacher-v5 env.step",
@@ -61,7 +60,10 @@ def run(args: argparse.Namespace) -> int:
         ("peak memory, one environment", f"{r['peak_memory_one_env_mb']:.0f} MB"),
     ]
     w = max(len(k) for k, _ in rows)
-    print(f"median [min .. max] of {r['repeats']} runs, session {r['session_s']:g} s simulated")
+    print(
+        f"median [min .. max] of {r['repeats']} runs, session {r['session_s']:g} s simulated;"
+        f" physics limit and environment interleaved in {r['slice_s']:g} s slices"
+    )
     for k, v in rows:
         print(f"{k:<{w}}  {v}")
     if "profile" in r:
