@@ -13,8 +13,10 @@ go to one compiled call (:func:`rehab_gym.compiled.session_loop.run_ticks`, MuJo
 ``mj_step`` called from numba); ``compiled=False`` runs the same blocks in Python with
 :mod:`mujoco.rollout` (the reference; the tests compare the two). Either way every
 physics step's state and sensors come back, and the logs and the armband's EMG follow
-from them. The same loop serves the tracking demo, the assessment spiral, the effort
-map and the environment.
+from them. The same loop serves the tracking demo, the assessment spiral and the effort
+map. The environment calls :meth:`CoupledSession.run_interval`, which keeps no log and
+returns the stretch's :class:`~rehab_gym.interval.IntervalSummary`, compiled around the
+same loop (:mod:`rehab_gym.compiled.interval`) or, in the reference form, from the log.
 
 Every random draw comes from the one generator handed in: the motor noise and the
 armband draw from streams spawned from it at each reset.

@@ -1,17 +1,20 @@
 """One stretch of a session, compiled: the desired path's joint motion, the patient's
 prepared ticks, and the stretch's summary.
 
-:meth:`rehab_gym.session.CoupledSession.run_interval` does in three compiled calls what
+:meth:`rehab_gym.session.CoupledSession.run_interval` does with these functions what
 :meth:`~rehab_gym.session.CoupledSession.run` with a log followed by
 :meth:`rehab_gym.interval.IntervalSummary.from_log` does in NumPy (the reference form,
 ``compiled=False``; the tests compare the two):
 
-1. :func:`prepare_interval`: the device's inverse kinematics and joint velocities along
+1. :func:`interval_times` and (for the environment's
+   :class:`~rehab_gym.task.circle_command.MovingCircle`) :func:`moving_circle`: the times
+   at which the stretch samples its path, and the samples;
+2. :func:`prepare_interval`: the device's inverse kinematics and joint velocities along
    the desired path (the servos' controls ``Kp q_d + Kd qdot_d``), and the patient's
    prepared ticks: the arm's inverse kinematics at the six times of each tick, central
    differences, and MuJoCo's own muscle curves (``mju_muscleGain``, ``mju_muscleBias``);
-2. :func:`rehab_gym.compiled.session_loop.run_ticks`, the session's loop;
-3. :func:`finish_interval`: the armband's counts
+3. :func:`rehab_gym.compiled.session_loop.run_ticks`, the session's loop;
+4. :func:`finish_interval`: the armband's counts
    (:func:`rehab_gym.physiology.emg.armband_counts`, compiled), the paper's kernel filter
    by its exact recursion, and the sums the summary is made of (squared tracking error,
    steps outside the box, saturated steps, the peak tip force, N_EMG, the filtered
