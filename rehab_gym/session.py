@@ -49,12 +49,12 @@ Array = NDArray[np.float64]
 
 #: physics steps per patient-control / EMG tick (1 kHz / 200 Hz)
 STEPS_PER_TICK = 5
+#: interval lengths whose arrays :meth:`CoupledSession.run_interval` keeps for reuse
+KEPT_INTERVAL_LENGTHS = 4
 #: ticks between shifts of the servos' torque limits by the gravity torque of the state
 #: predicted half-way to the next shift (see :func:`rehab_gym.scene.make_pdg_servos`);
 #: in the reference form each such stretch is one rollout
 LIMIT_UPDATE_TICKS = 5
-#: interval lengths whose arrays :meth:`CoupledSession.run_interval` keeps
-MAX_KEPT_BUFFERS = 4
 #: the state MuJoCo's rollout returns for every step
 STATE_SPEC = int(mujoco.mjtState.mjSTATE_FULLPHYSICS)
 
@@ -109,6 +109,7 @@ _NO_EMG = (
 
 
 _UNSTABLE = tuple(int(w) for w in UNSTABLE_WARNINGS)
+_UNSTABLE_ARRAY = np.array(_UNSTABLE, np.int64)
 
 
 def unstable_warnings(data: mujoco.MjData) -> int:
@@ -118,14 +119,15 @@ def unstable_warnings(data: mujoco.MjData) -> int:
 
 
 class UnstableSimulation(RuntimeError):
-    """MuJoCo found a diverging state (a non-finite or huge position, velocity,
-    acceleration or control), warned and reset its data: the session cannot go on."""
+    """MuJoCo found a diverging state or control (a non-finite or huge position,
+    velocity, acceleration or control), warned, and reset its data or zeroed the
+    controls: the session cannot go on."""
 
     @classmethod
     def near(cls, t: float) -> UnstableSimulation:
         return cls(
             f"the simulation became unstable near t = {t:.3f} s: MuJoCo found a non-finite"
-            " or huge state and reset it"
+            " or huge state or control"
         )
 
 
@@ -244,6 +246,7 @@ class CoupledSession:
         self._interval_buffers: dict[int, SimpleNamespace] = {}
         self._box: tuple = (None, None)  # type: ignore[type-arg]  # the last box, its corners
         d = self.data
+        self._warning_number = d.warning.number  # a view of MuJoCo's live warning counts
         self._scene_args = (
             np.uint64(m._address), np.uint64(d._address), d.ctrl, d.qpos, d.qvel, d.act,
             d.sensordata, m.actuator_forcerange,
@@ -395,11 +398,12 @@ class CoupledSession:
             b.qd_des, c is not None, b.prepare,
         )  # fmt: skip
         if which != interval.REACHABLE:  # the reference's own error, with its message
+            bad = b.pos[row] if which == interval.DEVICE_OUT_OF_REACH else b.pos[n + row]
             if which == interval.DEVICE_OUT_OF_REACH:
-                self.device.kinematics.inverse(b.pos[row])
+                self.device.kinematics.inverse(bad)
             elif c is not None:
-                c.kin.inverse(b.pos[n + row])
-            raise RuntimeError(f"target {b.pos[row].tolist()} was found out of reach")
+                c.kin.inverse(bad)
+            raise RuntimeError(f"target {bad.tolist()} was found out of reach")
         if c is not None:
             c.rng.standard_normal(out=b.noise)  # type: ignore[union-attr]
         mujoco.mj_getState(self.model, d, b.initial, STATE_SPEC)
@@ -440,7 +444,7 @@ class CoupledSession:
         if c is not None:
             plan, delay_line, b.prepare, b.noise = c.interval_args(n_ticks)
             b.patient = (plan, delay_line)
-        if len(self._interval_buffers) >= MAX_KEPT_BUFFERS:
+        if len(self._interval_buffers) >= KEPT_INTERVAL_LENGTHS:
             self._interval_buffers.clear()
         self._interval_buffers[n_ticks] = b
         return b
@@ -451,22 +455,19 @@ class CoupledSession:
     ) -> None:  # fmt: skip
         """The blocks of :meth:`run` in one compiled call (same arithmetic as the reference);
         ``patient_args``: the plan and the delay line, ``None`` without a patient."""
-        d, c = self.data, self.controller
+        c = self.controller
         if c is not None:
             block, muscles, muscle_act = c.block_ticks, self.index.muscles, self.index.muscle_act
         else:
             patient_args, block = _NO_PATIENT, n_ticks
             muscles = muscle_act = np.zeros(0, np.int64)
         motors, limits, gravity, device_cols = self._kernel_args
-        warnings = unstable_warnings(d)
         status = session_loop.run_ticks(
             *self._scene_args, controls, states, sensors, STATE_SPEC,
             n_ticks, STEPS_PER_TICK, block, LIMIT_UPDATE_TICKS, self.dt, t_start, motors,
             limits, gravity, device_cols, c is not None, *patient_args, self._arm_cols,
-            muscles, muscle_act,
+            muscles, muscle_act, self._warning_number, _UNSTABLE_ARRAY,
         )  # fmt: skip
-        if status == session_loop.COMPLETED:  # a reset at the first step keeps the time
-            status = 0 if unstable_warnings(d) != warnings else status
         if status != session_loop.COMPLETED:
             raise UnstableSimulation.near(t_start + status * self.dt)
 

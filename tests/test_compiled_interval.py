@@ -12,7 +12,7 @@ from rehab_gym.envs.rehab_circle_v0 import RehabCircleEnv
 from rehab_gym.interval import IntervalSummary
 from rehab_gym.physiology.emg import Armband, armband_counts
 from rehab_gym.physiology.patient import DEFAULT_PATIENT, get_patient
-from rehab_gym.session import CoupledSession
+from rehab_gym.session import CoupledSession, UnstableSimulation
 from rehab_gym.task.circle_command import MovingCircle
 from rehab_gym.trajectories import Circle, HorizontalSpiral
 
@@ -168,3 +168,92 @@ def test_the_compiled_environment_is_the_reference_environment() -> None:
                 np.testing.assert_allclose(value, i2[key], rtol=1e-9, atol=1e-12, err_msg=key)
             else:
                 assert value == i2[key], key
+
+
+class _Hold:
+    """A fixed point; from ``t_jump`` on, ``jump`` changes its position or velocity."""
+
+    name, duration = "hold", np.inf
+
+    def __init__(self, t_jump: float, position=None, velocity=None) -> None:
+        self.t_jump, self.position, self.velocity = t_jump, position, velocity
+
+    def __call__(self, t):
+        from rehab_gym.trajectories import TrajectorySample
+
+        t = np.asarray(t, dtype=float)
+        pos = np.zeros((*t.shape, 3))
+        pos[..., 2] = 0.03
+        vel = np.zeros_like(pos)
+        late = t >= self.t_jump
+        if self.position is not None:
+            pos[late] = self.position
+        if self.velocity is not None:
+            vel[late] = self.velocity
+        return TrajectorySample(pos, vel, vel)
+
+
+def _streams(s: CoupledSession) -> list:
+    band = s.armband
+    return [
+        g.bit_generator.state
+        for g in (s.controller.rng, band._carrier_rng, band._sensor_rng)  # type: ignore[union-attr]
+    ]
+
+
+def _started_session(compiled: bool) -> CoupledSession:
+    s = CoupledSession(DEFAULT_PATIENT, np.random.default_rng(0), compiled=compiled)
+    s.reset(np.array([0.0, 0.0, 0.03]), rng=np.random.default_rng(1))
+    s.run_interval(_Hold(np.inf), 4, BOX)
+    return s
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_a_target_beyond_the_arm_raises_before_anything_runs(compiled) -> None:
+    """The arm looks 12 ms ahead of the steps: a hand target reachable by the device
+    during the steps but beyond the arm after them is found before anything runs."""
+    from rehab_gym.physiology.arm import ArmReachError
+
+    s = _started_session(compiled)
+    far = (0.0, -0.012, -0.385)  # the device reaches it, the arm does not
+    s.device.kinematics.inverse(np.array(far))
+    t, qpos, streams = s.time, s.data.qpos.copy(), _streams(s)
+    last_step = t + (20 * 5 - 1) * s.dt
+    with pytest.raises(ArmReachError, match=r"hand position \[0\.0, -0\.012, -0\.385\] m"):
+        s.run_interval(_Hold(last_step + 1e-6, position=far), 20, BOX)
+    assert s.time == t and np.array_equal(s.data.qpos, qpos)
+    assert _streams(s) == streams  # no random number was drawn
+
+
+def test_an_unreachable_device_target_draws_no_random_numbers() -> None:
+    s = _started_session(True)
+    streams = _streams(s)
+    with pytest.raises(UnreachableError):
+        s.run_interval(_Hold(s.time + 0.05, position=(0.5, 0.0, 0.0)), 20, BOX)
+    assert _streams(s) == streams
+
+
+def test_a_diverging_control_is_reported_alike_in_both_forms() -> None:
+    """A desired velocity of 1e13 m/s from 72 ms on: MuJoCo refuses the servos' control;
+    both forms raise UnstableSimulation naming the same time."""
+    messages = []
+    for compiled in (True, False):
+        s = _started_session(compiled)
+        with pytest.raises(UnstableSimulation) as err:
+            s.run_interval(_Hold(s.time + 0.0723, velocity=(1e13, 0.0, 0.0)), 20, BOX)
+        messages.append(str(err.value))
+    assert messages[0] == messages[1]
+    t_reported = float(messages[0].split("near t = ")[1].split(" s")[0])
+    assert 0.0923 - 0.035 <= t_reported <= 0.0923  # the start of the stretch it happened in
+
+
+def test_target_times_are_the_numpy_formula() -> None:
+    """``interval_times`` serves both forms, so it is checked against the formula itself."""
+    c = CoupledSession(get_patient("test-007"), np.random.default_rng(0)).controller
+    assert c is not None
+    t, n = 12.345, 33
+    t_ticks = t + c.period * np.arange(n)
+    plan, past = t_ticks + c.lead, t_ticks - c.delay_ticks * c.period
+    h = 0.002
+    expected = np.stack([plan - h, plan, plan + h, past - h, past, past + h], axis=1)
+    assert np.array_equal(c.target_times(t, n), expected)

@@ -21,7 +21,8 @@ prepared ticks, and the stretch's summary.
    channels, the squared activations).
 
 The random draws (motor noise, the armband's carriers and sensor noise) stay in Python,
-between the calls, in the reference form's order.
+between the calls, in the reference form's order. A division by zero (a target exactly
+at full stretch) gives infinities as in NumPy, not an exception.
 """
 
 from __future__ import annotations
@@ -90,7 +91,7 @@ def moving_circle(params, times, pos, vel):  # type: ignore[no-untyped-def]
         vel[k, 2] = cdz + rd * c + r * (-s * omega)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def prepare_interval(  # type: ignore[no-untyped-def]
     pos, vel, n_steps, kin, kp, kd, motors, controls, q_des, qd_des, has_patient, prepare
 ):
@@ -176,7 +177,7 @@ def prepare_interval(  # type: ignore[no-untyped-def]
     return REACHABLE, -1
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _tip_force_norm(l1, l2, q1, q2, q3, tau):  # type: ignore[no-untyped-def]
     """``|J(q)^-T tau|`` (paper eq. 26), with NumPy's ``nan_to_num`` of the force."""
     s1, c1, s2, c2 = math.sin(q1), math.cos(q1), math.sin(q2), math.cos(q2)
@@ -197,7 +198,7 @@ def _tip_force_norm(l1, l2, q1, q2, q3, tau):  # type: ignore[no-untyped-def]
     return math.sqrt(total)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def finish_interval(  # type: ignore[no-untyped-def]
     states, sensors, initial, desired, q_des, qd_des, device, pdg, box, emg, sums, emg_sum,
     tip_velocity,

@@ -128,10 +128,13 @@ def run_ticks(  # type: ignore[no-untyped-def]
     model, data, ctrl, qpos, qvel, act, sensordata, forcerange, controls, states, sensors,
     state_spec, n_ticks, steps_per_tick, block_ticks, limit_ticks, dt, t_start, motors,
     limits, gravity, device_cols, has_patient, plan, delay_line, arm_cols, muscles,
-    muscle_act,
+    muscle_act, warning_number, unstable,
 ):  # fmt: skip
-    """Run ``n_ticks`` ticks; returns :data:`COMPLETED`, or the index of the physics step
-    after which MuJoCo reset a diverging state.
+    """Run ``n_ticks`` ticks; returns :data:`COMPLETED`, or, when MuJoCo warned of a
+    diverging state or control during a step (``warning_number``: MuJoCo's live warning
+    counts; ``unstable``: the warnings that count) or reset its data, the first step of
+    the stretch between two shifts of the torque limits in which that happened (as the
+    reference form's rollouts report it); it stops at that step.
 
     ``controls`` (steps, nu) holds the servos' controls; the muscles' columns are filled
     here. ``states`` and ``sensors`` (steps, ...) receive the state (``state_spec``) and
@@ -143,6 +146,9 @@ def run_ticks(  # type: ignore[no-untyped-def]
     from :meth:`rehab_gym.physiology.neural.PatientController.compiled_args`.
     """
     q2_adr, elbow_adr, q2_dof, elbow_dof = device_cols
+    warned = 0
+    for w in unstable:
+        warned += warning_number[w]
     n_m = muscles.shape[0]
     nu = controls.shape[1]
     exc = np.empty((max(block_ticks, 1), n_m))
@@ -181,8 +187,11 @@ def run_ticks(  # type: ignore[no-untyped-def]
                 mj_step(model, data)
                 mj_get_state(model, data, states[s].ctypes.data, state_spec)
                 sensors[s] = sensordata
-                if not abs(states[s, 0] - (t_start + (s + 1) * dt)) < 0.5 * dt:
-                    return s
+                now = 0
+                for w in unstable:
+                    now += warning_number[w]
+                if now != warned or not abs(states[s, 0] - (t_start + (s + 1) * dt)) < 0.5 * dt:
+                    return r0
             r0 = r1
         if has_patient:
             for j in range(1, k):  # the arm's states at the starts of the following ticks

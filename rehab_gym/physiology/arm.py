@@ -72,9 +72,11 @@ class ArmKinematics:
         f = np.hypot(d[..., 0], d[..., 2])
         v = -d[..., 1]
         c = (f**2 + v**2 - self.upper**2 - self.lower**2) / (2 * self.upper * self.lower)
-        if np.any(c >= 1.0) or np.any(c <= -1.0) or not np.all(np.isfinite(c)):
+        bad = ~(np.abs(c) < 1.0)  # out of reach, or not finite
+        if np.any(bad):
+            first = np.atleast_2d(hand)[np.flatnonzero(np.atleast_1d(bad))[0]]
             raise ArmReachError(
-                f"hand position {np.round(np.atleast_2d(hand)[0], 3).tolist()} m is out of the "
+                f"hand position {np.round(first, 3).tolist()} m is out of the "
                 f"arm's reach ({self.upper:.3f} + {self.lower:.3f} m from the shoulder)"
             )
         e = np.arccos(c)

@@ -109,7 +109,6 @@ class PatientController:
         self.last_torque = np.zeros(3)
         self.last_activation_target = np.zeros(len(MUSCLES))
         self._multipliers = np.zeros(3)  # static optimisation's warm start
-        self._interval_args: dict[int, tuple] = {}  # type: ignore[type-arg]
 
     def reset(self, data: mujoco.MjData) -> None:
         self._hist_count[0] = 0
@@ -198,17 +197,14 @@ class PatientController:
         fill the plan's targets, gains and bias torques for ``n_ticks`` ticks (the arm's
         geometry, the FD step, the tendon coefficients, MuJoCo's muscle parameters and
         the arrays), and the motor-noise array, to be drawn once the ticks are prepared.
-        The arrays are kept and reused for the next interval of as many ticks."""
-        if n_ticks in self._interval_args:
-            return self._interval_args[n_ticks]
+        The session keeps them for the next intervals of as many ticks."""
         n_m = len(MUSCLES)
         targets, gains = np.empty((n_ticks, 5, 3)), np.empty((n_ticks, n_m))
         bias_torque, noise = np.empty((n_ticks, 3)), np.empty((n_ticks, n_m))
         arm = (*(float(v) for v in self.kin.shoulder), float(self.kin.upper), float(self.kin.lower))
         prepare = (arm, FD_STEP, self.coef, *self._muscle_prm, targets, gains, bias_torque)
         plan = self._plan_args(targets, gains, bias_torque, noise)
-        self._interval_args[n_ticks] = plan, self.delay_line, prepare, noise
-        return self._interval_args[n_ticks]
+        return plan, self.delay_line, prepare, noise
 
     @property
     def delay_line(self) -> tuple[Array, Array, NDArray[np.int64]]:

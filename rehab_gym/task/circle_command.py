@@ -19,7 +19,6 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from rehab_gym.compiled.interval import moving_circle
 from rehab_gym.trajectories import TrajectorySample
 
 Array = NDArray[np.float64]
@@ -56,6 +55,8 @@ class MovingCircle:
     def sample_into(self, t: Array, position: Array, velocity: Array) -> None:
         """Position and velocity rows at the times ``t`` (n,) into (n, 3) arrays: the
         same path as :meth:`__call__`, compiled (the session's compiled interval uses it)."""
+        from rehab_gym.compiled.interval import moving_circle  # numba: only when used
+
         params = (*self.center0, *self.center_rate, self.radius0, self.radius_rate, self.t0,
                   self.omega)  # fmt: skip
         moving_circle(tuple(map(float, params)), t, position, velocity)
