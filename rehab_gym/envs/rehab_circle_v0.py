@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections import OrderedDict
 from typing import Any, ClassVar
 
@@ -180,7 +181,6 @@ class RehabCircleEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self.action_space = spaces.Box(-1.0, 1.0, (4,), np.float32)
         self.observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, (len(OBS_FIELDS),), np.float32)
         self._scales = np.array([s for _, s in OBS_FIELDS])
-        self._raw = np.empty(len(OBS_FIELDS))  # the observation before scaling
         self._action_map = ActionMap(
             self.box, self.min_radius, self.max_radius, self.prescribed_radius,
             self.session_s, self.decision_s,
@@ -254,7 +254,7 @@ class RehabCircleEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         a = np.asarray(action, dtype=float)
         if a.shape != (4,):
             raise ValueError(f"action must have shape (4,), got {a.shape}")
-        if not np.all(np.isfinite(a)):
+        if not all(map(math.isfinite, a.tolist())):
             raise ValueError(f"action must be finite, got {a.tolist()}")
         target_center, target_radius = self.action_map.to_circle(a)
         s = self.session
@@ -317,18 +317,16 @@ class RehabCircleEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
 
     def _observation(self) -> NDArray[np.float32]:
         assert self.session is not None and self.command is not None
-        s, last, raw = self.session, self._last, self._raw
-        raw[0:3] = s.device.tip_position
-        raw[3:6] = last["velocity"]
-        raw[6:9] = last["target"]
-        raw[9:13] = self.action_map.circle_to_action(self.command.center, self.command.radius)
-        raw[13:21] = last["emg"]
-        raw[21] = last["n_emg"]
-        raw[22] = self._n_emg_sum / max(self._n_decisions, 1)
-        raw[23] = s.time / self.session_s
-        obs = raw / self._scales
+        s, last = self.session, self._last
+        raw = np.concatenate((
+            s.device.tip_position, last["velocity"], last["target"],
+            self.action_map.circle_to_action(self.command.center, self.command.radius),
+            last["emg"],
+            (last["n_emg"], self._n_emg_sum / max(self._n_decisions, 1), s.time / self.session_s),
+        ))  # fmt: skip
+        obs = np.divide(raw, self._scales, out=raw)
         obs[np.isnan(obs)] = 0.0
-        return np.minimum(np.maximum(obs, -OBS_BOUND), OBS_BOUND).astype(np.float32)
+        return np.clip(obs, -OBS_BOUND, OBS_BOUND, out=obs).astype(np.float32)
 
     def render(self) -> NDArray[np.uint8] | None:
         if self.render_mode != "rgb_array" or self.session is None:

@@ -57,9 +57,12 @@ class MovingCircle:
         same path as :meth:`__call__`, compiled (the session's compiled interval uses it)."""
         from rehab_gym.compiled.interval import moving_circle  # numba: only when used
 
-        params = (*self.center0, *self.center_rate, self.radius0, self.radius_rate, self.t0,
-                  self.omega)  # fmt: skip
-        moving_circle(tuple(map(float, params)), t, position, velocity)
+        c, r = self.center0, self.center_rate
+        params = (
+            float(c[0]), float(c[1]), float(c[2]), float(r[0]), float(r[1]), float(r[2]),
+            float(self.radius0), float(self.radius_rate), float(self.t0), float(self.omega),
+        )  # fmt: skip
+        moving_circle(params, t, position, velocity)
 
 
 @dataclass
