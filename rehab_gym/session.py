@@ -361,9 +361,9 @@ class CoupledSession:
         (:class:`~rehab_gym.interval.IntervalSummary`; ``box``: where the desired point
         counts as inside). This is what the environment calls for every decision.
 
-        Compiled, no log is kept: three compiled calls
-        (:mod:`rehab_gym.compiled.interval`) prepare the path and the patient's ticks,
-        run the loop and sum what the summary needs; a trajectory with a
+        Compiled, no log is kept: compiled calls (:mod:`rehab_gym.compiled.interval`)
+        sample the path, prepare it and the patient's ticks, run the loop and sum what
+        the summary needs; a trajectory with a
         ``sample_into(t, position, velocity)`` method (the environment's
         :class:`~rehab_gym.task.circle_command.MovingCircle`) is sampled compiled too. The
         reference form runs :meth:`run` with a log and
