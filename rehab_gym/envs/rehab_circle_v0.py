@@ -9,6 +9,7 @@ from typing import Any, ClassVar
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
+from numba import njit
 from numpy.typing import NDArray
 
 from rehab_gym import paper
@@ -35,6 +36,23 @@ OBS_FIELDS: tuple[tuple[str, float], ...] = (
 #: fragments the heap, so memory then creeps up slowly)
 MAX_CACHED_SESSIONS = 64
 OBS_BOUND = 10.0
+
+
+@njit(cache=True)
+def _scaled_observation(  # type: ignore[no-untyped-def]
+    tip, velocity, target, circle, emg, n_emg, n_emg_session, time_fraction, scales, bound
+):  # fmt: skip
+    """The observation in :data:`OBS_FIELDS`' order: each value divided by its scale, NaN
+    replaced by 0, clipped to ``[-bound, bound]``, as float32 (compiled: it runs for every
+    ``env.step``)."""
+    raw = np.empty(scales.shape[0])
+    raw[0:3], raw[3:6], raw[6:9], raw[9:13], raw[13:21] = tip, velocity, target, circle, emg
+    raw[21], raw[22], raw[23] = n_emg, n_emg_session, time_fraction
+    out = np.empty(raw.shape[0], np.float32)
+    for i in range(raw.shape[0]):
+        v = raw[i] / scales[i]
+        out[i] = 0.0 if math.isnan(v) else min(max(v, -bound), bound)
+    return out
 
 
 class RehabCircleEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
@@ -318,15 +336,12 @@ class RehabCircleEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     def _observation(self) -> NDArray[np.float32]:
         assert self.session is not None and self.command is not None
         s, last = self.session, self._last
-        raw = np.concatenate((
+        return _scaled_observation(
             s.device.tip_position, last["velocity"], last["target"],
             self.action_map.circle_to_action(self.command.center, self.command.radius),
-            last["emg"],
-            (last["n_emg"], self._n_emg_sum / max(self._n_decisions, 1), s.time / self.session_s),
-        ))  # fmt: skip
-        obs = np.divide(raw, self._scales, out=raw)
-        obs[np.isnan(obs)] = 0.0
-        return np.clip(obs, -OBS_BOUND, OBS_BOUND, out=obs).astype(np.float32)
+            last["emg"], float(last["n_emg"]), self._n_emg_sum / max(self._n_decisions, 1),
+            s.time / self.session_s, self._scales, OBS_BOUND,
+        )  # fmt: skip
 
     def render(self) -> NDArray[np.uint8] | None:
         if self.render_mode != "rgb_array" or self.session is None:
