@@ -259,7 +259,7 @@ class CoupledSession:
                 (float(kin.l1), float(kin.l2)), self.device.gravity.params, self.data.qpos,
                 self.data.qvel, idx.device_qpos.astype(np.int64), idx.device_dof.astype(np.int64),
             ),
-            (gains.kp_array, gains.kd_array, np.asarray(self._limits, np.float64)),
+            (gains.kp_array, gains.kd_array, self._kernel_args[1]),  # the motors' limits
         )  # fmt: skip
 
     def reset(
