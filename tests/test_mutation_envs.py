@@ -1,0 +1,134 @@
+"""The environments' checks and bookkeeping against known answers (written against the
+mutants mutation testing left alive, see docs/mutation.md). Reach is checked on toy
+kinematics whose distances are known; the argument checks build environments only."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from rehab_gym.envs.rehab_circle_v0 import RehabCircleEnv
+from rehab_gym.envs.rehab_circle_v1 import RehabCircleV1Env
+from rehab_gym.envs.session_env import REACH_SLACK_M, observation_fields, reach_problem
+from rehab_gym.geometry import Box
+
+#: a unit cube's far corner is sqrt(3) from a shoulder at its near corner
+CUBE = Box((0.0, 0.0, 0.0), (1.0, 1.0, 1.0))
+FAR = float(np.sqrt(3.0))
+
+
+def _device(reach: float, shoulder=(0.0, 0.0, 0.0)):  # type: ignore[no-untyped-def]
+    return SimpleNamespace(shoulder=np.array(shoulder), l1=reach / 2, l2=reach / 2)
+
+
+def _arm(upper: float, lower: float, shoulder=(0.0, 0.0, 0.0)):  # type: ignore[no-untyped-def]
+    return SimpleNamespace(shoulder=shoulder, upper=upper, lower=lower)
+
+
+def test_the_device_reaches_the_box_with_the_slack_to_spare() -> None:
+    assert reach_problem(CUBE, _device(FAR + REACH_SLACK_M + 1e-9), None) is None
+    problem = reach_problem(CUBE, _device(FAR + REACH_SLACK_M - 1e-6), None)
+    assert problem == (
+        "the commandable region reaches 1.732 m from the device's shoulder, beyond its "
+        "1.737 m links"
+    )
+    # the farthest corner counts, wherever the shoulder is
+    problem = reach_problem(CUBE, _device(1.8, shoulder=(1.0, 1.0, 1.0)), None)
+    assert problem is None
+    problem = reach_problem(CUBE, _device(1.7, shoulder=(1.0, 1.0, 1.0)), None)
+    assert problem is not None and "1.732 m from the device's shoulder" in problem
+
+
+def test_the_arm_reaches_the_box_from_outside_it() -> None:
+    device = _device(10.0)
+    shoulder = (-0.5, 0.5, 0.5)  # 0.5 from the box, its far corners sqrt(2.5) away
+    far = float(np.sqrt(1.5**2 + 0.5))
+    assert (
+        reach_problem(CUBE, device, _arm(1.0, far - 1.0 + REACH_SLACK_M + 1e-9, shoulder)) is None
+    )
+    problem = reach_problem(CUBE, device, _arm(1.0, far - 1.0 + REACH_SLACK_M - 1e-6, shoulder))
+    assert problem == (
+        f"the commandable region reaches {far:.3f} m from the patient's shoulder, "
+        f"beyond the arm's {far + REACH_SLACK_M - 1e-6:.3f} m"
+    )
+    # the shell's hole, |upper - lower| + slack, must miss the box (0.5 away)
+    assert reach_problem(CUBE, device, _arm(2.0, 1.6, shoulder)) is None  # 0.4 + 0.005
+    problem = reach_problem(CUBE, device, _arm(2.0, 1.503, shoulder))  # 0.497 + 0.005
+    assert problem == "the commandable region comes within 0.500 m of the patient's shoulder"
+    problem = reach_problem(CUBE, device, _arm(2.2, 1.6, shoulder))  # 0.6 + 0.005
+    assert problem == "the commandable region comes within 0.500 m of the patient's shoulder"
+    # the hole counts whichever segment is the longer
+    problem = reach_problem(CUBE, device, _arm(1.6, 2.2, shoulder))
+    assert problem == "the commandable region comes within 0.500 m of the patient's shoulder"
+    # a device that cannot reach is reported first
+    problem = reach_problem(CUBE, _device(1.0), _arm(2.2, 1.6, shoulder))
+    assert problem is not None and "device's shoulder" in problem
+
+
+def test_observation_layout() -> None:
+    names = [n for n, _ in observation_fields(("circle_x", "circle_r"))]
+    assert names == [
+        "tip_x", "tip_y", "tip_z", "tip_vx", "tip_vy", "tip_vz",
+        "target_x", "target_y", "target_z", "circle_x", "circle_r",
+        *(f"emg_{c}" for c in range(8)), "n_emg", "n_emg_session_mean", "time",
+    ]  # fmt: skip
+    scales = dict(observation_fields(("circle_x",)))
+    assert scales["tip_x"] == scales["target_z"] == 0.1
+    assert scales["tip_vy"] == scales["circle_x"] == scales["emg_7"] == scales["time"] == 1.0
+
+
+@pytest.mark.parametrize(
+    "name",
+    ["session_s", "decision_s", "omega", "prescribed_radius", "max_center_speed", "ts_samples"],
+)
+@pytest.mark.parametrize("bad", [0, -0.1, float("nan"), float("inf"), True, "1"])
+def test_every_positive_argument_is_checked_by_name(name, bad) -> None:
+    with pytest.raises(ValueError, match=f"^{name} must be a positive number, got "):
+        RehabCircleV1Env(patients="default", **{name: bad})
+
+
+@pytest.mark.parametrize("name", ["min_radius", "max_radius", "max_radius_rate"])
+@pytest.mark.parametrize("bad", [0, -0.1, True])
+def test_v0s_radius_arguments_are_checked_by_name(name, bad) -> None:
+    with pytest.raises(ValueError, match=f"^{name} must be a positive number, got {bad!r}"):
+        RehabCircleEnv(patients="default", **{name: bad})
+
+
+def test_decision_and_session_lengths() -> None:
+    env = RehabCircleV1Env(patients="default", session_s=1.0, decision_s=0.025)
+    assert env.ticks_per_decision == 5 and env.max_decisions == 40
+    env = RehabCircleV1Env(patients="default", session_s=1.01, decision_s=0.1)
+    assert env.max_decisions == 11  # a last, shorter decision
+    env = RehabCircleV1Env(patients="default", session_s=0.1, decision_s=0.1)
+    assert env.max_decisions == 1  # decision_s may equal session_s
+    with pytest.raises(ValueError, match=r"decision_s 0\.2 exceeds session_s 0\.1"):
+        RehabCircleV1Env(patients="default", session_s=0.1, decision_s=0.2)
+    with pytest.raises(ValueError, match=r"decision_s must be a multiple of 0\.005 s, got 0\.0125"):
+        RehabCircleV1Env(patients="default", decision_s=0.0125)
+    RehabCircleV1Env(patients="default", decision_s=0.3)  # 0.3 / 0.005 = 59.99999999999999
+
+
+def test_the_prescription_must_lie_between_the_radii() -> None:
+    RehabCircleEnv(patients="default", min_radius=0.05, prescribed_radius=0.05, max_radius=0.05)
+    with pytest.raises(
+        ValueError, match=r"must lie in \[min_radius, max_radius\] = \[0.06, 0.07\]"
+    ):
+        RehabCircleEnv(patients="default", min_radius=0.06)
+    with pytest.raises(ValueError, match=r"= \[0.01, 0.04\]"):
+        RehabCircleEnv(patients="default", max_radius=0.04)
+
+
+def test_render_modes() -> None:
+    assert RehabCircleV1Env(patients="default", render_mode="rgb_array").render_mode == "rgb_array"
+    with pytest.raises(ValueError, match="render_mode must be None or 'rgb_array', got 'human'"):
+        RehabCircleV1Env(patients="default", render_mode="human")
+    env = RehabCircleV1Env(patients="default")
+    env.reset(seed=0)
+    assert env.render() is None  # no render mode: no frame
+
+
+def test_step_before_reset_is_refused() -> None:
+    with pytest.raises(RuntimeError, match=r"call reset\(\) before step\(\)"):
+        RehabCircleV1Env(patients="default").step(np.zeros(3, np.float32))
