@@ -77,8 +77,11 @@ class _Vector:
         self.maps = maps
 
     def get_attr(self, name: str):  # type: ignore[no-untyped-def]
+        """As gymnasium's and SB3's vector envs: the named attribute of every env."""
         if isinstance(self.maps, Exception):
             raise self.maps
+        if name != "action_map":
+            raise AttributeError(name)
         return self.maps
 
 
@@ -448,3 +451,20 @@ def test_targets_given_as_exact_numbers_are_accepted() -> None:
     cmd.plan([Decimal("0.001"), Fraction(1, 1000), Decimal("0")], Fraction(1, 20), 0.0, 0.5, 10.0)
     np.testing.assert_allclose(cmd.center, (0.001, 0.001, 0.0), atol=1e-15)
     assert cmd.radius == pytest.approx(0.05)
+
+
+@pytest.mark.parametrize(("amap", "n"), [(V0, 4), (V1, 3)], ids=["v0", "v1"])
+def test_a_batch_of_float32_actions_maps_as_its_single_actions_bit_for_bit(amap, n) -> None:
+    """Both paths compute in float64 whatever the action's dtype (a policy's float32
+    actions): the batch path must give exactly the centres and radii of the single one."""
+    rng = np.random.default_rng(7)
+    batch = rng.uniform(-1.2, 1.2, size=(16, n)).astype(np.float32)
+    # at the origin the reach does not cap v0's radius: an unclipped 1.2 or 5 would show
+    batch[:2] = 0.0
+    batch[0, -1], batch[1, -1] = 1.2, 5.0
+    centres, radii = amap.to_circle(batch)
+    assert centres.dtype == np.float64
+    for k, a in enumerate(batch):
+        c, r = amap.to_circle(a)
+        np.testing.assert_array_equal(centres[k], c)
+        assert float(np.broadcast_to(radii, (16,))[k]) == r
