@@ -41,6 +41,10 @@ ENV_IDS = ("RehabCircle-v0", "RehabCircle-v1")
 #: ``gap_closed`` to be reported (efforts differ a hundredfold between patients, so the
 #: threshold is relative)
 MIN_GAP_FRACTION = 0.01
+#: tracking RMS (mm) above which a session is not a guided therapy circle: 40 % of the
+#: prescribed 0.05 m radius, and more than twice the worst tracking of any test patient
+#: the device does guide (README, "One patient the device cannot guide")
+UNGUIDED_TRACKING_MM = 20.0
 
 
 def gap_closed(fixed: float, oracle: float, policy: float) -> float | None:
@@ -157,6 +161,28 @@ def compare(
     series = {k: v for _, s in out for k, v in s.items()}
     names = list(dict.fromkeys(e["policy"] for e in episodes))
     return Comparison(env_id, episodes, names, [p.patient_id for p in patients], series)
+
+
+def unguided_patients(
+    comp: Comparison, max_tracking_mm: float = UNGUIDED_TRACKING_MM
+) -> list[dict[str, Any]]:
+    """The patients the device did not guide under *any* policy: every session tracked
+    worse than ``max_tracking_mm`` RMS. Their efforts are those of an arm fighting the
+    robot, not of a therapy circle; they stay in the table and are named beside it.
+
+    Per patient: its id, the best (least) tracking RMS of its sessions, the most
+    torque-saturated seconds of them and the number of sessions."""
+    out = []
+    for patient in comp.patients:
+        rows = [e for e in comp.episodes if e["patient"] == patient]
+        if rows and all(r["tracking_rmse_mm"] > max_tracking_mm for r in rows):
+            out.append({
+                "patient": patient,
+                "best_tracking_rmse_mm": float(min(r["tracking_rmse_mm"] for r in rows)),
+                "max_saturation_s": float(max(r["saturation_s"] for r in rows)),
+                "sessions": len(rows),
+            })  # fmt: skip
+    return out
 
 
 def mean_ci95(values: list[float]) -> tuple[float, tuple[float, float]]:

@@ -94,6 +94,29 @@ def test_the_pooled_gap_weighs_patients_by_their_room() -> None:
     assert entry["gap_closed_pooled"] == pytest.approx(0.6)
 
 
+def test_a_patient_is_unguided_only_when_every_session_tracks_worse_than_the_limit() -> None:
+    """Known answers: "b" tracks at 25 and 31 mm under both policies (unguided), "a" at
+    3 mm under one of them (guided, however badly the other tracks), "c" exactly at the
+    limit (guided: the limit is exceeded, not reached)."""
+    from rehab_gym.agents.compare import Comparison, unguided_patients
+
+    sessions = {
+        ("a", "P"): (3.0, 0.1), ("a", "Q"): (45.0, 50.0),
+        ("b", "P"): (31.0, 59.5), ("b", "Q"): (25.0, 40.0),
+        ("c", "P"): (20.0, 1.0), ("c", "Q"): (22.0, 2.0),
+    }  # fmt: skip
+    rows = [
+        {"patient": p, "policy": q, "tracking_rmse_mm": t, "saturation_s": sat}
+        for (p, q), (t, sat) in sessions.items()
+    ]
+    comp = Comparison("RehabCircle-v1", rows, ["P", "Q"], ["a", "b", "c"], {})
+    assert unguided_patients(comp) == [
+        {"patient": "b", "best_tracking_rmse_mm": 25.0, "max_saturation_s": 59.5, "sessions": 2}
+    ]
+    assert [u["patient"] for u in unguided_patients(comp, max_tracking_mm=2.0)] == ["a", "b", "c"]
+    assert unguided_patients(comp, max_tracking_mm=40.0) == []
+
+
 def test_the_check_catches_a_policy_below_the_oracle() -> None:
     from types import SimpleNamespace
 

@@ -119,7 +119,14 @@ def _patients(spec: str, n: int | None):  # type: ignore[no-untyped-def]
 
 def run(args: argparse.Namespace) -> int:
     from rehab_gym import __version__
-    from rehab_gym.agents.compare import TABLE_METRICS, compare, jsonable, summary
+    from rehab_gym.agents.compare import (
+        TABLE_METRICS,
+        UNGUIDED_TRACKING_MM,
+        compare,
+        jsonable,
+        summary,
+        unguided_patients,
+    )
     from rehab_gym.agents.registry import parse_policies
 
     v1 = args.env == "RehabCircle-v1"
@@ -154,6 +161,8 @@ def run(args: argparse.Namespace) -> int:
             "patient_fingerprints": {p.patient_id: p.fingerprint for p in patients},
         },
     }
+    unguided = unguided_patients(comp)
+    result["unguided_patients"] = unguided
     check_failures = []
     if args.check:
         check_failures = _check_v1(comp, table) if v1 else _check(table)
@@ -186,6 +195,13 @@ def run(args: argparse.Namespace) -> int:
         emit_json(jsonable(result))
     else:
         _print_table(table, TABLE_METRICS, comp)
+    for u in unguided:
+        warn(
+            f"{u['patient']}: the device did not guide this patient (every session tracked "
+            f"worse than {UNGUIDED_TRACKING_MM:g} mm RMS, best {u['best_tracking_rmse_mm']:.1f} "
+            f"mm, torque saturated up to {u['max_saturation_s']:.1f} s); its efforts are "
+            "kept in the table but are not those of a therapy circle"
+        )
     for f in check_failures:
         warn(f"check failed: {f}")
     return 1 if check_failures else 0
