@@ -37,6 +37,8 @@ from rehab_gym.physiology.patient import Patient
 from rehab_gym.progress import progress
 
 ENV_IDS = ("RehabCircle-v0", "RehabCircle-v1")
+#: where the sessions run: this machine's processes, or Ray tasks
+BACKENDS = ("local", "ray")
 #: the least share of the fixed circle's effort the oracle must save for a patient's
 #: ``gap_closed`` to be reported (efforts differ a hundredfold between patients, so the
 #: threshold is relative)
@@ -92,26 +94,39 @@ def make_env(env_id: str, patient: Patient, env_kwargs: dict[str, Any]) -> Any:
     raise ValueError(f"unknown environment {env_id!r}; choose from {', '.join(ENV_IDS)}")
 
 
-def _one_patient(args: tuple[str, Patient, list[str], dict[str, Any], int, dict[str, Any]]):  # type: ignore[no-untyped-def]
-    env_id, patient, policies, oracle, seed, env_kwargs = args
+def _one_session(args: tuple[str, Patient, str, Any, int, dict[str, Any]]):  # type: ignore[no-untyped-def]
+    """One cell of the patient x policy grid: the session of policy ``name`` on one
+    patient, in a fresh environment (each session starts from ``reset(seed)``, so the
+    cell does not depend on which cells ran before it, or where)."""
+    env_id, patient, name, oracle_center, seed, env_kwargs = args
     env = make_env(env_id, patient, env_kwargs)
-    oracle_center = oracle["center_m"]
-    runs: dict[str, Any] = {}
-    series = {}
-    explored: dict[str, Any] = {}
-    for name in [*policies, *(n for n in ("fixed", "oracle") if n not in policies)]:
+    try:
         policy = make_policy(name, env, oracle_center)
         m, s = run_episode(env, policy, seed, name=getattr(policy, "name", name), series=True)
-        runs[name], explored[name] = m, getattr(policy, "exploration_s", None)
-        if name in policies:
-            series[(m.policy, patient.patient_id)] = s
-    fixed, best = runs["fixed"].effort_truth, runs["oracle"].effort_truth
-    rows = []
+        return m, s, getattr(policy, "exploration_s", None)
+    finally:
+        env.close()
+
+
+def _session_names(policies: list[str]) -> list[str]:
+    """The sessions each patient needs: the policies, then the fixed circle and the oracle
+    (the ends of ``gap_closed``) where they were not asked for."""
+    return [*policies, *(n for n in ("fixed", "oracle") if n not in policies)]
+
+
+def _patient_rows(
+    patient: Patient, policies: list[str], oracle: dict[str, Any], runs: dict[str, Any]
+) -> tuple[list[dict[str, Any]], dict[tuple[str, str], dict[str, np.ndarray]]]:
+    """The episode rows of one patient from its sessions ``runs`` (name -> cell result)."""
+    oracle_center = oracle["center_m"]
+    fixed, best = runs["fixed"][0].effort_truth, runs["oracle"][0].effort_truth
+    rows, series = [], {}
     for name in policies:
-        m = runs[name]
+        m, s, explored = runs[name]
+        series[(m.policy, patient.patient_id)] = s
         d = m.to_dict()
         d["policy_spec"] = name
-        d["exploration_s"] = explored[name]  # when a method stopped exploring (None: never)
+        d["exploration_s"] = explored  # when a method stopped exploring (None: never)
         d["effort_truth_regret"] = m.effort_truth - best
         d["gap_closed"] = gap_closed(fixed, best, m.effort_truth)
         d["fixed_effort_truth"], d["oracle_effort_truth"] = fixed, best
@@ -124,7 +139,6 @@ def _one_patient(args: tuple[str, Patient, list[str], dict[str, Any], int, dict[
             "grid_effort": oracle.get("grid_effort"),
         }
         rows.append(d)
-    env.close()
     return rows, series
 
 
@@ -137,30 +151,54 @@ def compare(
     jobs: int = 1,
     oracle_cache: Path | None = None,
     env_kwargs: dict[str, Any] | None = None,
+    backend: str = "local",
+    address: str | None = None,
 ) -> Comparison:
-    """Every policy on every patient, one session each, seed ``seed + patient index``."""
+    """Every policy on every patient, one session each, seed ``seed + patient index``.
+
+    The sessions form a patient x policy grid, each cell independent
+    (:func:`_one_session`). ``backend="local"`` runs the cells in ``jobs`` processes
+    (in this process for ``jobs=1``); ``backend="ray"`` runs them as Ray tasks, on the
+    cluster at ``address`` or, without one, on a local Ray of ``jobs`` CPUs bound to
+    127.0.0.1 (:mod:`rehab_gym.distributed`). The results are the same either way."""
     if env_id not in ENV_IDS:
         raise ValueError(f"unknown environment {env_id!r}; choose from {', '.join(ENV_IDS)}")
+    if backend not in BACKENDS:
+        raise ValueError(f"unknown backend {backend!r}; choose from {', '.join(BACKENDS)}")
+    if address is not None and backend != "ray":
+        raise ValueError("an address is only for the ray backend")
     kwargs = env_kwargs or {}
     seeds = [seed + i for i in range(len(patients))]
     if env_id == "RehabCircle-v1":
         oracles = session_oracle_table(patients, seeds, oracle_cache, env_kwargs=kwargs, jobs=jobs)
     else:
         oracles = oracle_centers(patients, oracle_cache, jobs=jobs)
-    work = [
-        (env_id, p, policies, oracles[p.patient_id], s, kwargs)
+    names = _session_names(policies)
+    cells = [
+        (env_id, p, name, oracles[p.patient_id]["center_m"], s, kwargs)
         for p, s in zip(patients, seeds, strict=True)
+        for name in names
     ]
-    with progress(len(work), f"{env_id}: {len(policies)} policies") as bar:
-        if jobs > 1 and len(work) > 1:
+    with progress(len(cells), f"{env_id}: {len(policies)} policies", unit="session") as bar:
+        if backend == "ray":
+            from rehab_gym.distributed import ray_map
+
+            done = ray_map(
+                _one_session, cells, address=address, num_cpus=jobs, on_result=bar.advance
+            )
+        elif jobs > 1 and len(cells) > 1:
             with ProcessPoolExecutor(max_workers=jobs) as pool:
-                out = [bar.advance(r) for r in pool.map(_one_patient, work)]
+                done = [bar.advance(r) for r in pool.map(_one_session, cells)]
         else:
-            out = [bar.advance(_one_patient(w)) for w in work]
-    episodes = [row for rows, _ in out for row in rows]
-    series = {k: v for _, s in out for k, v in s.items()}
-    names = list(dict.fromkeys(e["policy"] for e in episodes))
-    return Comparison(env_id, episodes, names, [p.patient_id for p in patients], series)
+            done = [bar.advance(_one_session(c)) for c in cells]
+    episodes, series = [], {}
+    for i, p in enumerate(patients):
+        runs = dict(zip(names, done[i * len(names) : (i + 1) * len(names)], strict=True))
+        rows, s = _patient_rows(p, policies, oracles[p.patient_id], runs)
+        episodes += rows
+        series.update(s)
+    ran = list(dict.fromkeys(e["policy"] for e in episodes))
+    return Comparison(env_id, episodes, ran, [p.patient_id for p in patients], series)
 
 
 def unguided_patients(

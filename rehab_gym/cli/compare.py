@@ -52,7 +52,23 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="session length (s), default 60",
     )
     p.add_argument("--seed", type=int, default=0, help="seed of the first patient's session")
-    p.add_argument("--jobs", type=int, default=2, help="processes (default 2)")
+    p.add_argument(
+        "--jobs", type=int, default=2, help="processes, or a local Ray's CPUs (default 2)"
+    )
+    p.add_argument(
+        "--backend",
+        choices=("local", "ray"),
+        default="local",
+        help="where the patient x policy sessions run: this machine's processes (default) "
+        "or Ray tasks (needs rehab_gym[ray])",
+    )
+    p.add_argument(
+        "--address",
+        default=None,
+        metavar="ADDR",
+        help="with --backend ray: the cluster to join (e.g. ray://head:10001 or auto); "
+        "without it a local Ray on 127.0.0.1 is started and stopped",
+    )
     p.add_argument(
         "--oracle-cache",
         type=Path,
@@ -133,6 +149,8 @@ def run(args: argparse.Namespace) -> int:
     policies = parse_policies(args.policies or (V1_POLICIES if v1 else V0_POLICIES))
     if args.jobs < 1:
         raise ValueError(f"--jobs must be at least 1, got {args.jobs}")
+    if args.address is not None and args.backend != "ray":
+        raise ValueError("--address is only for --backend ray")
     patients = _patients(args.patients, args.n_patients)
     if "baseline" in policies and args.session <= 21.0:
         raise ValueError(f"--session {args.session}: the baseline's 21 s assessment needs longer")
@@ -144,6 +162,8 @@ def run(args: argparse.Namespace) -> int:
         jobs=args.jobs,
         oracle_cache=args.oracle_cache,
         env_kwargs={"session_s": args.session},
+        backend=args.backend,
+        address=args.address,
     )
     table = summary(comp)
     result = {
@@ -158,6 +178,7 @@ def run(args: argparse.Namespace) -> int:
             "git_dirty": _git_dirty(),
             "seeds": [args.seed + i for i in range(len(patients))],
             "policies_requested": policies,
+            "backend": args.backend,
             "patient_fingerprints": {p.patient_id: p.fingerprint for p in patients},
         },
     }
