@@ -8,6 +8,8 @@ patched here, so each test knows where the least effort lies.
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 
@@ -426,3 +428,49 @@ def test_the_evaluator_guides_its_circle_from_rest_at_phase_zero(monkeypatch) ->
     assert made == [{"radius": 0.04, "omega": 8.0, "center": (0.01, -0.02, 0.005)}]
     assert len(starts) == 1
     np.testing.assert_allclose(starts[0], (0.01, -0.02, 0.045), atol=1e-15)
+
+
+def test_the_search_restarts_from_a_grid_neighbour_that_beats_its_finer_minimum(
+    session_landscape,
+) -> None:
+    """Along x (grid step 10 mm): the grid search stays at 0, the half-step search moves
+    to +5 mm, where the grid neighbour +15 mm is better still: the search must restart
+    from there and end at +15 mm, which no grid neighbour beats (y and z only add cost)."""
+    _asked, state = session_landscape
+    g = {-20: 2.0, -15: 2.0, -10: 2.0, -5: 2.0, 0: 1.0, 5: 0.5, 10: 2.0, 15: 0.1, 20: 0.3}
+
+    def effort(c: np.ndarray) -> float:
+        return g[round(float(c[0]) * 1e3)] + abs(float(c[1])) + abs(float(c[2]))
+
+    state["f"] = effort
+    res = session_oracle(DEFAULT_PATIENT, start=(0.0, 0.0, 0.0), levels=2)
+    assert res.center == pytest.approx((0.015, 0.0, 0.0), abs=1e-12)
+    assert res.effort_truth == pytest.approx(0.1)
+
+
+def test_without_a_start_the_search_begins_at_the_least_point_of_the_effort_map(
+    session_landscape, monkeypatch
+) -> None:
+    """The start comes from the patient's SESSION_ORACLE_GRID effort map of the env's own
+    radius and speed, unrefined, on the search's seed."""
+    asked, state = session_landscape
+    state["f"] = Bowl((0.01, 0.0325, -0.00875)).effort
+    calls = []
+
+    def fake_map(patient, **kwargs):  # type: ignore[no-untyped-def]
+        calls.append((patient.patient_id, kwargs))
+        return SimpleNamespace(oracle=SimpleNamespace(center=(0.01, 0.0325, -0.00875)))
+
+    monkeypatch.setattr(oracle, "effort_map", fake_map)
+    res = session_oracle(DEFAULT_PATIENT, seed=6, levels=1, env_kwargs={"omega": 8.0})
+    assert calls == [
+        (
+            "default",
+            {"radius": 0.05, "omega": 8.0, "grid": (5, 9, 5), "refine_levels": 0, "seed": 6},
+        )
+    ]
+    # the map's least point and its six grid neighbours were asked, nothing else
+    start = np.array([0.01, 0.0325, -0.00875])
+    assert len(asked) == 7
+    assert min(np.abs(np.array(asked) - start).sum(axis=1)) < 1e-12
+    assert res.center == pytest.approx(tuple(start), abs=1e-12)
