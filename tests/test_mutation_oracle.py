@@ -474,3 +474,30 @@ def test_without_a_start_the_search_begins_at_the_least_point_of_the_effort_map(
     assert len(asked) == 7
     assert min(np.abs(np.array(asked) - start).sum(axis=1)) < 1e-12
     assert res.center == pytest.approx(tuple(start), abs=1e-12)
+
+
+def test_a_circle_is_scored_over_its_whole_periods_after_the_warm_up() -> None:
+    """The evaluator's three numbers from the session's own log, by their definitions:
+    one full period (2 pi / omega) after a 0.4 s warm-up, effort = mean squared activation
+    of the armband ticks after it, N_EMG their mean, tracking = RMS of the tip's distance
+    from the target at the device steps after it, in mm."""
+    from rehab_gym.session import CoupledSession, SessionLog
+    from rehab_gym.trajectories import Circle
+
+    center = (0.0, 0.01, -0.005)
+    ev = CircleEvaluator(DEFAULT_PATIENT, omega=12.0, periods=1, seed=3)
+    got = ev(center)
+
+    s = CoupledSession(DEFAULT_PATIENT, np.random.default_rng(3))
+    circle = Circle(radius=0.05, omega=12.0, center=center)
+    s.reset(circle(0.0).position, rng=np.random.default_rng(3))
+    log = SessionLog()
+    s.run(circle, round((0.4 + 2 * np.pi / 12.0) / s.tick), log)
+    a = log.arrays()
+    ticks, steps = a["tick_time"] > 0.4, a["time"] > 0.4
+    dist = np.sqrt(((a["tip"][steps] - a["desired"][steps]) ** 2).sum(axis=1))
+    assert a["time"][-1] == pytest.approx(0.4 + 2 * np.pi / 12.0, abs=s.tick)
+    assert got.effort_truth == pytest.approx(float((a["activation"][ticks] ** 2).mean()), rel=1e-12)
+    assert got.n_emg == pytest.approx(float(a["n_emg"][ticks].mean()), rel=1e-12)
+    assert got.rmse_mm == pytest.approx(1e3 * float(np.sqrt((dist**2).mean())), rel=1e-12)
+    assert 0.5 < got.rmse_mm < 20.0  # a guided circle: millimetres, not metres
