@@ -501,3 +501,12 @@ def test_a_circle_is_scored_over_its_whole_periods_after_the_warm_up() -> None:
     assert got.n_emg == pytest.approx(float(a["n_emg"][ticks].mean()), rel=1e-12)
     assert got.rmse_mm == pytest.approx(1e3 * float(np.sqrt((dist**2).mean())), rel=1e-12)
     assert 0.5 < got.rmse_mm < 20.0  # a guided circle: millimetres, not metres
+
+
+def test_slow_circles_are_valid_and_only_non_positive_speeds_refused() -> None:
+    """Any positive speed is a circle (0.5 rad/s: one turn in 12.6 s)."""
+    assert CircleEvaluator(DEFAULT_PATIENT, omega=0.5).omega == 0.5
+    assert CircleEvaluator(DEFAULT_PATIENT, omega=1.0).omega == 1.0
+    for bad in (0.0, -1.0, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="omega must be a positive number"):
+            CircleEvaluator(DEFAULT_PATIENT, omega=bad)
