@@ -132,3 +132,25 @@ def test_render_modes() -> None:
 def test_step_before_reset_is_refused() -> None:
     with pytest.raises(RuntimeError, match=r"call reset\(\) before step\(\)"):
         RehabCircleV1Env(patients="default").step(np.zeros(3, np.float32))
+
+
+def test_each_observation_entry_is_its_documented_quantity_in_its_unit() -> None:
+    """The docstring's table, read against the session itself: positions in units of
+    0.1 m, velocities in m/s, N_EMG in MVC fractions (the interval's, and the session's
+    running mean of the rewards' own term), time as a fraction of the session."""
+    from rehab_gym.envs.rehab_circle_v1 import RehabCircleV1Env
+
+    env = RehabCircleV1Env(session_s=5.0)
+    env.reset(seed=2)
+    n_emg = []
+    for a in ([0.3, -0.5, 0.2], [0.3, -0.5, 0.2], [-0.4, 0.6, 0.0]):
+        obs, _, _, _, info = env.step(np.array(a, dtype=np.float32))
+        n_emg.append(info["n_emg_mvc"])
+    dev = env.session.device
+    np.testing.assert_allclose(obs[0:3] * 0.1, dev.tip_position, rtol=1e-6, atol=1e-8)
+    np.testing.assert_allclose(obs[3:6], dev.tip_velocity, rtol=1e-6, atol=1e-7)
+    assert obs[20] == pytest.approx(n_emg[-1], rel=1e-6)
+    assert obs[21] == pytest.approx(np.mean(n_emg), rel=1e-6)
+    assert obs[22] == pytest.approx(info["session_time_s"] / 5.0, rel=1e-6)
+    assert info["session_time_s"] == pytest.approx(0.3, abs=1e-9)
+    env.close()
