@@ -154,3 +154,23 @@ def test_each_observation_entry_is_its_documented_quantity_in_its_unit() -> None
     assert obs[22] == pytest.approx(info["session_time_s"] / 5.0, rel=1e-6)
     assert info["session_time_s"] == pytest.approx(0.3, abs=1e-9)
     env.close()
+
+
+@pytest.mark.parametrize("version", ["v0", "v1"])
+def test_the_action_map_carries_the_envs_own_settings(version) -> None:
+    """Policies read the session's timing and the prescription from ``env.action_map``
+    (the baseline's assessment, the dwell schedules): it must hold the env's values, not
+    the defaults. The default env runs the compiled loop."""
+    from rehab_gym.envs.rehab_circle_v0 import RehabCircleEnv
+    from rehab_gym.envs.rehab_circle_v1 import RehabCircleV1Env
+
+    cls = RehabCircleEnv if version == "v0" else RehabCircleV1Env
+    kw = {"session_s": 7.0, "decision_s": 0.05, "max_center_speed": 0.015}
+    env = cls(patients="default", prescribed_radius=0.045, **kw)
+    amap = env.action_map
+    assert (amap.session_s, amap.decision_s, amap.max_center_speed) == (7.0, 0.05, 0.015)
+    assert amap.prescribed_radius == 0.045
+    if version == "v0":
+        assert (amap.min_radius, amap.max_radius) == (0.01, 0.07)
+    assert cls(patients="default").compiled is True
+    env.close()
