@@ -78,3 +78,18 @@ def test_an_address_without_the_ray_backend_is_a_one_line_error(capsys) -> None:
     assert err.strip().splitlines() == [
         "rehab-gym compare: error: --address is only for --backend ray"
     ]
+
+
+def test_the_ray_backend_without_ray_installed_is_a_one_line_error(capsys, monkeypatch) -> None:
+    import importlib.util
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(
+        importlib.util, "find_spec", lambda name, *a: None if name == "ray" else real(name, *a)
+    )
+    code = main(["compare", "--n-patients", "1", "--backend", "ray"])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert err.strip().splitlines() == [
+        "rehab-gym compare: error: --backend ray needs Ray: pip install 'rehab_gym[ray]'"
+    ]

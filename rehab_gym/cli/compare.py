@@ -151,6 +151,11 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--jobs must be at least 1, got {args.jobs}")
     if args.address is not None and args.backend != "ray":
         raise ValueError("--address is only for --backend ray")
+    if args.backend == "ray":
+        import importlib.util
+
+        if importlib.util.find_spec("ray") is None:
+            raise ValueError("--backend ray needs Ray: pip install 'rehab_gym[ray]'")
     patients = _patients(args.patients, args.n_patients)
     if "baseline" in policies and args.session <= 21.0:
         raise ValueError(f"--session {args.session}: the baseline's 21 s assessment needs longer")
