@@ -28,7 +28,9 @@ def _default_offscreen_gl() -> None:
 
 
 def register_envs() -> None:
-    """Register ``RehabCircle-v0`` and ``RehabCircle-v1`` with gymnasium (idempotent).
+    """Register ``RehabCircle-v0`` and ``RehabCircle-v1`` with gymnasium (idempotent),
+    each with its batched vector env (:mod:`rehab_gym.envs.vector`) as its
+    ``vector_entry_point``.
 
     Runs on ``import rehab_gym``; ``gym.make("rehab_gym:RehabCircle-v1")`` imports the
     package itself, so the ids work without an explicit import (and in worker processes
@@ -36,12 +38,16 @@ def register_envs() -> None:
     """
     from gymnasium.envs.registration import register, registry
 
-    for env_id, entry in (
-        (ENV_ID, "rehab_gym.envs.rehab_circle_v0:RehabCircleEnv"),
-        (ENV_ID_V1, "rehab_gym.envs.rehab_circle_v1:RehabCircleV1Env"),
-    ):
+    for env_id, entry, vector_entry in (
+        (ENV_ID, "rehab_gym.envs.rehab_circle_v0:RehabCircleEnv", "rehab_gym.envs.vector:make_v0"),
+        (ENV_ID_V1, "rehab_gym.envs.rehab_circle_v1:RehabCircleV1Env",
+         "rehab_gym.envs.vector:make_v1"),
+    ):  # fmt: skip
         if env_id not in registry:
-            register(id=env_id, entry_point=entry, max_episode_steps=MAX_EPISODE_STEPS)
+            register(
+                id=env_id, entry_point=entry, vector_entry_point=vector_entry,
+                max_episode_steps=MAX_EPISODE_STEPS,
+            )  # fmt: skip
 
 
 _default_offscreen_gl()

@@ -59,7 +59,7 @@ SUMS = (
 _LARGEST = np.finfo(np.float64).max
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def interval_times(t_start, dt, n_steps, period, lead, delay, fd, out):  # type: ignore[no-untyped-def]
     """The times at which an interval samples its path, into ``out``: the ``n_steps``
     physics steps' ``t_start + k dt``, then for each tick ``t_j = t_start + j period``
@@ -76,7 +76,7 @@ def interval_times(t_start, dt, n_steps, period, lead, delay, fd, out):  # type:
         out[row + 3], out[row + 4], out[row + 5] = t_past + -fd, t_past, t_past + fd
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def moving_circle(params, times, pos, vel):  # type: ignore[no-untyped-def]
     """Position and velocity rows of :class:`rehab_gym.task.circle_command.MovingCircle`
     at ``times``; ``params``: ``(c0 x, y, z, rate x, y, z, radius0, radius rate, t0, omega)``."""
@@ -94,7 +94,7 @@ def moving_circle(params, times, pos, vel):  # type: ignore[no-untyped-def]
         vel[k, 2] = cdz + rd * c + r * (-s * omega)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", nogil=True)
 def prepare_interval(  # type: ignore[no-untyped-def]
     pos, vel, n_steps, kin, kp, kd, motors, controls, q_des, qd_des, has_patient, prepare
 ):
@@ -211,7 +211,7 @@ def _tip_force_norm(l1, l2, q1, q2, q3, tau):  # type: ignore[no-untyped-def]
     return math.sqrt(total)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", nogil=True)
 def finish_interval(  # type: ignore[no-untyped-def]
     states, sensors, initial, desired, controls, device, pdg, box, emg, sums, emg_sum,
     tip_velocity,

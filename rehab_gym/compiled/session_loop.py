@@ -127,7 +127,7 @@ def _plan(j0, k, plan, delay_line, act_now, exc):  # type: ignore[no-untyped-def
             exc[j, m], a_pred[m] = _excitation_step(a_pred[m], a_star[j, m], period)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def run_ticks(  # type: ignore[no-untyped-def]
     model, data, ctrl, qpos, qvel, act, sensordata, forcerange, controls, states, sensors,
     state_spec, n_ticks, steps_per_tick, block_ticks, limit_ticks, dt, t_start, motors,

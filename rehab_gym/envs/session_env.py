@@ -66,7 +66,7 @@ def observation_fields(circle: tuple[str, ...]) -> tuple[tuple[str, float], ...]
     )  # fmt: skip
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _scaled_observation(  # type: ignore[no-untyped-def]
     tip, velocity, target, circle, emg, n_emg, n_emg_session, time_fraction, scales, bound
 ):  # fmt: skip
@@ -257,6 +257,23 @@ class TherapySessionEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     def step(
         self, action: NDArray[np.floating]
     ) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
+        path, t0 = self._begin_step(action)
+        summary, reason = self._simulate(path)
+        return self._finish_step(summary, reason, t0)
+
+    # A step in three parts, so that a batch of environments
+    # (:class:`rehab_gym.envs.vector.RehabCircleVectorEnv`) runs the middle one, the
+    # compiled interval, on threads; run in this order they are ``step`` itself.
+    def _begin_step(self, action: NDArray[np.floating]) -> tuple[Any, float]:
+        """Check ``action`` and plan the interval's path: ``(path, session time)``."""
+        a = self._check_action(action)
+        assert self.session is not None and self.command is not None
+        target_center, target_radius = self.action_map.to_circle(a)
+        t0 = self.session.time
+        return self.command.plan(target_center, target_radius, t0, self.decision_s, self.omega), t0
+
+    def _check_action(self, action: NDArray[np.floating]) -> NDArray[np.float64]:
+        """``action`` as float64, or the error a step with it raises (nothing changed)."""
         if self.session is None or self.command is None:
             raise RuntimeError("call reset() before step()")
         n = self.action_map.action_dim
@@ -265,10 +282,14 @@ class TherapySessionEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             raise ValueError(f"action must have shape ({n},), got {a.shape}")
         if not all(map(math.isfinite, a.tolist())):
             raise ValueError(f"action must be finite, got {a.tolist()}")
-        target_center, target_radius = self.action_map.to_circle(a)
+        return a
+
+    def _simulate(self, path: Any) -> tuple[IntervalSummary, str | None]:
+        """Run the decision interval along ``path``: its summary, and why it failed
+        (``None`` if it did not). Touches only this environment's own session, so
+        different environments may run it at the same time."""
         s = self.session
-        t0 = s.time
-        path = self.command.plan(target_center, target_radius, t0, self.decision_s, self.omega)
+        assert s is not None
         reason = None
         try:
             summary = s.run_interval(path, self.ticks_per_decision, self.box)
@@ -280,8 +301,15 @@ class TherapySessionEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         if reason is None and unstable_warnings(s.data) > 0:  # MuJoCo then resets the state
             bad = next(w for w in UNSTABLE_WARNINGS if s.data.warning[w].number > 0)
             reason = f"MuJoCo warning {bad.name}: the simulation became unstable"
+        return summary, reason
+
+    def _finish_step(
+        self, summary: IntervalSummary, reason: str | None, t0: float
+    ) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
+        """Score the interval: ``step``'s five returns."""
+        assert self.session is not None
         obs, reward, info = self._score(summary, reason, t0)
-        if "truncation_reason" not in info and s.time >= self.session_s - 1e-9:
+        if "truncation_reason" not in info and self.session.time >= self.session_s - 1e-9:
             info["truncation_reason"] = SESSION_END
         truncated = "truncation_reason" in info
         return obs, reward, False, truncated, info

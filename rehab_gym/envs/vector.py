@@ -1,0 +1,290 @@
+"""A batch of therapy sessions stepped in one call, their compiled intervals on threads.
+
+``gym.make_vec("RehabCircle-v1", num_envs=N, vectorization_mode="vector_entry_point")``
+(and the same for v0) builds a :class:`RehabCircleVectorEnv`: ``N`` environments in one
+process, each with its own patients' scenes (its own ``MjModel``/``MjData``) and its
+own generator. A step does, for every environment, what its ``step`` does, in three
+parts: checking the action and planning the interval's path (Python), the decision
+interval itself (the compiled session loop, which releases Python's GIL, so the
+environments' intervals run at the same time on ``threads`` threads), and scoring it
+(Python). No subprocesses, no pickling, no pipes.
+
+The same seeds give the same sessions as ``N`` single environments made with
+``gym.make`` (bit for bit: the parts are ``step``'s own and each environment draws only
+from its own generator, whichever thread runs it). Seeding and autoreset follow
+Gymnasium 1.x's vector conventions, as :class:`gymnasium.vector.SyncVectorEnv` does:
+``reset(seed=s)`` seeds environment ``i`` with ``s + i``; ``autoreset_mode`` is
+``NextStep`` (default: the step after an episode's end resets that environment and
+returns its first observation with reward 0), ``SameStep`` (the reset happens in the
+same step; the last observation and info are in ``info["final_obs"]`` and
+``info["final_info"]``) or ``Disabled`` (``reset(options={"reset_mask": mask})``
+resets the chosen ones). ``max_episode_steps`` truncates as
+:class:`gymnasium.wrappers.TimeLimit` does; ``make_vec`` passes the registration's.
+
+stable-baselines3 drives it through :class:`rehab_gym.agents.vec_env.BatchedVecEnv`.
+"""
+
+from __future__ import annotations
+
+import os
+from concurrent.futures import ThreadPoolExecutor
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.vector.utils import batch_space
+from numpy.typing import NDArray
+
+from rehab_gym.envs.session_env import TherapySessionEnv
+
+try:  # gymnasium >= 1.1
+    from gymnasium.vector import AutoresetMode
+
+    _MODES: dict[str, Any] = {m.value: m for m in AutoresetMode}
+except ImportError:  # gymnasium 1.0: next-step autoreset, the only mode it has
+    AutoresetMode = None  # type: ignore[assignment,misc]
+    _MODES = {"NextStep": "NextStep"}
+
+
+def available_cores() -> int:
+    """The CPU cores this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        return os.cpu_count() or 1
+
+
+class RehabCircleVectorEnv(gym.vector.VectorEnv):  # type: ignore[misc]
+    """``num_envs`` environments of class ``env_class`` stepped together (module docstring).
+
+    Args:
+        num_envs: how many sessions run side by side.
+        env_class: the single environment (:class:`~rehab_gym.envs.rehab_circle_v0.RehabCircleEnv`
+            or :class:`~rehab_gym.envs.rehab_circle_v1.RehabCircleV1Env`); every other
+            keyword argument goes to it, the same for every environment.
+        threads: threads that run the intervals (default: the cores available, at most
+            ``num_envs``); 1 runs them one after the other in the calling thread.
+        autoreset_mode: ``"NextStep"``, ``"SameStep"`` or ``"Disabled"`` (or the
+            :class:`gymnasium.vector.AutoresetMode`).
+        max_episode_steps: truncate an episode after this many steps (``None``: only
+            the session's own end).
+    """
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        *,
+        env_class: type[TherapySessionEnv],
+        threads: int | None = None,
+        autoreset_mode: Any = "NextStep",
+        max_episode_steps: int | None = None,
+        **env_kwargs: Any,
+    ) -> None:
+        if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
+            raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+        if threads is None:
+            threads = min(num_envs, available_cores())
+        if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
+            raise ValueError(f"threads must be a positive integer, got {threads!r}")
+        mode = getattr(autoreset_mode, "value", autoreset_mode)
+        if mode not in _MODES:
+            raise ValueError(
+                f"autoreset_mode must be one of {', '.join(_MODES)}, got {autoreset_mode!r}"
+            )
+        if max_episode_steps is not None and (
+            isinstance(max_episode_steps, bool)
+            or not isinstance(max_episode_steps, int)
+            or max_episode_steps < 1
+        ):
+            raise ValueError(
+                f"max_episode_steps must be None or a positive integer, got {max_episode_steps!r}"
+            )
+        self.envs = [env_class(**env_kwargs) for _ in range(num_envs)]
+        self.num_envs = num_envs
+        self.threads = threads
+        self.autoreset_mode = _MODES[mode]
+        self.max_episode_steps = max_episode_steps
+        first = self.envs[0]
+        self.metadata = {**first.metadata, "autoreset_mode": self.autoreset_mode}
+        self.render_mode = first.render_mode
+        self.single_observation_space = first.observation_space
+        self.single_action_space = first.action_space
+        self.observation_space = batch_space(self.single_observation_space, num_envs)
+        self.action_space = batch_space(self.single_action_space, num_envs)
+        self._pool: ThreadPoolExecutor | None = None
+        self._observations = np.zeros((num_envs, *first.observation_space.shape), np.float32)
+        self._elapsed = np.zeros(num_envs, np.int64)
+        self._autoreset = np.zeros(num_envs, np.bool_)
+
+    # -- the batch, environment by environment ---------------------------------------
+    def _map(self, fn: Any, items: list[Any]) -> list[Any]:
+        if self.threads == 1 or len(items) < 2:
+            return [fn(x) for x in items]
+        if self._pool is None:
+            self._pool = ThreadPoolExecutor(self.threads, thread_name_prefix="rehab_gym")
+        return list(self._pool.map(fn, items))
+
+    def reset_one(
+        self, i: int, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[NDArray[np.float32], dict[str, Any]]:
+        """Reset environment ``i`` alone: its first observation and info."""
+        obs, info = self.envs[i].reset(seed=seed, options=options)
+        self._elapsed[i] = 0
+        self._autoreset[i] = False
+        return obs, info
+
+    def step_each(
+        self, actions: NDArray[np.floating], which: list[int] | None = None
+    ) -> list[tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]]:
+        """Step the environments ``which`` (default: all), environment ``which[k]`` with
+        ``actions[k]``: each one's ``step`` returns, in order, with the time limit
+        applied. No autoreset. Every action is checked before any environment moves."""
+        idx = list(range(self.num_envs)) if which is None else list(which)
+        actions = np.asarray(actions)
+        if actions.shape[0] != len(idx):
+            raise ValueError(
+                f"actions must have one row per environment ({len(idx)}), got shape "
+                f"{actions.shape}"
+            )
+        envs = [self.envs[i] for i in idx]
+        for env, a in zip(envs, actions, strict=True):
+            env._check_action(a)  # raises before anything has changed
+        begun = [env._begin_step(a) for env, a in zip(envs, actions, strict=True)]
+        ran = self._map(lambda k: envs[k]._simulate(begun[k][0]), list(range(len(envs))))
+        out = []
+        for i, env, (_, t0), (summary, reason) in zip(idx, envs, begun, ran, strict=True):
+            obs, reward, terminated, truncated, info = env._finish_step(summary, reason, t0)
+            self._elapsed[i] += 1
+            if self.max_episode_steps is not None and self._elapsed[i] >= self.max_episode_steps:
+                truncated = True
+            out.append((obs, reward, terminated, truncated, info))
+        return out
+
+    # -- gymnasium's vector API -------------------------------------------------------
+    def reset(
+        self,
+        *,
+        seed: int | list[int | None] | None = None,
+        options: dict[str, Any] | None = None,
+    ) -> tuple[NDArray[np.float32], dict[str, Any]]:
+        if seed is None:
+            seeds: list[int | None] = [None] * self.num_envs
+        elif isinstance(seed, int) and not isinstance(seed, bool):
+            seeds = [seed + i for i in range(self.num_envs)]
+        else:
+            seeds = list(seed)
+            if len(seeds) != self.num_envs:
+                raise ValueError(
+                    f"seed must be None, an int or {self.num_envs} seeds, got {len(seeds)}"
+                )
+        options = dict(options) if options else {}
+        mask = options.pop("reset_mask", None)
+        if mask is None:
+            mask = np.ones(self.num_envs, np.bool_)
+        else:
+            mask = np.asarray(mask)
+            if mask.shape != (self.num_envs,) or mask.dtype != np.bool_ or not mask.any():
+                raise ValueError(
+                    f"options['reset_mask'] must be a bool array of shape ({self.num_envs},) "
+                    f"with at least one True, got {mask!r}"
+                )
+        infos: dict[str, Any] = {}
+        for i in np.flatnonzero(mask):
+            self._observations[i], info = self.reset_one(
+                int(i), seed=seeds[i], options=options or None
+            )
+            infos = self._add_info(infos, info, int(i))
+        return self._observations.copy(), infos
+
+    def step(
+        self, actions: NDArray[np.floating]
+    ) -> tuple[
+        NDArray[np.float32], NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_], dict
+    ]:
+        actions = np.asarray(actions)
+        if actions.shape != self.action_space.shape:
+            raise ValueError(
+                f"actions must have shape {self.action_space.shape}, got {actions.shape}"
+            )
+        rewards = np.zeros(self.num_envs)
+        terminations = np.zeros(self.num_envs, np.bool_)
+        truncations = np.zeros(self.num_envs, np.bool_)
+        infos: dict[str, Any] = {}
+        if self.autoreset_mode == _MODES["NextStep"]:
+            stepped = [i for i in range(self.num_envs) if not self._autoreset[i]]
+            for i in np.flatnonzero(self._autoreset):
+                self._observations[i], info = self.reset_one(int(i))
+                infos = self._add_info(infos, info, int(i))
+        else:
+            if self._autoreset.any():
+                raise RuntimeError(
+                    "with autoreset_mode Disabled, reset the finished environments "
+                    "(reset(options={'reset_mask': ...})) before stepping again"
+                )
+            stepped = list(range(self.num_envs))
+        results = self.step_each(actions[stepped], stepped) if stepped else []
+        for i, (obs, reward, terminated, truncated, info) in zip(stepped, results, strict=True):
+            rewards[i], terminations[i], truncations[i] = reward, terminated, truncated
+            self._observations[i] = obs
+            done = terminated or truncated
+            if done and self.autoreset_mode == _MODES.get("SameStep"):
+                infos = self._add_info(infos, {"final_obs": obs, "final_info": info}, i)
+                self._observations[i], info = self.reset_one(i)
+            elif done:
+                self._autoreset[i] = True
+            infos = self._add_info(infos, info, i)
+        return self._observations.copy(), rewards, terminations, truncations, infos
+
+    def render(self) -> tuple[Any, ...] | None:
+        if self.render_mode is None:
+            return None
+        return tuple(env.render() for env in self.envs)
+
+    def call(self, name: str, *args: Any, **kwargs: Any) -> tuple[Any, ...]:
+        """Call ``name`` on every environment (or read it, if it is not callable)."""
+        out = []
+        for env in self.envs:
+            attr = getattr(env, name)
+            out.append(attr(*args, **kwargs) if callable(attr) else attr)
+        return tuple(out)
+
+    def get_attr(self, name: str) -> tuple[Any, ...]:
+        """The attribute ``name`` of every environment."""
+        return tuple(getattr(env, name) for env in self.envs)
+
+    def set_attr(self, name: str, values: Any) -> None:
+        """Set ``name`` on every environment: one value for all, or one per environment."""
+        if not isinstance(values, list | tuple):
+            values = [values] * self.num_envs
+        if len(values) != self.num_envs:
+            raise ValueError(f"set_attr needs {self.num_envs} values, got {len(values)}")
+        for env, value in zip(self.envs, values, strict=True):
+            setattr(env, name, value)
+
+    def close_extras(self, **kwargs: Any) -> None:
+        if self._pool is not None:
+            self._pool.shutdown()
+            self._pool = None
+        for env in self.envs:
+            env.close()
+
+    def __getstate__(self) -> dict[str, Any]:
+        """Copies and pickles continue as the original would; the thread pool is
+        started again when needed."""
+        state = self.__dict__.copy()
+        state["_pool"] = None
+        return state
+
+
+def make_v0(num_envs: int = 1, **kwargs: Any) -> RehabCircleVectorEnv:
+    """``RehabCircle-v0``'s vector entry point."""
+    from rehab_gym.envs.rehab_circle_v0 import RehabCircleEnv
+
+    return RehabCircleVectorEnv(num_envs, env_class=RehabCircleEnv, **kwargs)
+
+
+def make_v1(num_envs: int = 1, **kwargs: Any) -> RehabCircleVectorEnv:
+    """``RehabCircle-v1``'s vector entry point."""
+    from rehab_gym.envs.rehab_circle_v1 import RehabCircleV1Env
+
+    return RehabCircleVectorEnv(num_envs, env_class=RehabCircleV1Env, **kwargs)
