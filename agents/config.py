@@ -11,6 +11,14 @@ import yaml
 from rehab_gym.agents.registry import ALGORITHMS
 from rehab_gym.physiology.patient import PATIENT_SETS
 
+#: the environments a config may train on, and their classes
+ENV_CLASSES = {
+    "RehabCircle-v0": "rehab_gym.envs.rehab_circle_v0:RehabCircleEnv",
+    "RehabCircle-v1": "rehab_gym.envs.rehab_circle_v1:RehabCircleV1Env",
+}
+#: the values of the config key ``vec_env``
+VEC_ENVS = ("batched", "subproc", "dummy")
+
 #: environment keyword arguments a config may set, with their types
 ENV_KEYS: dict[str, type | tuple[type, ...]] = {
     "session_s": (int, float),
@@ -29,7 +37,12 @@ class TrainConfig:
     name: str
     algo: str
     total_timesteps: int
+    env_id: str = "RehabCircle-v0"
     n_envs: int = 2
+    #: how the ``n_envs`` training environments run: ``batched`` (one process, the
+    #: intervals on threads: :class:`rehab_gym.agents.vec_env.BatchedVecEnv`),
+    #: ``subproc`` (SB3's ``SubprocVecEnv``) or ``dummy`` (one after the other)
+    vec_env: str = "batched"
     seed: int = 0
     train_patients: str = "train"
     eval_patients: str = "validation"
@@ -42,6 +55,14 @@ class TrainConfig:
     policy_kwargs: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
+        if self.env_id not in ENV_CLASSES:
+            raise ValueError(
+                f"config key 'env_id': {self.env_id!r} is not one of {', '.join(ENV_CLASSES)}"
+            )
+        if self.vec_env not in VEC_ENVS:
+            raise ValueError(
+                f"config key 'vec_env': {self.vec_env!r} is not one of {', '.join(VEC_ENVS)}"
+            )
         if self.algo not in ALGORITHMS:
             raise ValueError(
                 f"config key 'algo': {self.algo!r} is not one of {', '.join(ALGORITHMS)}"

@@ -1,6 +1,8 @@
-"""Train a stable-baselines3 agent on ``RehabCircle-v0`` from a YAML configuration.
+"""Train a stable-baselines3 agent on ``RehabCircle-v0`` or ``-v1`` from a YAML configuration.
 
-Training patients come from the ``train`` set; periodic evaluation runs on the
+The ``n_envs`` training environments run batched by default (one process, their
+compiled intervals on threads: :class:`rehab_gym.agents.vec_env.BatchedVecEnv`), with
+the same transitions as SB3's ``DummyVecEnv`` for the same seed. Training patients come from the ``train`` set; periodic evaluation runs on the
 ``validation`` set (never ``test``), with observation normalisation
 (``VecNormalize``), checkpoints, TensorBoard logs and a progress bar. The output folder
 holds ``model.zip``, ``model_vecnormalize.pkl``, ``best/``, ``checkpoints/``, the config
@@ -20,24 +22,41 @@ from rehab_gym.agents.trained import algorithm_class
 from rehab_gym.io_utils import atomic_write_text
 
 
-def _make_env(patients: str, env_kwargs: dict[str, Any], seed: int, rank: int):  # type: ignore[no-untyped-def]
+def env_class(env_id: str):  # type: ignore[no-untyped-def]
+    """The environment class a config's ``env_id`` names."""
+    import importlib
+
+    from rehab_gym.agents.config import ENV_CLASSES
+
+    module, name = ENV_CLASSES[env_id].split(":")
+    return getattr(importlib.import_module(module), name)
+
+
+def _make_env(env_id: str, patients: str, env_kwargs: dict[str, Any], seed: int, rank: int):  # type: ignore[no-untyped-def]
     def thunk():  # type: ignore[no-untyped-def]
         from stable_baselines3.common.monitor import Monitor
 
-        from rehab_gym.envs.rehab_circle_v0 import RehabCircleEnv
-
-        env = Monitor(RehabCircleEnv(patients=patients, **env_kwargs))
+        env = Monitor(env_class(env_id)(patients=patients, **env_kwargs))
         env.reset(seed=seed + rank)
         return env
 
     return thunk
 
 
-def _vec_env(cfg: TrainConfig, patients: str, n: int, seed: int, training: bool):  # type: ignore[no-untyped-def]
+def _vec_env(cfg: TrainConfig, patients: str, n: int, seed: int, training: bool, kind: str):  # type: ignore[no-untyped-def]
+    """``n`` environments run as ``kind`` (a config's ``vec_env``); every kind gives the
+    same transitions for the same seeds (SB3 seeds them at the first reset)."""
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNormalize
 
-    fns = [_make_env(patients, cfg.env, seed, i) for i in range(n)]
-    venv = SubprocVecEnv(fns) if n > 1 else DummyVecEnv(fns)
+    from rehab_gym.agents.vec_env import BatchedVecEnv
+
+    if kind == "batched":
+        venv = BatchedVecEnv.make(env_class(cfg.env_id), n, patients=patients, **cfg.env)
+        venv.seed(seed)
+        venv.reset()  # as each single environment is reset once when it is built (below)
+    else:
+        fns = [_make_env(cfg.env_id, patients, cfg.env, seed, i) for i in range(n)]
+        venv = SubprocVecEnv(fns) if n > 1 and kind == "subproc" else DummyVecEnv(fns)
     if cfg.normalize:
         venv = VecNormalize(
             venv, norm_obs=True, norm_reward=training, clip_obs=10.0, training=training
@@ -77,8 +96,8 @@ def train(
 
     algo_cls = algorithm_class(cfg.algo)
     out.mkdir(parents=True, exist_ok=True)
-    venv = _vec_env(cfg, cfg.train_patients, cfg.n_envs, cfg.seed, training=True)
-    eval_env = _vec_env(cfg, cfg.eval_patients, 1, cfg.seed + 10_000, training=False)
+    venv = _vec_env(cfg, cfg.train_patients, cfg.n_envs, cfg.seed, True, cfg.vec_env)
+    eval_env = _vec_env(cfg, cfg.eval_patients, 1, cfg.seed + 10_000, False, cfg.vec_env)
     ckpt = latest_checkpoint(out) if resume else None
     done_steps = 0
     if ckpt is not None:

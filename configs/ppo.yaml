@@ -2,7 +2,9 @@
 name: ppo_rehab_circle
 algo: ppo
 total_timesteps: 200000      # environment decisions (0.1 s each)
-n_envs: 2                    # SubprocVecEnv workers (one per core here)
+env_id: RehabCircle-v0
+n_envs: 2                    # sessions stepped side by side
+vec_env: batched             # one process, intervals on threads (or subproc, dummy)
 seed: 0
 train_patients: train        # 64 patients, drawn per episode
 eval_patients: validation    # 8 patients, never the held-out test set

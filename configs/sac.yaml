@@ -2,7 +2,9 @@
 name: sac_rehab_circle
 algo: sac
 total_timesteps: 100000
+env_id: RehabCircle-v0
 n_envs: 2
+vec_env: batched
 seed: 0
 train_patients: train
 eval_patients: validation

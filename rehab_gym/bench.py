@@ -147,6 +147,65 @@ def vectorised(n_steps: int, repeats: int) -> dict[str, Any]:
     return {"workers": 2, "steps_per_s": _stat([2 * n_steps / w for w in walls])}
 
 
+#: the batch sizes :func:`batched` measures
+BATCH_SIZES = (1, 2, 4, 8)
+
+
+def batched(session_s: float, repeats: int) -> dict[str, Any]:
+    """The batched vector env (:mod:`rehab_gym.envs.vector`) at :data:`BATCH_SIZES`
+    against one environment, interleaved: each repetition runs one session of one
+    environment, then one of every batch (all under the fixed circle, from the same
+    seeds, so every variant simulates the same sessions), and the ratios are taken per
+    repetition. ``batched_speedup_2`` = batch of 2 / one environment (steps per second);
+    ``per_env_cost_ratio_8`` = (the batch of 8's wall time per environment step) /
+    (one environment's / the cores), 1 when 8 sessions use every core fully."""
+    from rehab_gym.envs.rehab_circle_v0 import RehabCircleEnv
+    from rehab_gym.envs.vector import RehabCircleVectorEnv, available_cores
+
+    single = RehabCircleEnv(patients="default", session_s=session_s)
+    steps = single.max_decisions
+    action = np.array([0.0, 0.0, 0.0, 1 / 3], np.float32)  # the prescription, at the origin
+    batches = {
+        n: RehabCircleVectorEnv(n, env_class=RehabCircleEnv, patients="default",
+                                session_s=session_s, autoreset_mode="SameStep")
+        for n in BATCH_SIZES
+    }  # fmt: skip
+
+    def run_single() -> None:
+        single.reset(seed=0)
+        for _ in range(steps):
+            single.step(action)
+
+    def run_batch(n: int) -> None:
+        venv = batches[n]
+        venv.reset(seed=0)
+        actions = np.repeat(action[None], n, axis=0)
+        for _ in range(steps):
+            venv.step(actions)
+
+    run_single()  # the scenes built and the compiled code loaded outside the timing
+    for n in BATCH_SIZES:
+        run_batch(n)
+    rates: dict[int, list[float]] = {n: [] for n in BATCH_SIZES}
+    one: list[float] = []
+    for _ in range(repeats):
+        one.append(steps / _timed(run_single, 1)[0])
+        for n in BATCH_SIZES:
+            rates[n].append(n * steps / _timed(lambda n=n: run_batch(n), 1)[0])
+    for venv in batches.values():
+        venv.close()
+    cores = available_cores()
+    return {
+        "cores": cores,
+        "threads": {str(n): batches[n].threads for n in BATCH_SIZES},
+        "session_s": session_s,
+        "one_env_steps_per_s": _stat(one),
+        "batched_steps_per_s": {str(n): _stat(rates[n]) for n in BATCH_SIZES},
+        "batched_speedup_2": _stat([b / a for a, b in zip(one, rates[2], strict=True)]),
+        "per_env_cost_ratio_8": _stat([cores * a / b for a, b in zip(one, rates[8], strict=True)]),
+    }
+
+
 def reference_reacher(n_steps: int, repeats: int) -> dict[str, Any]:
     """gymnasium's ``Reacher-v5`` ``env.step`` calls per second (a figure RL users know)."""
     import gymnasium as gym
@@ -268,6 +327,7 @@ def run_all(quick: bool = False, profile: bool = False) -> dict[str, Any]:
     res.update(physics_and_environment(session, reps))
     res["peak_memory_one_env_mb"] = peak_memory_mb()
     res["vectorised"] = vectorised(50 if quick else 300, reps)
+    res["batched"] = batched(1.0 if quick else 10.0, reps)
     res["reference_reacher_v5"] = reference_reacher(500 if quick else 5000, reps)
     res["characterisation"] = characterisation(reps)
     res["emg_filter"] = emg_filter(20_000 if quick else 200_000, reps)

@@ -1,4 +1,5 @@
-"""Measure the simulator's speed: physics limit, environment overhead, vector envs, a
+"""Measure the simulator's speed: physics limit, environment overhead, vector envs (SB3's
+``SubprocVecEnv`` and the batched one at N = 1, 2, 4, 8), a
 reference environment, the characterisation and the EMG filter, and memory.
 
 Each figure is the median of several repetitions with its min-max spread. Benchmarks
@@ -47,6 +48,22 @@ def run(args: argparse.Namespace) -> int:
         ("environment env.step calls", _fmt(r["environment"]["env_steps_per_s"], "/s")),
         ("overhead ratio (env / physics wall time)", _fmt(r["overhead_ratio"], "", 1.0, 2)),
         ("SubprocVecEnv, 2 workers", _fmt(r["vectorised"]["steps_per_s"], "steps/s")),
+        ("one environment (batch reference)", _fmt(r["batched"]["one_env_steps_per_s"], "steps/s")),
+        *(
+            (
+                f"batched vector env, N = {n} ({r['batched']['threads'][n]} threads)",
+                _fmt(rate, "steps/s"),
+            )
+            for n, rate in r["batched"]["batched_steps_per_s"].items()
+        ),
+        (
+            "batched_speedup_2 (N = 2 / one env)",
+            _fmt(r["batched"]["batched_speedup_2"], "", 1.0, 2),
+        ),
+        (
+            f"per-env cost, N = 8 / (one env / {r['batched']['cores']} cores)",
+            _fmt(r["batched"]["per_env_cost_ratio_8"], "", 1.0, 2),
+        ),
         (
             "reference: Reacher-v5 env.step",
             _fmt(ref["steps_per_s"], "/s") if "steps_per_s" in ref else ref["error"],

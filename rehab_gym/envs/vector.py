@@ -143,8 +143,7 @@ class RehabCircleVectorEnv(gym.vector.VectorEnv):  # type: ignore[misc]
         actions = np.asarray(actions)
         if actions.shape[0] != len(idx):
             raise ValueError(
-                f"actions must have one row per environment ({len(idx)}), got shape "
-                f"{actions.shape}"
+                f"actions must have one row per environment ({len(idx)}), got shape {actions.shape}"
             )
         envs = [self.envs[i] for i in idx]
         for env, a in zip(envs, actions, strict=True):

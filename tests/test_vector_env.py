@@ -1,0 +1,272 @@
+"""The batched vector env (rehab_gym.envs.vector) and its SB3 adapter (agents/vec_env.py).
+
+The expectations come from independent implementations: gymnasium's own
+``SyncVectorEnv`` over ``gym.make`` environments, and SB3's ``DummyVecEnv`` over the
+single environments. Short sessions make every run cross episode boundaries.
+"""
+
+from __future__ import annotations
+
+import copy
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import rehab_gym  # noqa: F401  (registers the environments)
+from rehab_gym.envs.rehab_circle_v0 import RehabCircleEnv
+from rehab_gym.envs.rehab_circle_v1 import RehabCircleV1Env
+from rehab_gym.envs.vector import RehabCircleVectorEnv
+
+AutoresetMode = pytest.importorskip("gymnasium.vector").AutoresetMode
+KW = {"patients": "train", "session_s": 0.5}  # 5 decisions: episodes end within a test
+
+
+def _actions(space: gym.Space, n: int, seed: int = 0) -> list[np.ndarray]:
+    rng = np.random.default_rng(seed)
+    return [rng.uniform(-1, 1, space.shape).astype(np.float32) for _ in range(n)]
+
+
+def _same_infos(a: dict, b: dict, path: str = "") -> None:
+    assert set(a) == set(b), f"{path}: {set(a) ^ set(b)}"
+    for k in a:
+        if isinstance(a[k], dict):
+            _same_infos(a[k], b[k], f"{path}.{k}")
+        elif k == "final_obs":
+            for x, y in zip(a[k], b[k], strict=True):
+                assert (x is None and y is None) or np.array_equal(x, y), f"{path}.{k}"
+        else:
+            x, y = np.asarray(a[k]), np.asarray(b[k])
+            if x.dtype == object:
+                assert [np.asarray(v).tolist() for v in x] == [np.asarray(v).tolist() for v in y]
+            else:
+                assert np.array_equal(x, y), f"{path}.{k}: {x} != {y}"
+
+
+@pytest.mark.parametrize("env_id", ["RehabCircle-v0", "RehabCircle-v1"])
+@pytest.mark.parametrize("mode", ["NextStep", "SameStep"])
+def test_make_vec_equals_gymnasiums_sync_vector_env_bit_for_bit(env_id, mode) -> None:
+    """3 sessions on 2 threads against gymnasium's SyncVectorEnv of gym.make envs: every
+    observation, reward, flag and info, through two autoresets."""
+    batched = gym.make_vec(env_id, num_envs=3, vectorization_mode="vector_entry_point",
+                           autoreset_mode=mode, threads=2, **KW)  # fmt: skip
+    sync = gym.make_vec(env_id, num_envs=3, vectorization_mode="sync",
+                        vector_kwargs={"autoreset_mode": AutoresetMode(mode)}, **KW)  # fmt: skip
+    assert isinstance(batched.unwrapped, RehabCircleVectorEnv)
+    assert batched.unwrapped.threads == 2
+    assert batched.metadata["autoreset_mode"] == AutoresetMode(mode)
+    assert batched.observation_space == sync.observation_space
+    assert batched.action_space == sync.action_space
+    o1, i1 = batched.reset(seed=11)
+    o2, i2 = sync.reset(seed=11)
+    assert np.array_equal(o1, o2)
+    _same_infos(i1, i2)
+    ends = 0
+    for a in _actions(batched.action_space, 13):
+        r1, r2 = batched.step(a), sync.step(a)
+        for x, y in zip(r1[:4], r2[:4], strict=True):
+            assert np.array_equal(x, y)
+            assert x.dtype == y.dtype
+        _same_infos(r1[4], r2[4])
+        ends += int(r1[3].sum())
+    assert ends >= 6  # every environment's episode ended at least twice
+    batched.close()
+    sync.close()
+
+
+def test_the_registration_time_limit_truncates_as_timelimit_does() -> None:
+    """``make_vec`` hands the registration's ``max_episode_steps`` to the batch; a smaller
+    one truncates where gymnasium's TimeLimit would."""
+    spec_steps = gym.spec("RehabCircle-v1").max_episode_steps
+    venv = gym.make_vec("RehabCircle-v1", num_envs=2, vectorization_mode="vector_entry_point")
+    assert venv.unwrapped.max_episode_steps == spec_steps == 600
+    venv.close()
+    kw = {"patients": "default", "session_s": 1.0, "max_episode_steps": 3}
+    batched = gym.make_vec(
+        "RehabCircle-v1", num_envs=2, vectorization_mode="vector_entry_point", **kw
+    )
+    sync = gym.make_vec("RehabCircle-v1", num_envs=2, vectorization_mode="sync", **kw)
+    batched.reset(seed=0)
+    sync.reset(seed=0)
+    flags = []
+    for a in _actions(batched.action_space, 8):
+        r1, r2 = batched.step(a), sync.step(a)
+        assert np.array_equal(r1[0], r2[0]) and np.array_equal(r1[3], r2[3])
+        flags.append(bool(r1[3][0]))
+    assert flags == [False, False, True, False, False, False, True, False]
+
+
+def test_threads_do_not_change_the_sessions() -> None:
+    runs = []
+    for threads in (1, 2):
+        venv = RehabCircleVectorEnv(
+            4, env_class=RehabCircleV1Env, threads=threads, autoreset_mode="SameStep", **KW
+        )
+        obs, _ = venv.reset(seed=3)
+        out = [(obs, {})]
+        for a in _actions(venv.action_space, 7, seed=1):
+            obs, reward, _, _, info = venv.step(a)
+            out.append((np.concatenate([obs.ravel(), reward]), info))
+        runs.append(out)
+        venv.close()
+    for (x, i), (y, j) in zip(*runs, strict=True):
+        assert np.array_equal(x, y)
+        _same_infos(i, j)
+
+
+def test_disabled_autoreset_resets_only_the_masked_environments() -> None:
+    venv = RehabCircleVectorEnv(2, env_class=RehabCircleV1Env, autoreset_mode="Disabled",
+                                patients="default", session_s=0.2)  # fmt: skip
+    venv.reset(seed=0)
+    a = np.zeros((2, 3), np.float32)
+    venv.step(a)
+    _, _, _, truncated, _ = venv.step(a)
+    assert truncated.all()
+    with pytest.raises(RuntimeError, match="reset_mask"):
+        venv.step(a)
+    time_before = venv.envs[1].session.time
+    obs, info = venv.reset(options={"reset_mask": np.array([True, False])})
+    assert list(info["_patient"]) == [True, False]
+    assert venv.envs[0].session.time == 0.0 and venv.envs[1].session.time == time_before
+    with pytest.raises(RuntimeError, match="reset_mask"):  # env 1 still waits for its reset
+        venv.step(a)
+    with pytest.raises(ValueError, match="reset_mask"):
+        venv.reset(options={"reset_mask": np.array([False, False])})
+
+
+def test_a_bad_action_for_one_environment_moves_none_of_them() -> None:
+    venv = RehabCircleVectorEnv(3, env_class=RehabCircleV1Env, patients="default", session_s=1.0)
+    venv.reset(seed=0)
+    a = np.zeros((3, 3), np.float32)
+    venv.step(a)
+    before = [e.session.time for e in venv.envs], [e.command.center.copy() for e in venv.envs]
+    a[2, 1] = np.nan
+    a[0] = 1.0  # a move the first environment would make
+    with pytest.raises(ValueError, match="finite"):
+        venv.step(a)
+    with pytest.raises(ValueError, match="shape"):
+        venv.step(np.zeros((2, 3), np.float32))
+    assert [e.session.time for e in venv.envs] == before[0]
+    assert all(
+        np.array_equal(e.command.center, c) for e, c in zip(venv.envs, before[1], strict=True)
+    )
+
+
+def test_a_diverging_session_on_a_thread_ends_alone_and_is_charged() -> None:
+    """Physics made to diverge in one environment (huge servo gains) while the others run
+    on other threads: MuJoCo's warning is caught in compiled code, that environment
+    truncates with its reason and a failure cost, the others go on, and it resets."""
+    venv = RehabCircleVectorEnv(3, env_class=RehabCircleV1Env, threads=2,
+                                patients="default", session_s=2.0)  # fmt: skip
+    venv.reset(seed=0)
+    a = np.zeros((3, 3), np.float32)
+    _, ok, *_ = venv.step(a)
+    model = venv.envs[1].session.model
+    model.actuator_gainprm[:, 0] *= 1e6
+    model.actuator_biasprm[:, 1] *= 1e6
+    obs, reward, terminated, truncated, info = venv.step(a)
+    assert list(truncated) == [False, True, False] and not terminated.any()
+    assert "unstable" in info["truncation_reason"][1] and list(info["_truncation_reason"]) == [
+        False, True, False,
+    ]  # fmt: skip
+    assert reward[1] < 19 * min(ok)  # at least the worst step for each of the 19 cut short
+    assert np.isfinite(obs).all() and np.isfinite(reward).all()
+    obs, reward, *_ = venv.step(a)  # next-step autoreset of the failed one
+    assert reward[1] == 0.0 and venv.envs[1].session.time == 0.0
+    assert venv.envs[0].session.time == pytest.approx(0.3)
+
+
+def test_a_copy_continues_as_the_original_would() -> None:
+    venv = RehabCircleVectorEnv(2, env_class=RehabCircleEnv, threads=2, **KW)
+    venv.reset(seed=5)
+    acts = _actions(venv.action_space, 6, seed=2)
+    venv.step(acts[0])
+    twin = copy.deepcopy(venv)
+    for a in acts[1:]:
+        x, y = venv.step(a), twin.step(a)
+        assert np.array_equal(x[0], y[0]) and np.array_equal(x[1], y[1])
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"num_envs": 0}, "num_envs"),
+        ({"num_envs": 2, "threads": 0}, "threads"),
+        ({"num_envs": 2, "autoreset_mode": "Later"}, "autoreset_mode"),
+        ({"num_envs": 2, "max_episode_steps": 0}, "max_episode_steps"),
+    ],
+)
+def test_bad_arguments_are_refused_by_name(kwargs, match) -> None:
+    with pytest.raises(ValueError, match=match):
+        RehabCircleVectorEnv(env_class=RehabCircleV1Env, **kwargs)
+
+
+# -- stable-baselines3 -------------------------------------------------------------------
+def test_the_sb3_adapter_gives_dummy_vec_envs_transitions() -> None:
+    """BatchedVecEnv against SB3's DummyVecEnv of Monitor-wrapped single envs:
+    observations, rewards, dones, terminal observations, the time-limit flag and
+    Monitor's episode records, through resets, with SB3's seeding."""
+    from stable_baselines3.common.monitor import Monitor
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from rehab_gym.agents.vec_env import BatchedVecEnv
+
+    batched = BatchedVecEnv.make(RehabCircleEnv, 3, threads=2, **KW)
+    dummy = DummyVecEnv([lambda: Monitor(RehabCircleEnv(**KW)) for _ in range(3)])
+    assert batched.env_is_wrapped(Monitor) == dummy.env_is_wrapped(Monitor) == [True] * 3
+    batched.seed(7)
+    dummy.seed(7)
+    assert np.array_equal(batched.reset(), dummy.reset())
+    terminal = 0
+    for a in _actions(gym.spaces.Box(-1, 1, (3, 4)), 12):
+        batched.step_async(a)
+        dummy.step_async(a)
+        x, y = batched.step_wait(), dummy.step_wait()
+        for p, q in zip(x[:3], y[:3], strict=True):
+            assert np.array_equal(p, q) and p.dtype == q.dtype
+        for i1, i2 in zip(x[3], y[3], strict=True):
+            assert set(i1) == set(i2)
+            assert i1["TimeLimit.truncated"] == i2["TimeLimit.truncated"]
+            if "terminal_observation" in i1:
+                terminal += 1
+                assert i1["episode"]["r"] == i2["episode"]["r"]
+                assert i1["episode"]["l"] == i2["episode"]["l"] == 5
+                assert np.array_equal(i1["terminal_observation"], i2["terminal_observation"])
+    assert terminal == 6
+    assert batched.get_attr("patient") == [e.unwrapped.patient for e in dummy.envs]
+    assert batched.env_method("_check_action", np.zeros(4), indices=[1])[0].tolist() == [0.0] * 4
+    batched.set_attr("omega", 5.0, indices=[0])
+    assert batched.get_attr("omega") == [5.0, 10.0, 10.0]
+    batched.close()
+    dummy.close()
+
+
+def test_the_sb3_adapter_refuses_another_object() -> None:
+    from rehab_gym.agents.vec_env import BatchedVecEnv
+
+    with pytest.raises(TypeError, match="RehabCircleVectorEnv"):
+        BatchedVecEnv(RehabCircleV1Env(patients="default"))  # type: ignore[arg-type]
+
+
+def test_training_on_the_batched_env_learns_exactly_what_dummy_vec_env_learns(tmp_path) -> None:
+    """`rehab-gym train`'s default (batched) and DummyVecEnv: the same PPO weights after
+    two updates, and the same evaluations (both evaluate on a Monitor-wrapped env)."""
+    import torch
+    from stable_baselines3 import PPO
+
+    from rehab_gym.agents.config import TrainConfig
+    from rehab_gym.agents.train import train
+
+    weights, evals = {}, {}
+    for kind in ("batched", "dummy"):
+        cfg = TrainConfig(
+            name="t", algo="ppo", total_timesteps=256, n_envs=2, vec_env=kind, eval_freq=128,
+            n_eval_episodes=1, checkpoint_freq=10_000, env={"session_s": 3.0},
+            hyperparameters={"n_steps": 64, "batch_size": 64, "n_epochs": 2},
+        )  # fmt: skip
+        train(cfg, tmp_path / kind, progress_bar=False)
+        model = PPO.load(str(tmp_path / kind / "model.zip"), device="cpu")
+        weights[kind] = torch.cat([p.flatten() for p in model.policy.parameters()]).detach()
+        evals[kind] = np.load(tmp_path / kind / "eval" / "evaluations.npz")["results"]
+    assert torch.equal(weights["batched"], weights["dummy"])
+    assert np.array_equal(evals["batched"], evals["dummy"])
