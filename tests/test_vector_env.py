@@ -125,7 +125,7 @@ def test_disabled_autoreset_resets_only_the_masked_environments() -> None:
     with pytest.raises(RuntimeError, match="reset_mask"):
         venv.step(a)
     time_before = venv.envs[1].session.time
-    obs, info = venv.reset(options={"reset_mask": np.array([True, False])})
+    _, info = venv.reset(options={"reset_mask": np.array([True, False])})
     assert list(info["_patient"]) == [True, False]
     assert venv.envs[0].session.time == 0.0 and venv.envs[1].session.time == time_before
     with pytest.raises(RuntimeError, match="reset_mask"):  # env 1 still waits for its reset
