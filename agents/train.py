@@ -5,8 +5,9 @@ compiled intervals on threads: :class:`rehab_gym.agents.vec_env.BatchedVecEnv`),
 the same transitions as SB3's ``DummyVecEnv`` for the same seed. Training patients
 come from the ``train`` set; periodic evaluation runs on the ``validation`` set (never
 ``test``), with observation normalisation (``VecNormalize``), checkpoints, TensorBoard
-logs and a progress bar. The output folder holds ``model.zip``, ``model_vecnormalize.pkl``, ``best/``, ``checkpoints/``, the config
-and ``training.json`` (time taken, steps, command, versions).
+logs and a progress bar. The output folder holds ``model.zip``,
+``model_vecnormalize.pkl``, ``best/``, ``checkpoints/``, the config and
+``training.json`` (time taken, steps, command, versions).
 """
 
 from __future__ import annotations
