@@ -147,6 +147,45 @@ def vectorised(n_steps: int, repeats: int) -> dict[str, Any]:
     return {"workers": 2, "steps_per_s": _stat([2 * n_steps / w for w in walls])}
 
 
+def _two_rollouts(session_s: float) -> tuple[Callable[[], None], Callable[[], None]]:
+    """The machine's own ceiling for two sessions on two threads: the physics limit's
+    scene and controls (:func:`_physics_limit_slices`), two sessions rolled out by
+    MuJoCo's ``mujoco.rollout``, one after the other on one ``MjData`` or side by side
+    on two (its thread pool). Returns ``(serial, threaded)``."""
+    from mujoco import rollout
+
+    from rehab_gym import paper
+    from rehab_gym.device.physics import DevicePhysics
+    from rehab_gym.physiology.patient import DEFAULT_PATIENT
+    from rehab_gym.scene import SceneIndex, build_scene, place_arm_at_tip
+
+    gains = paper.pdg_gains("circle")
+    model = build_scene(DEFAULT_PATIENT, pd_gains=gains)
+    data = mujoco.MjData(model)
+    idx = SceneIndex.of(model)
+    device = DevicePhysics(model, data)
+    device.reset()
+    place_arm_at_tip(model, data, DEFAULT_PATIENT, idx)
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    state = np.empty(mujoco.mj_stateSize(model, spec))
+    mujoco.mj_getState(model, data, state, spec)
+    n = round(session_s / model.opt.timestep)
+    ctrl = np.zeros((2, n, model.nu))
+    ctrl[:, :, idx.motors] = gains.kp_array * device.kinematics.home
+    ctrl[:, :, idx.muscles] = 0.1
+    initial = np.stack([state, state])
+    datas = [mujoco.MjData(model) for _ in range(2)]
+    pool, one = rollout.Rollout(nthread=2), rollout.Rollout(nthread=0)
+
+    def serial() -> None:
+        one.rollout(model, datas[0], initial, ctrl, nstep=n, chunk_size=1)
+
+    def threaded() -> None:
+        pool.rollout(model, datas, initial, ctrl, nstep=n, chunk_size=1)
+
+    return serial, threaded
+
+
 #: the batch sizes :func:`batched` measures
 BATCH_SIZES = (1, 2, 4, 8)
 
@@ -158,7 +197,10 @@ def batched(session_s: float, repeats: int) -> dict[str, Any]:
     seeds, so every variant simulates the same sessions), and the ratios are taken per
     repetition. ``batched_speedup_2`` = batch of 2 / one environment (steps per second);
     ``per_env_cost_ratio_8`` = (the batch of 8's wall time per environment step) /
-    (one environment's / the cores), 1 when 8 sessions use every core fully."""
+    (one environment's / the cores), 1 when 8 sessions use every core fully.
+    ``physics_two_threads_speedup`` is what the machine gives bare physics on two
+    threads (:func:`_two_rollouts`), measured in the same repetitions: the ceiling
+    ``batched_speedup_2`` is to be read against."""
     from rehab_gym.envs.rehab_circle_v0 import RehabCircleEnv
     from rehab_gym.envs.vector import RehabCircleVectorEnv, available_cores
 
@@ -183,19 +225,25 @@ def batched(session_s: float, repeats: int) -> dict[str, Any]:
         for _ in range(steps):
             venv.step(actions)
 
+    serial, threaded = _two_rollouts(session_s)
     run_single()  # the scenes built and the compiled code loaded outside the timing
     for n in BATCH_SIZES:
         run_batch(n)
+    serial()
+    threaded()
     rates: dict[int, list[float]] = {n: [] for n in BATCH_SIZES}
     one: list[float] = []
+    ceiling: list[float] = []
     for _ in range(repeats):
         one.append(steps / _timed(run_single, 1)[0])
         for n in BATCH_SIZES:
             rates[n].append(n * steps / _timed(lambda n=n: run_batch(n), 1)[0])
+        ceiling.append(_timed(serial, 1)[0] / _timed(threaded, 1)[0])
     for venv in batches.values():
         venv.close()
     cores = available_cores()
     return {
+        "physics_two_threads_speedup": _stat(ceiling),
         "cores": cores,
         "threads": {str(n): batches[n].threads for n in BATCH_SIZES},
         "session_s": session_s,

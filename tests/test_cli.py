@@ -93,8 +93,16 @@ def test_bench_quick_smoke(capsys) -> None:
         ("characterisation", "ms"),
         ("emg_filter", "streaming_samples_per_s"),
         ("emg_filter", "direct_samples_per_s"),
+        ("batched", "batched_speedup_2"),
+        ("batched", "per_env_cost_ratio_8"),
+        ("batched", "physics_two_threads_speedup"),
+        ("batched", "one_env_steps_per_s"),
     ):
         assert figure in out[key], (key, out[key])
+    batched = out["batched"]
+    assert sorted(batched["batched_steps_per_s"], key=int) == ["1", "2", "4", "8"]
+    cores = batched["cores"]
+    assert batched["threads"] == {str(n): min(n, cores) for n in (1, 2, 4, 8)}
     assert out["peak_memory_one_env_mb"] > 0
     # every number is finite and positive, and each spread is ordered
     numbers = {p: v for p, v in figures.items() if not isinstance(v, bool | str)}

@@ -61,6 +61,10 @@ def run(args: argparse.Namespace) -> int:
             _fmt(r["batched"]["batched_speedup_2"], "", 1.0, 2),
         ),
         (
+            "  the machine's ceiling: bare physics, 2 threads",
+            _fmt(r["batched"]["physics_two_threads_speedup"], "", 1.0, 2),
+        ),
+        (
             f"per-env cost, N = 8 / (one env / {r['batched']['cores']} cores)",
             _fmt(r["batched"]["per_env_cost_ratio_8"], "", 1.0, 2),
         ),
