@@ -15,6 +15,7 @@ from __future__ import annotations
 import json
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -89,8 +90,15 @@ def latest_checkpoint(folder: Path) -> Path | None:
 
 
 def train(
-    cfg: TrainConfig, out: Path, *, resume: bool = False, progress_bar: bool = True
+    cfg: TrainConfig,
+    out: Path,
+    *,
+    resume: bool = False,
+    progress_bar: bool = True,
+    verbose: int = 1,
 ) -> dict[str, Any]:
+    """Train ``cfg`` into ``out`` (the module docstring); ``verbose=1`` prints SB3's
+    evaluation lines on stdout, 0 nothing. Returns the ``training.json`` record."""
     import stable_baselines3 as sb3
     from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback, EvalCallback
     from stable_baselines3.common.vec_env import VecNormalize
@@ -123,13 +131,16 @@ def train(
     on_best = (
         _save_normalization(out / "best" / "best_model_vecnormalize.pkl") if cfg.normalize else None
     )
+    evaluation = EvalCallback(
+        eval_env, n_eval_episodes=cfg.n_eval_episodes,
+        eval_freq=max(1, cfg.eval_freq // cfg.n_envs), best_model_save_path=str(out / "best"),
+        log_path=str(out / "eval"), deterministic=True, callback_on_new_best=on_best,
+        verbose=verbose,
+    )  # fmt: skip
     callbacks = CallbackList([
         CheckpointCallback(every, str(out / "checkpoints"), name_prefix="model",
                            save_vecnormalize=cfg.normalize),
-        EvalCallback(eval_env, n_eval_episodes=cfg.n_eval_episodes,
-                     eval_freq=max(1, cfg.eval_freq // cfg.n_envs),
-                     best_model_save_path=str(out / "best"), log_path=str(out / "eval"),
-                     deterministic=True, callback_on_new_best=on_best),
+        evaluation,
     ])  # fmt: skip
     remaining = cfg.total_timesteps - done_steps
     start = time.time()
@@ -148,8 +159,12 @@ def train(
     info = {
         "name": cfg.name,
         "algo": cfg.algo,
+        "env_id": cfg.env_id,
+        "seed": cfg.seed,
+        "vec_env": cfg.vec_env,
         "total_timesteps": int(model.num_timesteps),
         "wall_time_s": wall,
+        "best_validation_reward": float(evaluation.best_mean_reward),
         "resumed_from": str(ckpt) if ckpt else None,
         "command": " ".join(["rehab-gym", *sys.argv[1:]]) if sys.argv else None,
         "versions": {"stable_baselines3": sb3.__version__},
@@ -158,3 +173,55 @@ def train(
     venv.close()
     eval_env.close()
     return info
+
+
+def _train_seed(args: tuple[TrainConfig, Path, int, bool]) -> dict[str, Any]:
+    """One seed's run, in its own folder (a Ray task when the backend is Ray)."""
+    cfg, out, seed, resume = args
+    return train(
+        replace(cfg, seed=seed), out / f"seed_{seed}", resume=resume, progress_bar=False, verbose=0
+    )
+
+
+def train_seeds(
+    cfg: TrainConfig,
+    out: Path,
+    seeds: list[int],
+    *,
+    backend: str = "local",
+    address: str | None = None,
+    resume: bool = False,
+) -> list[dict[str, Any]]:
+    """Train ``cfg`` once per seed, into ``out/seed_<s>``: one after the other here
+    (``backend="local"``) or as Ray tasks (``"ray"``: a local Ray on 127.0.0.1 unless
+    ``address`` names a cluster; each task asks for ``cfg.n_envs`` CPUs). Each run is
+    :func:`train` with ``seed`` replaced, so both backends give the same models. Returns
+    each run's ``training.json`` record, in the order of ``seeds``."""
+    if not seeds or len(set(seeds)) != len(seeds):
+        raise ValueError(f"seeds must be distinct and at least one, got {seeds}")
+    if backend not in ("local", "ray"):
+        raise ValueError(f"backend must be 'local' or 'ray', got {backend!r}")
+    items = [(cfg, out, s, resume) for s in seeds]
+    done = []
+
+    def report(info: dict[str, Any]) -> None:
+        done.append(info)
+        print(
+            f"rehab_gym: seed {info['seed']} trained ({len(done)}/{len(seeds)}, "
+            f"{info['wall_time_s']:.0f} s)",
+            file=sys.stderr,
+            flush=True,
+        )
+
+    if backend == "local":
+        for item in items:
+            report(_train_seed(item))
+        return done
+    from rehab_gym.distributed import ray_map
+    from rehab_gym.envs.vector import available_cores
+
+    cores = available_cores()
+    return ray_map(
+        _train_seed, items, address=address, num_cpus=cores,
+        task_cpus=min(cfg.n_envs, cores), on_result=report,
+    )  # fmt: skip

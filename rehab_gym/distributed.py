@@ -72,15 +72,19 @@ def ray_map(
     *,
     address: str | None = None,
     num_cpus: int = 1,
+    task_cpus: int = 1,
     on_result: Callable[[R], Any] | None = None,
 ) -> list[R]:
-    """``[fn(item) for item in items]``, each call a Ray task (one CPU each).
+    """``[fn(item) for item in items]``, each call a Ray task (``task_cpus`` CPUs each;
+    ``num_cpus``: the local Ray's CPUs).
 
     ``on_result`` is called with each result in the items' order as it is collected (a
     progress bar). A task that raises re-raises here, an instance of its own exception
     type."""
     if num_cpus < 1:
         raise ValueError(f"num_cpus must be at least 1, got {num_cpus}")
+    if task_cpus < 1:
+        raise ValueError(f"task_cpus must be at least 1, got {task_cpus}")
     ray = _import_ray()
     started = False
     if not ray.is_initialized():
@@ -90,7 +94,7 @@ def ray_map(
             ray.init(address=address, log_to_driver=False)
         started = True
     try:
-        task = ray.remote(num_cpus=1)(_apply)
+        task = ray.remote(num_cpus=task_cpus)(_apply)
         refs = [task.remote(fn, item) for item in items]
         out = []
         for ref in refs:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+from pathlib import Path
 
 # headless offscreen rendering; must be set before MuJoCo is imported
 os.environ.setdefault("MUJOCO_GL", "egl")
@@ -41,3 +42,24 @@ def report(capsys):
             print(*args)
 
     return _print
+
+
+#: committed results no test may rewrite (a run on a changed simulator would prune them)
+COMMITTED = ("models/oracles.json", "rehab_gym/data/population.json")
+
+
+def _stamps() -> dict[str, tuple[int, int]]:
+    root = Path(__file__).resolve().parents[1]
+    out = {}
+    for name in COMMITTED:
+        p = root / name
+        out[name] = (p.stat().st_mtime_ns, p.stat().st_size) if p.exists() else (0, 0)
+    return out
+
+
+@pytest.fixture(autouse=True)
+def _committed_results_are_left_alone():  # type: ignore[no-untyped-def]
+    before = _stamps()
+    yield
+    changed = [n for n, s in _stamps().items() if s != before[n]]
+    assert not changed, f"a test rewrote committed results: {changed} (use a copy in tmp_path)"

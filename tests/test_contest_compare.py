@@ -4,6 +4,7 @@ the population centre from the train patients, and the ground-truth cache's keys
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -225,7 +226,7 @@ def test_population_is_below_fixed_on_the_train_patients(report) -> None:
 
 
 @pytest.mark.slow
-def test_the_oracle_is_no_worse_than_its_grid_neighbours_on_validation(report) -> None:
+def test_the_oracle_is_no_worse_than_its_grid_neighbours_on_validation(report, tmp_path) -> None:
     """On the validation patients, in the env itself: the oracle's 60 s session effort is
     no higher than that of the centres one grid step away on each axis."""
     from rehab_gym.agents.registry import DEFAULT_ORACLE_CACHE, session_oracle_table
@@ -235,7 +236,8 @@ def test_the_oracle_is_no_worse_than_its_grid_neighbours_on_validation(report) -
 
     patients = resolve_patients("validation")
     seeds = list(range(len(patients)))
-    cache = Path(DEFAULT_ORACLE_CACHE) if Path(DEFAULT_ORACLE_CACHE).exists() else None
+    cache = tmp_path / "oracles.json"  # a copy: a run never rewrites the committed table
+    shutil.copy(DEFAULT_ORACLE_CACHE, cache)
     table = session_oracle_table(patients, seeds, cache, env_kwargs={"session_s": 60.0}, jobs=2)
     margins = []
     for p, s in zip(patients, seeds, strict=True):

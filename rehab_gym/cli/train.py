@@ -1,9 +1,10 @@
-"""Train a stable-baselines3 agent on RehabCircle-v0 from a YAML config.
+"""Train a stable-baselines3 agent on RehabCircle-v0 or -v1 from a YAML config.
 
 Trains on the `train` patients, evaluates periodically on `validation`, normalises
 observations, writes checkpoints, TensorBoard logs and the final model with its
 normalisation statistics to --out (default models/<name>). --resume continues from the
-latest checkpoint after an interruption.
+latest checkpoint after an interruption. --seeds 0,1,2 trains once per seed into
+--out/seed_<s>, one after the other or, with --backend ray, as Ray tasks.
 """
 
 from __future__ import annotations
@@ -23,6 +24,20 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--timesteps", type=int, metavar="N", help="override total_timesteps")
     p.add_argument("--resume", action="store_true", help="continue from the latest checkpoint")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--seeds", metavar="S,S,...",
+        help="train once per seed (e.g. 0,1,2), each into --out/seed_<s>; overrides seed",
+    )  # fmt: skip
+    p.add_argument(
+        "--backend", choices=("local", "ray"), default="local",
+        help="with --seeds: one run after the other here (default) or each a Ray task "
+        "(needs rehab_gym[ray])",
+    )  # fmt: skip
+    p.add_argument(
+        "--address", default=None, metavar="ADDR",
+        help="with --backend ray: the cluster to join (e.g. ray://head:10001 or auto); "
+        "without it a local Ray on 127.0.0.1 is started and stopped",
+    )  # fmt: skip
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
 
 
@@ -30,8 +45,18 @@ def run(args: argparse.Namespace) -> int:
     import shutil
 
     from rehab_gym.agents.config import TrainConfig
-    from rehab_gym.agents.train import train
+    from rehab_gym.agents.train import train, train_seeds
 
+    seeds = _seeds(args.seeds)
+    if args.backend == "ray" and seeds is None:
+        raise ValueError("--backend ray runs the seeds of --seeds as Ray tasks; give --seeds")
+    if args.address is not None and args.backend != "ray":
+        raise ValueError("--address is only for --backend ray")
+    if args.backend == "ray":
+        import importlib.util
+
+        if importlib.util.find_spec("ray") is None:
+            raise ValueError("--backend ray needs Ray: pip install 'rehab_gym[ray]'")
     cfg = TrainConfig.load(args.config)
     if args.timesteps is not None:
         if args.timesteps < 1:
@@ -40,10 +65,44 @@ def run(args: argparse.Namespace) -> int:
     out = args.out or Path("models") / cfg.name
     out.mkdir(parents=True, exist_ok=True)
     shutil.copy(args.config, out / "config.yaml")
-    info = train(cfg, out, resume=args.resume, progress_bar=not args.no_progress)
-    info["out"] = str(out)
+    if seeds is None:
+        info = train(
+            cfg, out, resume=args.resume, progress_bar=not args.no_progress,
+            verbose=0 if args.json else 1,
+        )  # fmt: skip
+        info["out"] = str(out)
+        if args.json:
+            emit_json(info)
+        else:
+            print(table([(k, str(v)) for k, v in info.items() if k != "versions"]))
+        return 0
+    runs = train_seeds(
+        cfg, out, seeds, backend=args.backend, address=args.address, resume=args.resume
+    )
+    for seed, info in zip(seeds, runs, strict=True):
+        info["out"] = str(out / f"seed_{seed}")
     if args.json:
-        emit_json(info)
+        emit_json({"backend": args.backend, "runs": runs})
     else:
-        print(table([(k, str(v)) for k, v in info.items() if k != "versions"]))
+        print(
+            f"{'seed':>6}  {'decisions':>10}  {'wall (s)':>9}  {'best validation reward':>22}  out"
+        )
+        for info in runs:
+            print(
+                f"{info['seed']:>6}  {info['total_timesteps']:>10}  {info['wall_time_s']:>9.1f}  "
+                f"{info['best_validation_reward']:>22.3f}  {info['out']}"
+            )
     return 0
+
+
+def _seeds(text: str | None) -> list[int] | None:
+    """``--seeds``: distinct integers separated by commas."""
+    if text is None:
+        return None
+    try:
+        seeds = [int(s) for s in text.split(",")]
+    except ValueError:
+        raise ValueError(f"--seeds must be integers separated by commas, got {text!r}") from None
+    if len(set(seeds)) != len(seeds):
+        raise ValueError(f"--seeds must be distinct, got {text!r}")
+    return seeds

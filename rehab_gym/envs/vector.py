@@ -117,12 +117,10 @@ class RehabCircleVectorEnv(gym.vector.VectorEnv):  # type: ignore[misc]
         self._autoreset = np.zeros(num_envs, np.bool_)
 
     # -- the batch, environment by environment ---------------------------------------
-    def _map(self, fn: Any, items: list[Any]) -> list[Any]:
-        if self.threads == 1 or len(items) < 2:
-            return [fn(x) for x in items]
+    def _executor(self) -> ThreadPoolExecutor:
         if self._pool is None:
             self._pool = ThreadPoolExecutor(self.threads, thread_name_prefix="rehab_gym")
-        return list(self._pool.map(fn, items))
+        return self._pool
 
     def reset_one(
         self, i: int, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -149,7 +147,12 @@ class RehabCircleVectorEnv(gym.vector.VectorEnv):  # type: ignore[misc]
         for env, a in zip(envs, actions, strict=True):
             env._check_action(a)  # raises before anything has changed
         begun = [env._begin_step(a) for env, a in zip(envs, actions, strict=True)]
-        ran = self._map(lambda k: envs[k]._simulate(begun[k][0]), list(range(len(envs))))
+        paths = [path for path, _ in begun]
+        if self.threads == 1 or len(envs) < 2:
+            ran = [env._simulate(path) for env, path in zip(envs, paths, strict=True)]
+        else:  # all intervals start together (measured faster than starting each as
+            # soon as it is planned: the planning then competes with them for the GIL)
+            ran = list(self._executor().map(lambda env, path: env._simulate(path), envs, paths))
         out = []
         for i, env, (_, t0), (summary, reason) in zip(idx, envs, begun, ran, strict=True):
             obs, reward, terminated, truncated, info = env._finish_step(summary, reason, t0)
