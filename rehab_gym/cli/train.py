@@ -23,6 +23,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", type=Path, metavar="DIR", help="default: models/<config name>")
     p.add_argument("--timesteps", type=int, metavar="N", help="override total_timesteps")
     p.add_argument("--resume", action="store_true", help="continue from the latest checkpoint")
+    p.add_argument(
+        "--vec-env", choices=("batched", "subproc", "dummy"),
+        help="override the config's vec_env: how the n_envs environments run",
+    )  # fmt: skip
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument(
         "--seeds", metavar="S,S,...",
@@ -62,6 +66,8 @@ def run(args: argparse.Namespace) -> int:
         if args.timesteps < 1:
             raise ValueError(f"--timesteps must be positive, got {args.timesteps}")
         cfg.total_timesteps = args.timesteps
+    if args.vec_env is not None:
+        cfg.vec_env = args.vec_env
     out = args.out or Path("models") / cfg.name
     out.mkdir(parents=True, exist_ok=True)
     shutil.copy(args.config, out / "config.yaml")
