@@ -39,6 +39,8 @@ class IntervalSummary:
         last_desired: the desired point at the last step, shape (3,).
         tip_velocity: the tip's velocity ``J(q) qdot`` at the end, shape (3,).
         finite_state: whether MuJoCo's positions and velocities are finite at the end.
+        emg_samples: EMG samples the means are over (``ticks`` unless packets were lost:
+            :mod:`rehab_gym.faults`; with none, the EMG means are NaN).
     """
 
     steps: int
@@ -54,6 +56,11 @@ class IntervalSummary:
     last_desired: Array
     tip_velocity: Array
     finite_state: bool
+    emg_samples: int = -1
+
+    def __post_init__(self) -> None:
+        if self.emg_samples < 0:  # not given: every tick's sample
+            object.__setattr__(self, "emg_samples", self.ticks)
 
     @classmethod
     def empty(cls, n_channels: int = 8) -> IntervalSummary:
@@ -103,8 +110,14 @@ class IntervalSummary:
         last_desired: Array, tip_velocity: Array, finite_state: bool,
     ) -> IntervalSummary:  # fmt: skip
         """From the sums of :func:`rehab_gym.compiled.interval.finish_interval`."""
-        sq_x, sq_y, sq_z, outside, saturated, peak, n_emg, sq_act = sums.tolist()
+        sq_x, sq_y, sq_z, outside, saturated, peak, n_emg, sq_act, samples = sums.tolist()
         per_tick = 1.0 / ticks if ticks else 0.0
+        if not ticks:
+            per_sample = 0.0
+        elif samples == ticks:
+            per_sample = per_tick
+        else:  # packets lost: the means over those that arrived (NaN if none did)
+            per_sample = 1.0 / samples if samples else math.nan
         return cls(
             steps=steps,
             ticks=ticks,
@@ -117,10 +130,11 @@ class IntervalSummary:
             outside_fraction=outside / steps,
             saturation_fraction=saturated / steps,
             peak_force_n=peak,
-            n_emg_mean=n_emg * per_tick,
-            emg_mean=emg_sum * per_tick,
+            n_emg_mean=n_emg * per_sample,
+            emg_mean=emg_sum * per_sample,
             effort_truth=sq_act * per_tick / muscles if muscles else 0.0,
             last_desired=last_desired.copy(),
             tip_velocity=tip_velocity.copy(),
             finite_state=finite_state,
+            emg_samples=round(samples) if ticks else 0,
         )

@@ -27,6 +27,7 @@ armband draw from streams spawned from it at each reset.
 from __future__ import annotations
 
 from types import SimpleNamespace
+from typing import TYPE_CHECKING
 
 import mujoco
 import numpy as np
@@ -46,6 +47,9 @@ from rehab_gym.physiology.neural import FD_STEP, PatientController
 from rehab_gym.physiology.patient import Patient
 from rehab_gym.scene import SceneIndex, build_scene, place_arm_at_tip
 from rehab_gym.trajectories import Trajectory
+
+if TYPE_CHECKING:
+    from rehab_gym.faults import IntervalFaults
 
 Array = NDArray[np.float64]
 
@@ -108,9 +112,12 @@ _NO_PREPARE = (
     np.zeros((0, 2)), np.zeros(0), np.zeros((0, 10)), np.zeros((0, 10)), np.zeros((0, 5, 3)),
     np.zeros((0, 8)), np.zeros((0, 3)), np.zeros((0, 8, 3)),
 )  # fmt: skip
+#: no sensor faults: the compiled interval's empty stuck counts and packets received
+_NO_STUCK, _NO_RECEIVED = np.zeros((0, 8)), np.zeros(0, np.bool_)
 _NO_EMG = (
     False, STEPS_PER_TICK, np.zeros(0, np.int64), np.zeros((0, 8)), np.zeros((0, 8)),
     np.zeros(8), np.zeros((8, 8)), np.zeros(8), (0.0, 0.0, 0.0), np.zeros((2, 8)),
+    _NO_STUCK, _NO_RECEIVED,
 )  # fmt: skip
 
 
@@ -397,20 +404,26 @@ class CoupledSession:
         ):  # fmt: skip
             log.add(name, block_)  # type: ignore[arg-type]
 
-    def run_interval(self, trajectory: Trajectory, n_ticks: int, box: Box) -> IntervalSummary:
+    def run_interval(
+        self, trajectory: Trajectory, n_ticks: int, box: Box, faults: IntervalFaults | None = None
+    ) -> IntervalSummary:
         """Advance ``n_ticks`` ticks as :meth:`run` does and return their summary
         (:class:`~rehab_gym.interval.IntervalSummary`; ``box``: where the desired point
         counts as inside). This is what the environment calls for every decision.
 
         Compiled, no log is kept: compiled calls (:mod:`rehab_gym.compiled.interval`)
         sample the path, prepare it and the patient's ticks, run the loop and sum what
-        the summary needs; a trajectory with a
+        the summary needs (with ``faults``, :class:`~rehab_gym.faults.IntervalFaults` of the
+        interval's ticks, the armband's faults are applied: compiled only); a trajectory
+        with a
         ``sample_into(t, position, velocity)`` method (the environment's
         :class:`~rehab_gym.task.circle_command.MovingCircle`) is sampled compiled too. The
         reference form runs :meth:`run` with a log and
         :meth:`~rehab_gym.interval.IntervalSummary.from_log`. A target out of reach
         raises before anything runs, in both forms.
         """
+        if faults is not None and (not self.compiled or self.armband is None):
+            raise ValueError("sensor faults need the compiled session with a patient")
         if not self.compiled or n_ticks <= 0:
             log = SessionLog()
             self.run(trajectory, n_ticks, log)
@@ -453,8 +466,13 @@ class CoupledSession:
             carrier, emg_noise = self.armband.draw(n_ticks)
             band = self.armband
             kernel, z = self.emg_filter.compiled_args()
-            emg = (True, STEPS_PER_TICK, self._act_cols, carrier, emg_noise, band.gain,
-                   band.mixing_t, band.offset, kernel, z)  # fmt: skip
+            if faults is None:
+                gain, stuck, received = band.gain, _NO_STUCK, _NO_RECEIVED
+            else:
+                gain, stuck, received = band.gain * faults.gain_scale, faults.stuck, faults.received
+                emg_noise *= faults.noise_scale
+            emg = (True, STEPS_PER_TICK, self._act_cols, carrier, emg_noise, gain,
+                   band.mixing_t, band.offset, kernel, z, stuck, received)  # fmt: skip
         else:
             emg = _NO_EMG
         if self._box[0] is not box:

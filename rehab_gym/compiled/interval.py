@@ -54,7 +54,7 @@ REACHABLE, DEVICE_OUT_OF_REACH, ARM_OUT_OF_REACH = -1, 0, 1
 #: the sums :func:`finish_interval` writes, in order
 SUMS = (
     "squared_error_x", "squared_error_y", "squared_error_z", "outside_steps",
-    "saturated_steps", "peak_force", "n_emg", "squared_activation",
+    "saturated_steps", "peak_force", "n_emg", "squared_activation", "emg_samples",
 )  # fmt: skip
 _LARGEST = np.finfo(np.float64).max
 
@@ -227,11 +227,14 @@ def finish_interval(  # type: ignore[no-untyped-def]
     servos' controls the loop gave them (corrected for the encoders' read-outs); ``pdg``:
     ``(Kp, Kd, torque limits, the motors' ids)``; ``box``: ``(lo, hi)``; ``emg``:
     ``(has_patient, steps per tick, the muscles' activation columns, carriers, sensor
-    noise, channel gains,
-    W transposed, offsets, the kernel's (b1, a1, a2), the filter's state)``, the state
-    is advanced. Per step: the tip's error to ``desired``, ``desired`` outside the box,
-    eq. (24) beyond a motor limit, the tip force of the applied torque (servo force plus
-    ``G(q)``); per tick: the armband's counts, the kernel filter, N_EMG (eq. 33).
+    noise, channel gains (per tick with faults), W transposed, offsets, the kernel's
+    (b1, a1, a2), the filter's state, the sensor faults' stuck counts (ticks, 8; 0: not
+    stuck) and packets received (ticks,), both empty without faults)``; the filter's
+    state is advanced, and a tick whose packet was lost is skipped (``sums``'
+    ``emg_samples`` counts the others). Per step: the tip's error to ``desired``,
+    ``desired`` outside the box, eq. (24) beyond a motor limit, the tip force of the
+    applied torque (servo force plus ``G(q)``); per tick: the armband's counts, the
+    kernel filter, N_EMG (eq. 33).
     Returns whether MuJoCo's ``qpos`` and ``qvel`` are finite.
     """
     qpos_cols, qvel_cols, tip_cols, force_cols, links, gravity, qpos, qvel, qadr, dadr = device
@@ -251,7 +254,10 @@ def finish_interval(  # type: ignore[no-untyped-def]
         finite = finite and math.isfinite(v)
     kp, kd, limits, motors = pdg
     lo, hi = box
-    has_patient, steps_per_tick, act_cols, carrier, noise, gain, mixing_t, offset, kernel, z = emg
+    has_patient, steps_per_tick, act_cols, carrier, noise, gain, mixing_t, offset, kernel, z = emg[
+        :10
+    ]
+    stuck, received = emg[10], emg[11]  # sensor faults (rehab_gym.faults); empty: none
     sums[:] = 0.0
     emg_sum[:] = 0.0
     tau = np.empty(3)
@@ -286,14 +292,20 @@ def finish_interval(  # type: ignore[no-untyped-def]
             sums[7] += act[j, m] * act[j, m]
     raw = _armband_counts(act, carrier, noise, gain, mixing_t, offset)
     b1, a1, a2 = kernel
+    faults = received.shape[0] > 0
     for j in range(n_ticks):  # scipy's lfilter (transposed direct form II), b0 = b2 = 0
+        if faults and not received[j]:
+            continue  # a lost packet: the filter skips it, its state held
         square = 0.0
         for c in range(raw.shape[1]):
             y = z[0, c]
             x = abs(float(raw[j, c]))
+            if faults and stuck[j, c] != 0.0:
+                x = abs(stuck[j, c])
             z[0, c] = z[1, c] + x * b1 - y * a1
             z[1, c] = -(y * a2)
             emg_sum[c] += y
             square += y * y
         sums[6] += math.sqrt(square)
+        sums[8] += 1.0
     return finite

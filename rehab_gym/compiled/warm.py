@@ -4,8 +4,9 @@ rehab_gym.compiled.warm`` (``make warm``; ``make test`` and ``make demo`` run it
 numba caches the machine code next to the sources, so only the first use on a machine
 compiles (about 20 s on a 2-core machine; :data:`~rehab_gym.compiled.cache.COMPILING_MESSAGE`
 says so on stderr) and later processes load it in about 2 s. This runs one decision of
-each environment version and one logged tick of a session, which reaches every
-compiled function.
+each environment version (and one with sensor faults, whose per-tick channel gains are
+a second compiled form) and one logged tick of a session, which reaches every compiled
+function.
 """
 
 from __future__ import annotations
@@ -24,8 +25,12 @@ def main() -> int:
     from rehab_gym.session import CoupledSession, SessionLog
     from rehab_gym.trajectories import Circle
 
-    for cls in (RehabCircleEnv, RehabCircleV1Env):
-        env = cls(patients="default", session_s=0.2)
+    for cls, faults in (
+        (RehabCircleEnv, None),
+        (RehabCircleV1Env, None),
+        (RehabCircleV1Env, "mild"),
+    ):
+        env = cls(patients="default", session_s=0.2, faults=faults)
         env.reset(seed=0)
         env.step(np.zeros(env.action_space.shape, np.float32))
     session = CoupledSession(get_patient("default"), np.random.default_rng(0))

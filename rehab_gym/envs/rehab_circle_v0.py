@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 from rehab_gym.envs.session_env import (
     MAX_CACHED_SESSIONS,
     OBS_BOUND,
     TherapySessionEnv,
     observation_fields,
 )
+from rehab_gym.faults import SensorFaults
 from rehab_gym.physiology.emg_filter import DEFAULT_TS_SAMPLES
 from rehab_gym.physiology.patient import Patient
 from rehab_gym.task.action_map import ActionMap
@@ -114,6 +117,7 @@ class RehabCircleEnv(TherapySessionEnv):
     | ``ts_samples`` | ``10.0`` | the paper's kernel time constant Ts (EMG samples) |
     | ``render_mode`` | ``None`` | ``"rgb_array"`` renders offscreen (MUJOCO_GL=egl) |
     | ``compiled`` | ``True`` | compiled decisions; ``False``: the reference form (same numbers) |
+    | ``faults`` | ``None`` | sensor faults: ``None``/``"off"``, ``"mild"``, ``"moderate"``, ``"severe"`` or a ``SensorFaults`` (``rehab_gym.faults``); on, the observation ends with a validity mask |
 
     ## Version History
     * v0 (0.2): bug fixes: every commandable circle is in reach (the radius cap above);
@@ -123,7 +127,7 @@ class RehabCircleEnv(TherapySessionEnv):
       ``max_episode_steps=600``; copies and pickles continue as the original.
     * v0 (0.1): initial version.
     * See ``RehabCircle-v1`` for the contest at the prescribed radius.
-    """
+    """  # noqa: E501
 
     OBS_FIELDS = OBS_FIELDS
     REWARD_TERMS = V0_TERMS
@@ -143,13 +147,14 @@ class RehabCircleEnv(TherapySessionEnv):
         ts_samples: float = DEFAULT_TS_SAMPLES,
         render_mode: str | None = None,
         compiled: bool = True,
+        faults: SensorFaults | str | dict[str, Any] | None = None,
     ) -> None:
         self._init_common(
             patients=patients, session_s=session_s, decision_s=decision_s,
             prescribed_radius=prescribed_radius, omega=omega,
             max_center_speed=max_center_speed, max_radius_rate=max_radius_rate,
             reward_weights=reward_weights, ts_samples=ts_samples, render_mode=render_mode,
-            compiled=compiled,
+            compiled=compiled, faults=faults,
         )  # fmt: skip
         for name, value in (("min_radius", min_radius), ("max_radius", max_radius)):
             if isinstance(value, bool) or not (isinstance(value, int | float) and value > 0):

@@ -6,7 +6,10 @@ circle is, among the centres at which the whole prescribed circle lies in Table 
 
 from __future__ import annotations
 
+from typing import Any
+
 from rehab_gym.envs.session_env import TherapySessionEnv, observation_fields
+from rehab_gym.faults import SensorFaults
 from rehab_gym.physiology.emg_filter import DEFAULT_TS_SAMPLES
 from rehab_gym.physiology.patient import Patient
 from rehab_gym.task.action_map import CenterActionMap
@@ -105,6 +108,7 @@ class RehabCircleV1Env(TherapySessionEnv):
     | ``ts_samples`` | ``10.0`` | the paper's kernel time constant Ts (EMG samples) |
     | ``render_mode`` | ``None`` | ``"rgb_array"`` renders offscreen (MUJOCO_GL=egl) |
     | ``compiled`` | ``True`` | compiled decisions; ``False``: the reference form (same numbers) |
+    | ``faults`` | ``None`` | sensor faults: ``None``/``"off"``, ``"mild"``, ``"moderate"``, ``"severe"`` or a ``SensorFaults`` (``rehab_gym.faults``); on, the observation ends with a validity mask |
 
     ## Version History
     * v1: the radius is the prescription and the action the centre only (mapped onto
@@ -129,13 +133,14 @@ class RehabCircleV1Env(TherapySessionEnv):
         ts_samples: float = DEFAULT_TS_SAMPLES,
         render_mode: str | None = None,
         compiled: bool = True,
+        faults: SensorFaults | str | dict[str, Any] | None = None,
     ) -> None:
         self._init_common(
             patients=patients, session_s=session_s, decision_s=decision_s,
             prescribed_radius=prescribed_radius, omega=omega,
             max_center_speed=max_center_speed, max_radius_rate=1.0,
             reward_weights=reward_weights, ts_samples=ts_samples, render_mode=render_mode,
-            compiled=compiled,
+            compiled=compiled, faults=faults,
         )  # fmt: skip
         try:
             self.box.shrink(self.prescribed_radius)

@@ -29,6 +29,7 @@ from numpy.typing import NDArray
 
 from rehab_gym import paper
 from rehab_gym.device.kinematics import DeviceKinematics
+from rehab_gym.faults import FaultPlan, IntervalFaults, SensorFaults
 from rehab_gym.interval import IntervalSummary
 from rehab_gym.physiology.arm import ArmKinematics
 from rehab_gym.physiology.emg_filter import kernel_dc_gain
@@ -51,6 +52,10 @@ OBS_BOUND = 10.0
 REACH_SLACK_M = 0.005
 #: ``info["truncation_reason"]`` of a session that ran its full length
 SESSION_END = "session_end"
+#: the patient's control and EMG tick (s)
+TICK_S = 0.005
+#: the validity mask the observation ends with when faults are on (1 valid, 0 not)
+MASK_FIELDS = (*((f"emg_valid_{c}", 1.0) for c in range(8)), ("tip_valid", 1.0))
 
 
 def observation_fields(circle: tuple[str, ...]) -> tuple[tuple[str, float], ...]:
@@ -141,6 +146,7 @@ class TherapySessionEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         ts_samples: float,
         render_mode: str | None,
         compiled: bool,
+        faults: Any = None,
     ) -> None:
         """Check and keep the arguments both versions take (before anything is built)."""
         self._pool = resolve_patients(patients)
@@ -173,6 +179,10 @@ class TherapySessionEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self.ts_samples = float(ts_samples)
         self.render_mode = render_mode
         self.compiled = bool(compiled)
+        #: the sensors' faults (:mod:`rehab_gym.faults`), ``None`` when off
+        self.faults = SensorFaults.coerce(faults)
+        if self.faults is not None and not self.compiled:
+            raise ValueError("faults need the compiled session (compiled=True)")
         self.box = paper.admissible_box()
 
     def _setup(self) -> None:
@@ -182,10 +192,15 @@ class TherapySessionEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             raise RuntimeError(problem)
         n = self.action_map.action_dim
         self.action_space = spaces.Box(-1.0, 1.0, (n,), np.float32)
+        #: this instance's observation layout: the version's, then with faults on the
+        #: validity mask (:data:`MASK_FIELDS`)
+        self.obs_fields = self.OBS_FIELDS + (MASK_FIELDS if self.faults is not None else ())
         self.observation_space = spaces.Box(
-            -OBS_BOUND, OBS_BOUND, (len(self.OBS_FIELDS),), np.float32
+            -OBS_BOUND, OBS_BOUND, (len(self.obs_fields),), np.float32
         )
         self._scales = np.array([s for _, s in self.OBS_FIELDS])
+        self._fault_plan: FaultPlan | None = None
+        self._interval_faults: IntervalFaults | None = None
         self._sessions: OrderedDict[str, CoupledSession] = OrderedDict()
         self._reachable: dict[str, str | None] = {}
         self._renderer: Any = None
@@ -222,7 +237,12 @@ class TherapySessionEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self._last = {
             "emg": np.zeros(8), "n_emg": 0.0, "target": start(0.0).position,
             "velocity": self.session.device.tip_velocity,
+            "tip": self.session.device.tip_position, "valid": np.ones(len(MASK_FIELDS)),
         }  # fmt: skip
+        if self.faults is not None:  # a stream of its own: the other draws stay the same
+            self._fault_plan = self.faults.plan(
+                rng.spawn(1)[0], self.session_s, TICK_S, self.decision_s
+            )
         return self._observation(), {"patient": patient.patient_id}
 
     def _check_reach(self, patient: Patient) -> None:
@@ -291,8 +311,13 @@ class TherapySessionEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         s = self.session
         assert s is not None
         reason = None
+        faults = None
+        if self._fault_plan is not None:
+            tick0 = self._n_decisions * self.ticks_per_decision
+            faults = self._fault_plan.interval(tick0, self.ticks_per_decision)
+        self._interval_faults = faults
         try:
-            summary = s.run_interval(path, self.ticks_per_decision, self.box)
+            summary = s.run_interval(path, self.ticks_per_decision, self.box, faults)
         except Exception as exc:  # a failure of the physics ends the session, it is not a crash
             reason = f"simulation failed: {type(exc).__name__}: {exc}"
             summary = IntervalSummary.empty()
@@ -316,8 +341,14 @@ class TherapySessionEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
 
     def _score(self, summary: IntervalSummary, reason: str | None, t0: float):  # type: ignore[no-untyped-def]
         assert self.command is not None and self.session is not None
-        n_emg = summary.n_emg_mean / self._mvc_norm
-        emg = summary.emg_mean / self._mvc
+        faults = self._interval_faults if self.faults is not None else None
+        decision = self._n_decisions
+        if summary.steps and summary.ticks and summary.emg_samples == 0:
+            # every packet of the interval was lost: the readings of the last one stand
+            n_emg, emg = float(self._last["n_emg"]), np.array(self._last["emg"])
+        else:
+            n_emg = summary.n_emg_mean / self._mvc_norm
+            emg = summary.emg_mean / self._mvc
         self._n_emg_sum += n_emg
         self._n_decisions += 1
         tracking_mm = summary.tracking_rmse_m * 1e3
@@ -340,8 +371,23 @@ class TherapySessionEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
                 self.reward_weights, self._worst_step_cost, left, self.REWARD_TERMS
             )
         velocity = summary.tip_velocity if summary.steps else self.session.device.tip_velocity
+        tip = self.session.device.tip_position
+        valid = np.ones(len(MASK_FIELDS))
+        fault_counts: dict[str, Any] | None = None
+        if self._fault_plan is not None:
+            tip_ok = decision >= len(self._fault_plan.tip_ok) or bool(
+                self._fault_plan.tip_ok[decision]
+            )
+            if not tip_ok:  # the reading did not arrive: the last one that did stands
+                tip, velocity = self._last["tip"], self._last["velocity"]
+            fault_counts = {"tip_dropout": not tip_ok}
+            if faults is not None and summary.steps:
+                valid[:8] = faults.channel_valid()
+                fault_counts.update(faults.counts())
+            valid[8] = float(tip_ok)
         self._last = {
-            "emg": emg, "n_emg": n_emg, "target": summary.last_desired, "velocity": velocity
+            "emg": emg, "n_emg": n_emg, "target": summary.last_desired, "velocity": velocity,
+            "tip": tip, "valid": valid,
         }  # fmt: skip
         obs = self._observation()
         info: dict[str, Any] = {
@@ -359,6 +405,8 @@ class TherapySessionEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             "session_time_s": float(self.session.time),
             "failed": reason is not None,
         }
+        if fault_counts is not None:
+            info["faults"] = fault_counts
         if reason is not None:
             info["truncation_reason"] = reason
         return obs, float(reward), info
@@ -367,11 +415,14 @@ class TherapySessionEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         assert self.session is not None and self.command is not None
         s, last = self.session, self._last
         circle = np.array(self.action_map.observed_circle(self.command.center, self.command.radius))
-        return _scaled_observation(
-            s.device.tip_position, last["velocity"], last["target"], circle,
+        obs = _scaled_observation(
+            last["tip"], last["velocity"], last["target"], circle,
             last["emg"], float(last["n_emg"]), self._n_emg_sum / max(self._n_decisions, 1),
             s.time / self.session_s, self._scales, OBS_BOUND,
         )  # fmt: skip
+        if self.faults is None:
+            return obs
+        return np.concatenate([obs, last["valid"].astype(np.float32)])
 
     def render(self) -> NDArray[np.uint8] | None:
         if self.render_mode != "rgb_array" or self.session is None:
