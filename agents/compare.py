@@ -169,8 +169,13 @@ def compare(
         raise ValueError("an address is only for the ray backend")
     kwargs = env_kwargs or {}
     seeds = [seed + i for i in range(len(patients))]
+    # the oracle is ground truth: the same with the sensors' faults on (its constant
+    # centre reads no sensor, and the faults draw from a stream of their own)
+    truth_kwargs = {k: v for k, v in kwargs.items() if k != "faults"}
     if env_id == "RehabCircle-v1":
-        oracles = session_oracle_table(patients, seeds, oracle_cache, env_kwargs=kwargs, jobs=jobs)
+        oracles = session_oracle_table(
+            patients, seeds, oracle_cache, env_kwargs=truth_kwargs, jobs=jobs
+        )
     else:
         oracles = oracle_centers(patients, oracle_cache, jobs=jobs)
     names = _session_names(policies)

@@ -35,6 +35,8 @@ class EpisodeMetrics:
     session_s: float
     failed: bool  # the session ended early: the physics failed
     truncation_reason: str
+    #: the sensors' faults over the session (``info["faults"]`` summed; None when off)
+    faults: dict[str, int] | None = None
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
@@ -55,6 +57,7 @@ def run_episode(
         "time", "effort_truth", "n_emg", "tracking", "radius", "outside", "force", "sat",
         "reward", "center", "tracking_xyz")}  # fmt: skip
     dt = env.unwrapped.decision_s
+    faults: dict[str, int] | None = None
     while not done:
         action, state = policy.predict(obs, state, start, deterministic=True)
         start = np.array([False])
@@ -71,6 +74,10 @@ def run_episode(
         rows["reward"].append(reward)
         rows["center"].append(info["center_m"])
         rows["tracking_xyz"].append(info["tracking_rmse_xyz_mm"])
+        if "faults" in info:
+            faults = faults or {}
+            for k, v in info["faults"].items():
+                faults[k] = faults.get(k, 0) + int(v)
     a = {k: np.asarray(v) for k, v in rows.items()}
     metrics = EpisodeMetrics(
         policy=name or getattr(policy, "name", type(policy).__name__),
@@ -92,6 +99,7 @@ def run_episode(
         session_s=float(a["time"][-1]),
         failed=bool(info.get("failed", False)),
         truncation_reason=str(info.get("truncation_reason", "")),
+        faults=faults,
     )
     return metrics, (a if series else {})
 

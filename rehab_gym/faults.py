@@ -21,9 +21,11 @@ The kinds and what they do:
   observation keeps the last ones that did. The device's own servo loop (its encoders)
   is not affected.
 
-With faults on, the observation ends with a validity mask (1 valid, 0 not): one entry
-per EMG channel (0 when, during the interval, no packet arrived or the channel was
-lifted or stuck) and one for the tip. It says which readings to trust, never what the
+With faults on, the observation carries a validity mask (1 valid, 0 not), placed
+before its last three entries (N_EMG, its session mean, time), which so keep their
+places counted from the end (``env.obs_fields`` names every entry): one entry per EMG
+channel (0 when, during the interval, no packet arrived or the channel was lifted or
+stuck) and one for the tip. It says which readings to trust, never what the
 true values were. Every fault is counted in ``info["faults"]``.
 """
 

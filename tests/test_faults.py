@@ -21,6 +21,7 @@ from rehab_gym.task.circle_command import MovingCircle
 
 BOX = paper.admissible_box()
 TICKS = 20
+MASK = slice(20, 29)  # v1 with faults: the mask between the channels and N_EMG
 
 
 def _circle(t0: float) -> MovingCircle:
@@ -47,7 +48,7 @@ def _none(n: int = TICKS) -> IntervalFaults:
 
 def test_an_interval_with_no_fault_is_the_interval_without_faults() -> None:
     with_none, _ = _first_interval(_none())
-    without, log = _first_interval(None)
+    without, _ = _first_interval(None)
     for name in type(without).__dataclass_fields__:
         assert np.array_equal(
             np.asarray(getattr(with_none, name)), np.asarray(getattr(without, name))
@@ -112,16 +113,15 @@ def test_faults_off_and_a_fault_free_plan_give_the_same_session() -> None:
     assert plain.observation_space.shape == (23,)
     on = _plan_env(lambda plan: None)
     assert on.observation_space.shape == (32,)
-    assert [n for n, _ in on.obs_fields[23:]] == [
-        *(f"emg_valid_{c}" for c in range(8)),
-        "tip_valid",
-    ]
+    names = [n for n, _ in on.obs_fields]
+    assert names[20:29] == [*(f"emg_valid_{c}" for c in range(8)), "tip_valid"]
+    assert names[:20] + names[29:] == [n for n, _ in plain.obs_fields]
     plain.reset(seed=3)
     a = np.array([0.3, -0.2, 0.5], np.float32)
     for _ in range(20):
         o1, r1, *_, i1 = plain.step(a)
         o2, r2, *_, i2 = on.step(a)
-        assert np.array_equal(o1, o2[:23]) and r1 == r2 and np.all(o2[23:] == 1.0)
+        assert np.array_equal(o1, np.r_[o2[:20], o2[29:]]) and r1 == r2 and np.all(o2[MASK] == 1.0)
         assert i2["faults"] == {
             "tip_dropout": False, "lost_emg_packets": 0, "lifted_channel_ticks": 0,
             "saturated_channel_ticks": 0,
@@ -138,13 +138,13 @@ def test_a_decision_whose_packets_all_vanished_keeps_the_last_readings() -> None
     for _ in range(5):
         before, *_ = env.step(a)
     obs, reward, _, truncated, info = env.step(a)
-    emg = slice(12, 21)  # the 8 channels and N_EMG
+    emg = np.r_[12:20, 29]  # the 8 channels and N_EMG
     assert np.array_equal(obs[emg], before[emg])
-    assert np.all(obs[23:31] == 0.0) and obs[31] == 1.0
+    assert np.all(obs[MASK][:8] == 0.0) and obs[MASK][8] == 1.0
     assert info["faults"]["lost_emg_packets"] == 20
     assert math.isfinite(reward) and not truncated
     after, *_ = env.step(a)
-    assert np.all(after[23:] == 1.0) and not np.array_equal(after[emg], obs[emg])
+    assert np.all(after[MASK] == 1.0) and not np.array_equal(after[emg], obs[emg])
 
 
 def test_a_tip_dropout_keeps_the_last_tip_reading_and_says_so() -> None:
@@ -157,10 +157,10 @@ def test_a_tip_dropout_keeps_the_last_tip_reading_and_says_so() -> None:
         before, *_ = env.step(a)
     for _ in range(2):
         obs, *_, info = env.step(a)
-        assert np.array_equal(obs[0:6], before[0:6]) and obs[31] == 0.0
+        assert np.array_equal(obs[0:6], before[0:6]) and obs[MASK][8] == 0.0
         assert info["faults"]["tip_dropout"]
     after, *_ = env.step(a)
-    assert after[31] == 1.0 and not np.array_equal(after[0:3], before[0:3])
+    assert after[MASK][8] == 1.0 and not np.array_equal(after[0:3], before[0:3])
 
 
 def test_a_lifted_electrode_is_its_gain_and_noise_in_the_armbands_counts() -> None:
@@ -247,3 +247,25 @@ def test_the_faults_argument_is_checked_and_survives_a_spec_round_trip() -> None
     again = gym.make(gym.envs.registration.EnvSpec.from_json(env.spec.to_json()))
     assert again.unwrapped.faults == PRESETS["moderate"] == env.unwrapped.faults
     assert spec.max_episode_steps == 600
+
+
+@pytest.mark.parametrize("name", ["baseline", "dwell", "bo", "esc"])
+def test_every_contest_policy_reads_an_observation_with_the_mask(name) -> None:
+    """With faults on but none drawn (every probability 0), each method plays exactly
+    the session it plays without faults: it finds its entries in the longer observation."""
+    from rehab_gym.agents.compare import make_env
+    from rehab_gym.agents.evaluate import run_episode
+    from rehab_gym.agents.registry import make_policy
+
+    p = get_patient("validation-001")
+    runs = []
+    for faults in (None, SensorFaults()):
+        env = make_env("RehabCircle-v1", p, {"session_s": 25.0, "faults": faults})
+        m, _ = run_episode(env, make_policy(name, env, [0.0, 0.0, 0.0]), 1)
+        runs.append(m)
+    assert runs[0].final_center_m == runs[1].final_center_m
+    assert runs[0].episode_return == runs[1].episode_return
+    assert runs[1].faults == {
+        "tip_dropout": 0, "lost_emg_packets": 0, "lifted_channel_ticks": 0,
+        "saturated_channel_ticks": 0,
+    }  # fmt: skip

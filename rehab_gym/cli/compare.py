@@ -94,6 +94,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "at most every policy's on every patient (1e-3), population below fixed on train "
         "patients, every radius the prescription",
     )
+    p.add_argument(
+        "--faults",
+        default="off",
+        choices=("off", "mild", "moderate", "severe"),
+        help="also run every policy with the sensors failing (rehab_gym.faults presets) "
+        "and report each one's gap_closed beside the fault-free sessions of the same "
+        "patients and seeds",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
 
 
@@ -189,6 +197,21 @@ def run(args: argparse.Namespace) -> int:
     }
     unguided = unguided_patients(comp)
     result["unguided_patients"] = unguided
+    if args.faults != "off":
+        from rehab_gym.faults import SensorFaults
+
+        faulty = compare(
+            patients, policies, env_id=args.env, seed=args.seed, jobs=args.jobs,
+            oracle_cache=args.oracle_cache,
+            env_kwargs={"session_s": args.session, "faults": args.faults},
+            backend=args.backend, address=args.address,
+        )  # fmt: skip
+        result["faults"] = {
+            "preset": args.faults,
+            "settings": SensorFaults.preset(args.faults).to_dict(),
+            "robustness": _robustness(table, summary(faulty), faulty),
+            "episodes": faulty.episodes,
+        }
     check_failures = []
     if args.check:
         check_failures = _check_v1(comp, table) if v1 else _check(table)
@@ -221,6 +244,8 @@ def run(args: argparse.Namespace) -> int:
         emit_json(jsonable(result))
     else:
         _print_table(table, TABLE_METRICS, comp)
+        if "faults" in result:
+            _print_robustness(result["faults"])
     for u in unguided:
         warn(
             f"{u['patient']}: the device did not guide this patient (every session tracked "
@@ -231,6 +256,59 @@ def run(args: argparse.Namespace) -> int:
     for f in check_failures:
         warn(f"check failed: {f}")
     return 1 if check_failures else 0
+
+
+def _robustness(clean, faulty, comp) -> list[dict]:  # type: ignore[no-untyped-def]
+    """Per policy: gap_closed without and with the faults (the same patients and seeds),
+    failed sessions, non-finite returns and the faults counted, per session."""
+    import math
+
+    by = {e["policy"]: e for e in faulty}
+    rows = []
+    for e in clean:
+        f = by[e["policy"]]
+        eps = [x for x in comp.episodes if x["policy"] == e["policy"]]
+        counts: dict[str, float] = {}
+        for x in eps:
+            for k, v in (x.get("faults") or {}).items():
+                counts[k] = counts.get(k, 0.0) + v / len(eps)
+        rows.append({
+            "policy": e["policy"],
+            "gap_closed_mean": e["gap_closed_mean"], "gap_closed_pooled": e["gap_closed_pooled"],
+            "faults_gap_closed_mean": f["gap_closed_mean"],
+            "faults_gap_closed_ci95": f["gap_closed_ci95"],
+            "faults_gap_closed_pooled": f["gap_closed_pooled"],
+            "change_mean": f["gap_closed_mean"] - e["gap_closed_mean"],
+            "failed_sessions": sum(bool(x["failed"]) for x in eps),
+            "non_finite_returns": sum(not math.isfinite(x["episode_return"]) for x in eps),
+            "faults_per_session": counts,
+        })  # fmt: skip
+    return rows
+
+
+def _print_robustness(faults) -> None:  # type: ignore[no-untyped-def]
+    print(
+        f"\nwith the sensors failing ({faults['preset']}): gap_closed mean (pooled), the same "
+        "patients and seeds without and with the faults"
+    )
+    header = ["policy", "without", "with faults", "change", "failed", "faults per session"]
+    rows = [header]
+    for r in faults["robustness"]:
+        c = r["faults_per_session"]
+        rows.append([
+            r["policy"],
+            f"{r['gap_closed_mean']:+.3f} ({r['gap_closed_pooled']:+.3f})",
+            f"{r['faults_gap_closed_mean']:+.3f} ({r['faults_gap_closed_pooled']:+.3f})",
+            f"{r['change_mean']:+.3f}",
+            str(r["failed_sessions"]),
+            f"{c.get('lost_emg_packets', 0):.0f} packets lost, "
+            f"{c.get('lifted_channel_ticks', 0):.0f} lifted / "
+            f"{c.get('saturated_channel_ticks', 0):.0f} stuck channel-ticks, "
+            f"{c.get('tip_dropout', 0):.1f} tip dropouts",
+        ])  # fmt: skip
+    widths = [max(len(r[i]) for r in rows) for i in range(len(header))]
+    for r in rows:
+        print("  ".join(x.ljust(w) for x, w in zip(r, widths, strict=True)))
 
 
 def _print_table(table, metrics, comp) -> None:  # type: ignore[no-untyped-def]

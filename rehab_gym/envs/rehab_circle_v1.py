@@ -108,7 +108,7 @@ class RehabCircleV1Env(TherapySessionEnv):
     | ``ts_samples`` | ``10.0`` | the paper's kernel time constant Ts (EMG samples) |
     | ``render_mode`` | ``None`` | ``"rgb_array"`` renders offscreen (MUJOCO_GL=egl) |
     | ``compiled`` | ``True`` | compiled decisions; ``False``: the reference form (same numbers) |
-    | ``faults`` | ``None`` | sensor faults: ``None``/``"off"``, ``"mild"``, ``"moderate"``, ``"severe"`` or a ``SensorFaults`` (``rehab_gym.faults``); on, the observation ends with a validity mask |
+    | ``faults`` | ``None`` | sensor faults: ``None``/``"off"``, ``"mild"``, ``"moderate"``, ``"severe"`` or a ``SensorFaults`` (``rehab_gym.faults``); on, a validity mask of 9 entries goes before the observation's last three (``env.obs_fields`` names them) |
 
     ## Version History
     * v1: the radius is the prescription and the action the centre only (mapped onto

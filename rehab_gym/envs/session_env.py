@@ -192,9 +192,12 @@ class TherapySessionEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             raise RuntimeError(problem)
         n = self.action_map.action_dim
         self.action_space = spaces.Box(-1.0, 1.0, (n,), np.float32)
-        #: this instance's observation layout: the version's, then with faults on the
-        #: validity mask (:data:`MASK_FIELDS`)
-        self.obs_fields = self.OBS_FIELDS + (MASK_FIELDS if self.faults is not None else ())
+        #: this instance's observation layout: the version's; with faults on, the validity
+        #: mask (:data:`MASK_FIELDS`) goes before its last three entries (N_EMG, its
+        #: session mean, time), so those keep their places counted from the end
+        self.obs_fields = self.OBS_FIELDS
+        if self.faults is not None:
+            self.obs_fields = self.OBS_FIELDS[:-3] + MASK_FIELDS + self.OBS_FIELDS[-3:]
         self.observation_space = spaces.Box(
             -OBS_BOUND, OBS_BOUND, (len(self.obs_fields),), np.float32
         )
@@ -422,7 +425,7 @@ class TherapySessionEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         )  # fmt: skip
         if self.faults is None:
             return obs
-        return np.concatenate([obs, last["valid"].astype(np.float32)])
+        return np.concatenate([obs[:-3], last["valid"].astype(np.float32), obs[-3:]])
 
     def render(self) -> NDArray[np.uint8] | None:
         if self.render_mode != "rgb_array" or self.session is None:
