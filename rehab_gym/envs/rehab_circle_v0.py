@@ -69,7 +69,10 @@ class RehabCircleEnv(TherapySessionEnv):
     | 23 | session time / ``session_s`` | - | - |
 
     "MVC" is the patient's filtered EMG at maximal voluntary contraction (a per-patient
-    calibration the armband provides). No ground truth is observed.
+    calibration the armband provides). No ground truth is observed. With ``faults`` on
+    (:mod:`rehab_gym.faults`) the readings may fail, and 9 entries more, a validity mask
+    (``emg_valid_0`` .. ``emg_valid_7``, ``tip_valid``: 1 valid, 0 not), come before
+    N_EMG, which so moves to index 30; ``env.obs_fields`` names every entry.
 
     ## Rewards
     ``reward = -(w_n_emg * n_emg_mvc + w_tracking * tracking + w_range * range_shortfall +
