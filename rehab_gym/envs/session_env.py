@@ -54,7 +54,8 @@ REACH_SLACK_M = 0.005
 SESSION_END = "session_end"
 #: the patient's control and EMG tick (s)
 TICK_S = 0.005
-#: the validity mask the observation ends with when faults are on (1 valid, 0 not)
+#: the validity mask the observation carries when faults are on (1 valid, 0 not),
+#: before its last three entries
 MASK_FIELDS = (*((f"emg_valid_{c}", 1.0) for c in range(8)), ("tip_valid", 1.0))
 
 
