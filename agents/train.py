@@ -13,6 +13,7 @@ logs and a progress bar. The output folder holds ``model.zip``,
 from __future__ import annotations
 
 import json
+import math
 import sys
 import time
 from dataclasses import replace
@@ -164,7 +165,12 @@ def train(
         "vec_env": cfg.vec_env,
         "total_timesteps": int(model.num_timesteps),
         "wall_time_s": wall,
-        "best_validation_reward": float(evaluation.best_mean_reward),
+        # None when no evaluation ran (a run shorter than eval_freq)
+        "best_validation_reward": (
+            float(evaluation.best_mean_reward)
+            if math.isfinite(evaluation.best_mean_reward)
+            else None
+        ),
         "resumed_from": str(ckpt) if ckpt else None,
         "command": " ".join(["rehab-gym", *sys.argv[1:]]) if sys.argv else None,
         "versions": {"stable_baselines3": sb3.__version__},

@@ -107,4 +107,6 @@ def test_killed_training_resumes_from_its_latest_checkpoint(tmp_path) -> None:
     info = json.loads(proc.stdout)
     assert info["resumed_from"] == str(ckpt)
     assert info["total_timesteps"] >= target
+    # no evaluation fell in the resumed 128 decisions: no best reward, and valid JSON
+    assert info["best_validation_reward"] is None
     assert (out / "model.zip").exists()

@@ -96,9 +96,13 @@ def run(args: argparse.Namespace) -> int:
         for info in runs:
             print(
                 f"{info['seed']:>6}  {info['total_timesteps']:>10}  {info['wall_time_s']:>9.1f}  "
-                f"{info['best_validation_reward']:>22.3f}  {info['out']}"
+                f"{_reward(info['best_validation_reward']):>22}  {info['out']}"
             )
     return 0
+
+
+def _reward(value: float | None) -> str:
+    return "-" if value is None else f"{value:.3f}"
 
 
 def _seeds(text: str | None) -> list[int] | None:
