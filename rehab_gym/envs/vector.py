@@ -264,10 +264,12 @@ class RehabCircleVectorEnv(gym.vector.VectorEnv):  # type: ignore[misc]
             setattr(env, name, value)
 
     def close_extras(self, **kwargs: Any) -> None:
-        if self._pool is not None:
-            self._pool.shutdown()
+        # also runs from __del__ of a batch whose __init__ refused its arguments
+        pool = getattr(self, "_pool", None)
+        if pool is not None:
+            pool.shutdown()
             self._pool = None
-        for env in self.envs:
+        for env in getattr(self, "envs", []):
             env.close()
 
     def __getstate__(self) -> dict[str, Any]:
