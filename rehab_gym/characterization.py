@@ -44,6 +44,16 @@ rows are left than the polynomial has coefficients, and says how many were left 
 where the others went (:class:`DataUse`); it warns when gaps cost more than
 :data:`GAP_LOSS_WARN` of the EMG samples.
 
+Saturated channels (our rule). A channel that reads one value at its rail for
+:data:`SATURATED_RUN_S` or longer (10 samples at 200 Hz; a rail: a magnitude at least
+:data:`RAIL_FRACTION` of the channel's largest in the recording) is stuck, as an
+electrode driven into saturation is; band-limited EMG changes every sample, and a
+relaxed channel's repeated small values are not at its rail. The rows of such a run
+carry no information about effort and are dropped before the filter, as if their
+packets had been lost: the run is then a gap under the rule above (:func:`saturated_rows`;
+:attr:`DataUse.saturated_rows` counts them). A lifted electrode (its gain falls, its noise
+rises) is not detected: it biases N_EMG while it lasts.
+
 Limitation of the paper's pipeline (kept as is): the kernel delays N_EMG by about
 ``2 * ts`` samples (its centroid; 100 ms at the default), so on a fast trajectory each
 N_EMG is paired with a position the hand has already left. On the paper's 10 rad/s
@@ -107,6 +117,10 @@ GAP_RESTART_TS = 0.5
 than 5 samples at the default ``ts`` = 10: gaps longer than 25 ms at 200 Hz); see the
 module docstring."""
 GAP_LOSS_WARN = 0.1
+SATURATED_RUN_S = 0.05
+"""A channel at its rail for this long or longer is saturated (module docstring)."""
+RAIL_FRACTION = 0.95
+"""A channel's rail: magnitudes at least this fraction of its largest in the recording."""
 """Warn when gaps (warm-up after restarts, rows without a position) cost more than this
 fraction of the EMG samples."""
 
@@ -128,6 +142,8 @@ class DataUse:
         restart_warmup_rows: Of these, rows dropped after restarts.
         no_position_rows: Rows past the warm-up dropped for want of a device position.
         training_rows: Rows left: the training matrix.
+        saturated_rows: EMG samples dropped before the filter because a channel was
+            saturated (:func:`saturated_rows`); they are not counted in the others.
         emg_gaps: The EMG stream's gaps.
         device_gaps: The device stream's gaps.
     """
@@ -142,11 +158,13 @@ class DataUse:
     training_rows: int
     emg_gaps: Gaps
     device_gaps: Gaps
+    saturated_rows: int = 0
 
     @property
     def gap_loss_rows(self) -> int:
-        """Rows the gaps cost: warm-up after restarts and rows without a position."""
-        return self.restart_warmup_rows + self.no_position_rows
+        """Rows the gaps cost: warm-up after restarts, rows without a position and rows
+        with a saturated channel."""
+        return self.restart_warmup_rows + self.no_position_rows + self.saturated_rows
 
     def describe(self) -> str:
         """One line: what was left of the EMG samples and where the rest went."""
@@ -158,6 +176,11 @@ class DataUse:
             f"{self.warmup_rows} dropped as filter warm-up ({restarts} restart"
             f"{'' if restarts == 1 else 's'} after EMG gaps > {1e3 * self.restart_gap_s:g} ms) "
             f"and {self.no_position_rows} without a device position"
+            + (
+                f", {self.saturated_rows} dropped with a saturated channel"
+                if self.saturated_rows
+                else ""
+            )
         )
 
     def to_dict(self) -> dict[str, object]:
@@ -169,6 +192,7 @@ class DataUse:
             "dropped_warmup_samples": self.warmup_rows,
             "dropped_warmup_after_gaps_samples": self.restart_warmup_rows,
             "dropped_no_position_samples": self.no_position_rows,
+            "dropped_saturated_samples": self.saturated_rows,
             "emg_gaps": self.emg_gaps.to_dict(),
             "device_gaps": self.device_gaps.to_dict(),
         }
@@ -203,6 +227,29 @@ def filter_segments(
     """
     missing = np.diff(np.asarray(emg_time_s, dtype=np.float64)) - 1.0 / emg_rate_hz
     return np.concatenate([[0], np.flatnonzero(missing > restart_gap_s) + 1]).astype(np.intp)
+
+
+def saturated_rows(
+    emg_raw: NDArray[np.generic], emg_rate_hz: float, run_s: float = SATURATED_RUN_S
+) -> NDArray[np.bool_]:
+    """The rows where some channel is saturated: one value at the channel's rail (a
+    magnitude at least :data:`RAIL_FRACTION` of its largest) for ``run_s`` or longer."""
+    x = np.asarray(emg_raw, dtype=np.float64)
+    n_run = max(2, math.ceil(run_s * emg_rate_hz - 1e-9))
+    out = np.zeros(x.shape[0], np.bool_)
+    if x.shape[0] < n_run:
+        return out
+    rail = RAIL_FRACTION * np.max(np.abs(x), axis=0)
+    same = np.diff(x, axis=0) == 0.0  # same[i]: sample i + 1 repeats sample i
+    for c in range(x.shape[1]):
+        # repeats[k]: sample k repeats sample k - 1 at the rail (k = 1 .. M - 1)
+        repeats = np.r_[False, same[:, c] & (np.abs(x[1:, c]) >= rail[c]), False]
+        edges = np.flatnonzero(np.diff(repeats.astype(np.int8)))
+        for first, last in zip(edges[::2], edges[1::2], strict=True):
+            # samples first .. last hold one value (sample first + 1 is the first repeat)
+            if last - first + 1 >= n_run:
+                out[first : last + 1] = True
+    return out
 
 
 def gap_aware_n_emg(
@@ -263,32 +310,39 @@ def training_rows(
         raise CharacterizationError(f"warmup must be >= 0 rows, got {warmup!r}")
     if not gap_s >= 0:
         raise CharacterizationError(f"restart_gap_s must be >= 0 s, got {restart_gap_s!r}")
-    starts = filter_segments(recording.emg_time_s, rate, gap_s)
+    # rows with a saturated channel are dropped first: the filter sees them as lost
+    rows = np.flatnonzero(~saturated_rows(recording.emg_raw, rate))
+    if rows.size == 0:
+        raise CharacterizationError(
+            f"no EMG sample is left: a channel is saturated in all {recording.emg_time_s.size}"
+        )
+    starts = filter_segments(recording.emg_time_s[rows], rate, gap_s)
     try:
-        n_emg = gap_aware_n_emg(recording.emg_raw, starts, ts, normalize=normalize)
+        n_emg = gap_aware_n_emg(recording.emg_raw[rows], starts, ts, normalize=normalize)
     except ValueError as err:
         raise CharacterizationError(str(err)) from None
     m = n_emg.size
     seg_of = np.searchsorted(starts, np.arange(m), side="right") - 1
     past_warmup = np.arange(m) - starts[seg_of] >= w
     pos, covered = recording.emg_position_coverage()
-    keep = past_warmup & covered
-    index = np.flatnonzero(keep)
+    pos, covered = pos[rows], covered[rows]
+    kept = np.flatnonzero(past_warmup & covered)
     warm = int(m - past_warmup.sum())
     use = DataUse(
-        emg_samples=m,
+        emg_samples=int(recording.emg_time_s.size),
         emg_rate_hz=rate,
         restart_gap_s=gap_s,
         segments=int(starts.size),
         warmup_rows=warm,
         restart_warmup_rows=warm - int(min(w, starts[1] if starts.size > 1 else m)),
         no_position_rows=int((past_warmup & ~covered).sum()),
-        training_rows=int(index.size),
+        training_rows=int(kept.size),
         emg_gaps=recording.emg_gaps,
         device_gaps=recording.device_gaps,
+        saturated_rows=int(recording.emg_time_s.size - rows.size),
     )
-    mc = np.column_stack([pos[index, 0], pos[index, 2], pos[index, 1], n_emg[index]])
-    return TrainingRows(mc=mc, index=index, segment_starts=starts, warmup=w, use=use)
+    mc = np.column_stack([pos[kept, 0], pos[kept, 2], pos[kept, 1], n_emg[kept]])
+    return TrainingRows(mc=mc, index=rows[kept], segment_starts=rows[starts], warmup=w, use=use)
 
 
 @dataclass(frozen=True, eq=False)
@@ -540,7 +594,8 @@ def _assess(c: Characterization) -> list[str]:
             f"{use.segments - 1} filter restarts after EMG gaps dropped "
             f"{use.restart_warmup_rows} warm-up rows (EMG: {use.emg_gaps.describe()}), "
             f"{use.no_position_rows} rows had no device position "
-            f"(device: {use.device_gaps.describe()})"
+            f"(device: {use.device_gaps.describe()}), "
+            f"{use.saturated_rows} rows had a saturated channel"
         )
     report = c.polynomial.fit_report
     assert report is not None

@@ -87,7 +87,13 @@ class IntervalSummary:
         err = np.linalg.norm(diff, axis=1)
         force = kinematics.tip_force(arrays["q"], arrays["torque"])
         ticks = len(arrays["n_emg"])
-        filtered = arrays["emg_filtered"]
+        got = arrays["emg_received"]
+        filtered, n_emg = arrays["emg_filtered"][got], arrays["n_emg"][got]
+        samples = int(got.sum())
+
+        def mean(a: NDArray) -> NDArray:  # over the packets that arrived (NaN if none did)
+            return np.mean(a, axis=0) if samples else np.full(a.shape[1:], np.nan)
+
         return cls(
             steps=len(arrays["time"]),
             ticks=ticks,
@@ -96,12 +102,13 @@ class IntervalSummary:
             outside_fraction=float(np.mean(~box.contains(arrays["desired"]))),
             saturation_fraction=float(arrays["saturated"].any(axis=1).mean()),
             peak_force_n=float(np.max(np.linalg.norm(np.nan_to_num(force), axis=1))),
-            n_emg_mean=float(np.mean(arrays["n_emg"])) if ticks else 0.0,
-            emg_mean=np.mean(filtered, axis=0) if ticks else np.zeros(filtered.shape[1]),
+            n_emg_mean=float(mean(n_emg)) if ticks else 0.0,
+            emg_mean=mean(filtered) if ticks else np.zeros(filtered.shape[1]),
             effort_truth=effort_truth(arrays["activation"]) if ticks else 0.0,
             last_desired=arrays["desired"][-1].copy(),
             tip_velocity=np.array(tip_velocity, dtype=float),
             finite_state=bool(finite_state),
+            emg_samples=samples,
         )
 
     @classmethod

@@ -83,6 +83,7 @@ TICK_FIELDS = (
     ("emg_raw", (8,), np.int8),  # 8 channels (counts)
     ("n_emg", (), np.float64),  # eq. (33) of the filtered channels
     ("emg_filtered", (8,), np.float64),  # 8 channels, eq. (2-4)
+    ("emg_received", (), np.bool_),  # the packet arrived (False: lost, rehab_gym.faults)
 )
 
 
@@ -338,16 +339,29 @@ class CoupledSession:
             return 0.0
         return effort_truth(self.data.act[self.index.muscle_act])
 
-    def run(self, trajectory: Trajectory, n_ticks: int, log: SessionLog | None = None) -> None:
+    def run(
+        self,
+        trajectory: Trajectory,
+        n_ticks: int,
+        log: SessionLog | None = None,
+        faults: IntervalFaults | None = None,
+    ) -> None:
         """Advance ``n_ticks`` ticks following ``trajectory`` (absolute session time).
 
         The desired joint motion of the whole stretch is computed at once (it does not
         depend on the state) and becomes the servos' controls
         ``Kp q_d + Kd qdot_d`` at every physics step; the patient's excitations are
         planned block by block (see the module docstring).
+
+        ``faults`` (:class:`~rehab_gym.faults.IntervalFaults` of these ticks) are the
+        armband's: a lifted or saturated channel changes the raw counts, and a lost
+        packet is logged with ``emg_received`` False; the kernel filter skips it (its
+        state held, so its logged output is the one the next packet that arrives sees).
         """
         if n_ticks <= 0:
             return
+        if faults is not None and (self.armband is None or len(faults.received) != n_ticks):
+            raise ValueError(f"sensor faults need a patient and {n_ticks} ticks of them")
         kin = self.device.kinematics
         d, m = self.data, self.model
         n = n_ticks * STEPS_PER_TICK
@@ -373,12 +387,25 @@ class CoupledSession:
         ticks_end = states[STEPS_PER_TICK - 1 :: STEPS_PER_TICK]
         if self.armband is not None:
             act_log = ticks_end[:, self._muscle_act_cols]
-            raw_log = self.armband.samples(act_log)
-            filt_log = self.emg_filter.process(raw_log.astype(float))
             tick_t = ticks_end[:, 0]
+            if faults is None:
+                raw_log = self.armband.samples(act_log)
+                filt_log = self.emg_filter.process(raw_log.astype(float))
+                got_log = np.ones(n_ticks, np.bool_)
+            else:
+                raw_log = self.armband.samples(
+                    act_log, gain_scale=faults.gain_scale, noise_scale=faults.noise_scale,
+                    stuck=faults.stuck,
+                )  # fmt: skip
+                got_log = np.asarray(faults.received, np.bool_).copy()
+                got = np.flatnonzero(got_log)
+                seen = self.emg_filter.process(raw_log[got].astype(float))
+                # a lost packet's output: the held state, which the next arrival outputs
+                held = np.vstack([seen, self.emg_filter.state[0][None]])
+                filt_log = held[np.searchsorted(got, np.arange(n_ticks))]
         else:
             act_log, filt_log, tick_t = np.empty((0, 8)), np.empty((0, 8)), np.empty(0)
-            raw_log = np.empty((0, 8), np.int8)
+            raw_log, got_log = np.empty((0, 8), np.int8), np.empty(0, np.bool_)
         if log is None:
             return
         # the state at the start of every physics step (the times of ``desired``)
@@ -400,7 +427,7 @@ class CoupledSession:
             ("q_desired", q_des), ("torque_command", cmd_log), ("torque", tau),
             ("saturated", sat), ("tick_time", tick_t), ("activation", act_log),
             ("emg_raw", raw_log), ("n_emg", np.sqrt(np.sum(filt_log**2, axis=1))),
-            ("emg_filtered", filt_log),
+            ("emg_filtered", filt_log), ("emg_received", got_log),
         ):  # fmt: skip
             log.add(name, block_)  # type: ignore[arg-type]
 
@@ -422,11 +449,11 @@ class CoupledSession:
         :meth:`~rehab_gym.interval.IntervalSummary.from_log`. A target out of reach
         raises before anything runs, in both forms.
         """
-        if faults is not None and (not self.compiled or self.armband is None):
-            raise ValueError("sensor faults need the compiled session with a patient")
+        if faults is not None and self.armband is None:
+            raise ValueError("sensor faults need a session with a patient")
         if not self.compiled or n_ticks <= 0:
             log = SessionLog()
-            self.run(trajectory, n_ticks, log)
+            self.run(trajectory, n_ticks, log, faults if n_ticks > 0 else None)
             finite = bool(
                 np.all(np.isfinite(self.data.qpos)) and np.all(np.isfinite(self.data.qvel))
             )

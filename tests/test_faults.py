@@ -240,8 +240,6 @@ def test_the_faults_argument_is_checked_and_survives_a_spec_round_trip() -> None
         RehabCircleV1Env(faults={"packet_losses": {}})
     with pytest.raises(ValueError, match="probability"):
         SensorFaults.coerce({"packet_loss": {"probability": 2.0}})
-    with pytest.raises(ValueError, match="compiled"):
-        RehabCircleV1Env(faults="mild", compiled=False)
     env = gym.make("RehabCircle-v1", faults=PRESETS["moderate"].to_dict(), session_s=1.0)
     spec = gym.spec("RehabCircle-v1")
     again = gym.make(gym.envs.registration.EnvSpec.from_json(env.spec.to_json()))
@@ -269,3 +267,33 @@ def test_every_contest_policy_reads_an_observation_with_the_mask(name) -> None:
         "tip_dropout": 0, "lost_emg_packets": 0, "lifted_channel_ticks": 0,
         "saturated_channel_ticks": 0,
     }  # fmt: skip
+
+
+def _every_kind(plan: FaultPlan) -> None:
+    plan.received[40:80] = False  # 200 ms of lost packets
+    plan.gain_scale[100:300, 3], plan.noise_scale[100:300, 3] = 0.2, 5.0  # lifted
+    plan.stuck[200:260, 6] = 127.0  # saturated, overlapping the lifted one
+    plan.tip_ok[10:14] = False
+
+
+def test_the_reference_session_with_faults_is_the_compiled_one() -> None:
+    """Every kind of fault applied by the logged (reference) session and by the compiled
+    interval, two implementations: the same observations (masks included), rewards and
+    fault counts over a 4 s v1 session."""
+    runs = []
+    for compiled in (True, False):
+        env = _plan_env(_every_kind, compiled=compiled)
+        steps = []
+        for a in np.random.default_rng(0).uniform(-1, 1, (20, 3)).astype(np.float32):
+            obs, reward, _, truncated, info = env.step(a)
+            steps.append((obs, reward, info["faults"]))
+        assert truncated
+        runs.append(steps)
+    for (o1, r1, f1), (o2, r2, f2) in zip(*runs, strict=True):
+        np.testing.assert_allclose(o1, o2, rtol=1e-6, atol=1e-6)
+        assert np.array_equal(o1[MASK], o2[MASK])
+        assert r1 == pytest.approx(r2, rel=1e-9, abs=1e-12)
+        assert f1 == f2
+    masks = np.array([o[MASK] for o, _, _ in runs[0]])
+    assert (masks[:, 3] == 0).any() and (masks[:, 6] == 0).any() and (masks[:, 8] == 0).any()
+    assert sum(f["lost_emg_packets"] for _, _, f in runs[0]) == 40

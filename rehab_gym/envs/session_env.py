@@ -182,8 +182,6 @@ class TherapySessionEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self.compiled = bool(compiled)
         #: the sensors' faults (:mod:`rehab_gym.faults`), ``None`` when off
         self.faults = SensorFaults.coerce(faults)
-        if self.faults is not None and not self.compiled:
-            raise ValueError("faults need the compiled session (compiled=True)")
         self.box = paper.admissible_box()
 
     def _setup(self) -> None:

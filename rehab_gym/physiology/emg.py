@@ -122,11 +122,31 @@ class Armband:
         """One raw sample (8 counts) for the muscles' current activations."""
         return self.samples(np.asarray(activation, dtype=float)[None, :])[0]
 
-    def samples(self, activation: NDArray[np.float64]) -> NDArray[np.int8]:
-        """Raw samples (n, 8 counts) for a series of activations (n, 8 muscles), at 200 Hz."""
+    def samples(
+        self,
+        activation: NDArray[np.float64],
+        *,
+        gain_scale: NDArray[np.float64] | None = None,
+        noise_scale: NDArray[np.float64] | None = None,
+        stuck: NDArray[np.float64] | None = None,
+    ) -> NDArray[np.int8]:
+        """Raw samples (n, 8 counts) for a series of activations (n, 8 muscles), at 200 Hz.
+
+        The sensor faults of :mod:`rehab_gym.faults`, each ``(n, 8)`` when given: a lifted
+        electrode's ``gain_scale`` multiplies its gain and ``noise_scale`` its sensor noise;
+        a nonzero ``stuck`` is the count a saturated channel reads instead. The draws are
+        the same with and without them.
+        """
         act = np.asarray(activation, dtype=float)
         carrier, noise = self.draw(len(act))
-        return armband_counts(act, carrier, noise, self.gain, self.mixing_t, self.offset)
+        gain = self.gain if gain_scale is None else self.gain * gain_scale
+        if noise_scale is not None:
+            noise *= noise_scale
+        raw = armband_counts(act, carrier, noise, gain, self.mixing_t, self.offset)
+        if stuck is not None:
+            held = stuck != 0.0
+            raw[held] = stuck[held]
+        return raw
 
     def draw(self, n: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """The random parts of the next ``n`` samples: the muscles' unit carriers (n, 8;
