@@ -79,8 +79,10 @@ def main(argv: list[str] | None = None) -> int:
     if args.json:
         print(json.dumps(table, indent=1))
         return 0
-    print("| setting | minimum moved, median / max (mm) | circle moved, median / max (mm) "
-          "| circles moved > 10 mm | refused |")
+    print(
+        "| setting | minimum moved, median / max (mm) | circle moved, median / max (mm) "
+        "| circles moved > 10 mm | refused |"
+    )
     print("| --- | ---: | ---: | ---: | ---: |")
     for name, t in table.items():
         print(
