@@ -16,6 +16,11 @@ ENV_CLASSES = {
     "RehabCircle-v0": "rehab_gym.envs.rehab_circle_v0:RehabCircleEnv",
     "RehabCircle-v1": "rehab_gym.envs.rehab_circle_v1:RehabCircleV1Env",
 }
+#: keys of earlier configurations, and what replaced them
+RENAMED = {
+    "n_eval_episodes": "use 'eval_sessions_per_patient' (every evaluation runs each eval "
+    "patient's sessions, the same ones every time)",
+}
 #: the values of the config key ``vec_env``
 VEC_ENVS = ("batched", "subproc", "dummy")
 
@@ -47,7 +52,9 @@ class TrainConfig:
     train_patients: str = "train"
     eval_patients: str = "validation"
     eval_freq: int = 10_000
-    n_eval_episodes: int = 4
+    #: every evaluation runs this many sessions of each ``eval_patients`` patient, the
+    #: same sessions (seeds) every time, so evaluations differ only by the policy
+    eval_sessions_per_patient: int = 1
     checkpoint_freq: int = 20_000
     normalize: bool = True
     env: dict[str, Any] = field(default_factory=dict)
@@ -67,7 +74,10 @@ class TrainConfig:
             raise ValueError(
                 f"config key 'algo': {self.algo!r} is not one of {', '.join(ALGORITHMS)}"
             )
-        for key in ("total_timesteps", "n_envs", "eval_freq", "n_eval_episodes", "checkpoint_freq"):
+        for key in (
+            "total_timesteps", "n_envs", "eval_freq", "eval_sessions_per_patient",
+            "checkpoint_freq",
+        ):  # fmt: skip
             value = getattr(self, key)
             if not isinstance(value, int) or isinstance(value, bool) or value < 1:
                 raise ValueError(f"config key {key!r} must be a positive integer, got {value!r}")
@@ -101,6 +111,8 @@ class TrainConfig:
             raise ValueError(f"config {path} must be a mapping of keys to values")
         known = {f.name for f in fields(cls)}
         for key in data:
+            if key in RENAMED:
+                raise ValueError(f"config key {key!r} was replaced: {RENAMED[key]}")
             if key not in known:
                 raise ValueError(
                     f"config key {key!r} is unknown; allowed: {', '.join(sorted(known))}"

@@ -4,8 +4,11 @@ The ``n_envs`` training environments run batched by default (one process, their
 compiled intervals on threads: :class:`rehab_gym.agents.vec_env.BatchedVecEnv`), with
 the same transitions as SB3's ``DummyVecEnv`` for the same seed. Training patients
 come from the ``train`` set; periodic evaluation runs on the ``validation`` set (never
-``test``), with observation normalisation (``VecNormalize``), checkpoints, TensorBoard
-logs and a progress bar. The output folder holds ``model.zip``,
+``test``): every evaluation runs ``eval_sessions_per_patient`` sessions of *each*
+validation patient, the same sessions (seeds) every time, so the best model is chosen by
+its policy and not by which patients or noise an evaluation happened to draw. Training
+has observation normalisation (``VecNormalize``), checkpoints, TensorBoard logs and a
+progress bar. The output folder holds ``model.zip``,
 ``model_vecnormalize.pkl``, ``best/``, ``checkpoints/``, the config and
 ``training.json`` (time taken, steps, command, versions).
 """
@@ -16,6 +19,7 @@ import json
 import math
 import sys
 import time
+import warnings
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -67,6 +71,51 @@ def _vec_env(cfg: TrainConfig, patients: str, n: int, seed: int, training: bool,
     return venv
 
 
+def eval_env(cfg: TrainConfig):  # type: ignore[no-untyped-def]
+    """The evaluation sessions: one environment per ``eval_patients`` patient, in the
+    set's order (SB3's ``DummyVecEnv`` of ``Monitor``-wrapped environments; with
+    ``normalize``, a ``VecNormalize`` that neither updates nor normalises rewards)."""
+    from stable_baselines3.common.monitor import Monitor
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    from rehab_gym.physiology.patient import resolve_patients
+
+    cls = env_class(cfg.env_id)
+    ids = [p.patient_id for p in resolve_patients(cfg.eval_patients)]
+    venv = DummyVecEnv(
+        [lambda pid=pid: Monitor(cls(patients=pid, **cfg.env)) for pid in ids]  # type: ignore[misc]
+    )
+    if cfg.normalize:
+        venv = VecNormalize(venv, norm_obs=True, norm_reward=False, clip_obs=10.0, training=False)
+    return venv
+
+
+def eval_seed(cfg: TrainConfig) -> int:
+    """The seed of every evaluation's sessions (patient ``i`` of the set: this + ``i``)."""
+    return cfg.seed + 10_000
+
+
+def _same_sessions_evaluation(seed: int, **kwargs: Any):  # type: ignore[no-untyped-def]
+    """SB3's ``EvalCallback``, re-seeding its sessions before every evaluation."""
+    from stable_baselines3.common.callbacks import EvalCallback
+
+    class SameSessionsEvalCallback(EvalCallback):  # type: ignore[misc]
+        def _init_callback(self) -> None:
+            # the sessions run on a DummyVecEnv (one env per patient) while training may
+            # run batched: the same transitions (tests/test_vector_env.py), so SB3's
+            # warning that the two are of different types says nothing here
+            with warnings.catch_warnings():
+                warnings.filterwarnings("ignore", "Training and eval env are not of the same")
+                super()._init_callback()
+
+        def _on_step(self) -> bool:
+            if self.eval_freq > 0 and self.n_calls % self.eval_freq == 0:
+                self.eval_env.seed(seed)  # applies at the evaluation's first reset
+            return bool(super()._on_step())
+
+    return SameSessionsEvalCallback(**kwargs)
+
+
 def _save_normalization(path: Path):  # type: ignore[no-untyped-def]
     """A callback saving the training env's VecNormalize statistics beside the best model."""
     from stable_baselines3.common.callbacks import BaseCallback
@@ -101,13 +150,13 @@ def train(
     """Train ``cfg`` into ``out`` (the module docstring); ``verbose=1`` prints SB3's
     evaluation lines on stdout, 0 nothing. Returns the ``training.json`` record."""
     import stable_baselines3 as sb3
-    from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback, EvalCallback
+    from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
     from stable_baselines3.common.vec_env import VecNormalize
 
     algo_cls = algorithm_class(cfg.algo)
     out.mkdir(parents=True, exist_ok=True)
     venv = _vec_env(cfg, cfg.train_patients, cfg.n_envs, cfg.seed, True, cfg.vec_env)
-    eval_env = _vec_env(cfg, cfg.eval_patients, 1, cfg.seed + 10_000, False, cfg.vec_env)
+    evaluation_env = eval_env(cfg)
     ckpt = latest_checkpoint(out) if resume else None
     done_steps = 0
     if ckpt is not None:
@@ -132,8 +181,9 @@ def train(
     on_best = (
         _save_normalization(out / "best" / "best_model_vecnormalize.pkl") if cfg.normalize else None
     )
-    evaluation = EvalCallback(
-        eval_env, n_eval_episodes=cfg.n_eval_episodes,
+    evaluation = _same_sessions_evaluation(
+        eval_seed(cfg), eval_env=evaluation_env,
+        n_eval_episodes=cfg.eval_sessions_per_patient * evaluation_env.num_envs,
         eval_freq=max(1, cfg.eval_freq // cfg.n_envs), best_model_save_path=str(out / "best"),
         log_path=str(out / "eval"), deterministic=True, callback_on_new_best=on_best,
         verbose=verbose,
@@ -166,6 +216,7 @@ def train(
         "total_timesteps": int(model.num_timesteps),
         "wall_time_s": wall,
         # None when no evaluation ran (a run shorter than eval_freq)
+        "validation_sessions": cfg.eval_sessions_per_patient * evaluation_env.num_envs,
         "best_validation_reward": (
             float(evaluation.best_mean_reward)
             if math.isfinite(evaluation.best_mean_reward)
@@ -177,7 +228,7 @@ def train(
     }
     atomic_write_text(out / "training.json", json.dumps(info, indent=1))
     venv.close()
-    eval_env.close()
+    evaluation_env.close()
     return info
 
 

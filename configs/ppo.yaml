@@ -9,7 +9,7 @@ seed: 0
 train_patients: train        # 64 patients, drawn per episode
 eval_patients: validation    # 8 patients, never the held-out test set
 eval_freq: 20000
-n_eval_episodes: 4
+eval_sessions_per_patient: 1  # each of the 8 validation patients, the same sessions every time
 checkpoint_freq: 20000
 normalize: true              # VecNormalize on observations (and rewards while training)
 env:

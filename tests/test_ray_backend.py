@@ -102,7 +102,7 @@ def _tiny_config(tmp_path):  # type: ignore[no-untyped-def]
     cfg = tmp_path / "tiny.yaml"
     cfg.write_text(
         "name: tiny\nalgo: ppo\ntotal_timesteps: 128\nn_envs: 2\neval_freq: 128\n"
-        "n_eval_episodes: 1\ncheckpoint_freq: 10000\nenv:\n  session_s: 2.0\n"
+        "checkpoint_freq: 10000\nenv:\n  session_s: 2.0\n"
         "hyperparameters:\n  n_steps: 64\n  batch_size: 64\n  n_epochs: 1\n",
         "utf-8",
     )

@@ -13,7 +13,7 @@ from rehab_gym.cli import main
 
 TINY = {
     "name": "tiny", "algo": "ppo", "total_timesteps": 128, "n_envs": 1,
-    "eval_freq": 10_000, "n_eval_episodes": 1, "checkpoint_freq": 64,
+    "eval_freq": 10_000, "checkpoint_freq": 64,
     "env": {"session_s": 2.0},
     "hyperparameters": {"n_steps": 32, "batch_size": 32, "n_epochs": 1},
 }  # fmt: skip
@@ -35,6 +35,8 @@ def write(tmp_path, data) -> str:
         ({"eval_patients": "test"}, "held out"),
         ({"env": {"session_s": -1.0}}, "'env.session_s' must be a positive number"),
         ({"env": {"gravity": 1.0}}, "'env.gravity' is unknown"),
+        ({"n_eval_episodes": 4}, "'n_eval_episodes' was replaced: use 'eval_sessions_per_patient'"),
+        ({"eval_sessions_per_patient": 0}, "'eval_sessions_per_patient' must be a positive"),
     ],
 )
 def test_bad_configs_are_refused_before_anything_runs(tmp_path, change, needle) -> None:
@@ -46,6 +48,46 @@ def test_cli_reports_a_bad_config_in_one_line(tmp_path, capsys) -> None:
     assert main(["train", "--config", write(tmp_path, {**TINY, "n_envs": 0})]) == 2
     err = capsys.readouterr().err
     assert "n_envs" in err and len(err.strip().splitlines()) == 1
+
+
+def test_every_evaluation_runs_the_same_session_of_every_validation_patient(tmp_path) -> None:
+    """The evaluation env holds each validation patient once, in the set's order; the
+    callback re-seeds it before every evaluation, so two evaluations of one policy give
+    the same returns (without the re-seed, the second evaluation's sessions differ)."""
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.evaluation import evaluate_policy
+
+    from rehab_gym.agents.train import eval_env, eval_seed
+    from rehab_gym.physiology.patient import resolve_patients
+
+    cfg = TrainConfig.load(write(tmp_path, {**TINY, "normalize": False}))
+    venv = eval_env(cfg)
+    ids = [p.patient_id for p in resolve_patients("validation")]
+    assert venv.num_envs == len(ids) == 8
+    for _ in range(2):  # whatever the seed, env i's sessions are patient i's
+        venv.reset()
+        assert [e.unwrapped.patient.patient_id for e in venv.envs] == ids
+    model = PPO("MlpPolicy", venv, seed=0, device="cpu", n_steps=32, batch_size=32)
+    returns = []
+    for reseed in (True, True, False):
+        if reseed:
+            venv.seed(eval_seed(cfg))
+        r, _ = evaluate_policy(model, venv, n_eval_episodes=8, return_episode_rewards=True)
+        returns.append(sorted(r))
+    assert returns[0] == returns[1] and returns[2] != returns[0]
+
+
+def test_training_evaluates_an_unchanged_policy_alike_every_time(tmp_path) -> None:
+    """With learning rate 0 the policy never changes, so evaluations that run the same
+    sessions give the same returns: the training's callback re-seeds them."""
+    import numpy as np
+
+    data = {**TINY, "total_timesteps": 96, "eval_freq": 32, "normalize": False}
+    data["hyperparameters"] = {**TINY["hyperparameters"], "learning_rate": 0.0}
+    info = train(TrainConfig.load(write(tmp_path, data)), tmp_path / "run", progress_bar=False)
+    results = np.load(tmp_path / "run" / "eval" / "evaluations.npz")["results"]
+    assert results.shape == (3, 8) and info["validation_sessions"] == 8
+    assert (results == results[0]).all()
 
 
 def test_tiny_training_checkpoints_and_resumes(tmp_path) -> None:

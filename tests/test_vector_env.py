@@ -261,7 +261,7 @@ def test_training_on_the_batched_env_learns_exactly_what_dummy_vec_env_learns(tm
     for kind in ("batched", "dummy"):
         cfg = TrainConfig(
             name="t", algo="ppo", total_timesteps=256, n_envs=2, vec_env=kind, eval_freq=128,
-            n_eval_episodes=1, checkpoint_freq=10_000, env={"session_s": 3.0},
+            checkpoint_freq=10_000, env={"session_s": 3.0},
             hyperparameters={"n_steps": 64, "batch_size": 64, "n_epochs": 2},
         )  # fmt: skip
         train(cfg, tmp_path / kind, progress_bar=False)
