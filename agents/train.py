@@ -25,7 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from rehab_gym.agents.config import TrainConfig
-from rehab_gym.agents.trained import algorithm_class
+from rehab_gym.agents.trained import algorithm_class, policy_name
 from rehab_gym.io_utils import atomic_write_text
 
 
@@ -168,7 +168,7 @@ def train(
         done_steps = model.num_timesteps
     else:
         model = algo_cls(
-            "MlpPolicy",
+            policy_name(cfg.algo),
             venv,
             seed=cfg.seed,
             verbose=0,

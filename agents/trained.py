@@ -10,13 +10,25 @@ import numpy as np
 
 
 def algorithm_class(algo: str) -> Any:
-    """The stable-baselines3 class of ``algo`` (``ppo``, ``sac``, ``td3``, ``a2c``)."""
+    """The stable-baselines3 (or sb3-contrib) class of ``algo`` (:data:`ALGORITHMS`)."""
+    import sb3_contrib
     import stable_baselines3 as sb3
 
-    classes = {"ppo": sb3.PPO, "sac": sb3.SAC, "td3": sb3.TD3, "a2c": sb3.A2C}
+    from rehab_gym.agents.registry import ALGORITHMS
+
+    classes = {
+        "ppo": sb3.PPO, "sac": sb3.SAC, "td3": sb3.TD3, "a2c": sb3.A2C,
+        "recurrentppo": sb3_contrib.RecurrentPPO, "tqc": sb3_contrib.TQC,
+    }  # fmt: skip
+    assert set(classes) == set(ALGORITHMS)
     if algo not in classes:
-        raise ValueError(f"unknown algorithm {algo!r}; choose from {sorted(classes)}")
+        raise ValueError(f"unknown algorithm {algo!r}; choose from {', '.join(ALGORITHMS)}")
     return classes[algo]
+
+
+def policy_name(algo: str) -> str:
+    """The policy ``algo`` trains: an LSTM for ``recurrentppo``, an MLP otherwise."""
+    return "MlpLstmPolicy" if algo == "recurrentppo" else "MlpPolicy"
 
 
 class TrainedPolicy:

@@ -5,7 +5,9 @@ and with each kind of fault alone (the moderate preset's episode lengths, every 
 having it), then with the whole moderate and severe presets; each recording goes through
 ``characterize``. Printed: per setting, how far the least-effort point (the fitted
 minimum) and the paper's adapted circle moved from the fault-free recording's, the median
-and the worst over the patients, and how many moved more than 10 mm. The faults of
+and the worst over the patients, and how many moved more than 10 mm; the first row is the
+same without faults but with another seed (other sensor and motor noise), the scale the
+faults' rows compare with. The faults of
 patient ``i`` are drawn from seed ``i``, so the patients see different fault episodes.
 
     .venv/bin/python scripts/assessment_faults.py --patients test [--json]
@@ -27,6 +29,8 @@ from rehab_gym.physiology.patient import resolve_patients
 
 KINDS = ("packet_loss", "lifted_electrode", "saturated_channel", "tip_dropout")
 MOVED_M = 0.01
+#: the "another seed" row's seed offset: the sensor noise and motor noise differ
+NOISE_SEED = 1000
 
 
 def settings() -> dict[str, SensorFaults]:
@@ -51,10 +55,12 @@ def main(argv: list[str] | None = None) -> int:
     rows: dict[str, dict[str, list[float]]] = {}
     for i, p in enumerate(patients):
         clean = characterize(run_assessment(p, seed=i))
-        for name, faults in settings().items():
+        # the scale of comparison: the same patient's assessment with other sensor noise
+        for name, faults in {"no faults, another seed": None, **settings()}.items():
             r = rows.setdefault(name, {"minimum_m": [], "circle_m": [], "failed": []})
+            seed = i + NOISE_SEED if faults is None else i
             try:
-                c = characterize(run_assessment(p, seed=i, faults=faults))
+                c = characterize(run_assessment(p, seed=seed, faults=faults))
             except CharacterizationError as err:
                 r["failed"].append(1.0)
                 print(f"{p.patient_id} {name}: {err}", file=sys.stderr)

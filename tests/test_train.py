@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import pytest
 import yaml
@@ -152,3 +153,94 @@ def test_killed_training_resumes_from_its_latest_checkpoint(tmp_path) -> None:
     # no evaluation fell in the resumed 128 decisions: no best reward, and valid JSON
     assert info["best_validation_reward"] is None
     assert (out / "model.zip").exists()
+
+
+@pytest.mark.parametrize("algo", ["recurrentppo", "tqc"])
+def test_sb3_contrib_algorithms_train_on_v1_and_play_as_policies(tmp_path, algo) -> None:
+    """RecurrentPPO (an LSTM policy) and TQC train from a config on RehabCircle-v1 and
+    load as ``ALGO:MODEL`` policies; the recurrent one is played with its LSTM state
+    carried from step to step, which changes its actions (its memory is used)."""
+    import numpy as np
+
+    from rehab_gym.agents.evaluate import run_episode
+    from rehab_gym.agents.registry import parse_policies
+    from rehab_gym.agents.trained import TrainedPolicy
+    from rehab_gym.envs.rehab_circle_v1 import RehabCircleV1Env
+
+    hyper = (
+        {"n_steps": 32, "batch_size": 32, "n_epochs": 1}
+        if algo == "recurrentppo"
+        else {"learning_starts": 16, "batch_size": 16, "buffer_size": 1000}
+    )
+    data = {**TINY, "algo": algo, "env_id": "RehabCircle-v1", "total_timesteps": 64,
+            "hyperparameters": hyper}  # fmt: skip
+    info = train(TrainConfig.load(write(tmp_path, data)), tmp_path / "run", progress_bar=False)
+    assert info["algo"] == algo and info["total_timesteps"] == 64
+    path = tmp_path / "run" / "model.zip"
+    assert parse_policies(f"fixed,{algo}:{path}") == ["fixed", f"{algo}:{path}"]
+    policy = TrainedPolicy.load(algo, path)
+    env = RehabCircleV1Env(patients="validation-000", session_s=1.0)
+    metrics, _ = run_episode(env, policy, seed=0)
+    assert metrics.session_s == pytest.approx(1.0) and np.isfinite(metrics.effort_truth)
+    if algo == "recurrentppo":
+        obs, _ = env.reset(seed=0)
+        batch = np.repeat(obs[None], 3, axis=0)
+        carried, state = [], None
+        for step in range(3):
+            a, state = policy.predict(batch[step], state, np.array([step == 0]))
+            carried.append(a)
+        fresh = [policy.predict(batch[0], None, np.array([True]))[0] for _ in range(3)]
+        assert np.array_equal(carried[0], fresh[0]) and not np.array_equal(carried[2], fresh[2])
+
+        def play(carry: bool) -> tuple[float, ...]:
+            obs, _ = env.reset(seed=0)
+            state, done, start = None, False, True
+            while not done:
+                action, state = policy.predict(obs, state if carry else None, np.array([start]))
+                start = not carry
+                obs, _, terminated, truncated, info = env.step(action)
+                done = terminated or truncated
+            return tuple(info["center_m"])
+
+        # run_episode (what compare plays) carries the state
+        assert metrics.final_center_m == play(carry=True) != play(carry=False)
+
+
+CONFIGS = sorted(Path(__file__).parents[1].joinpath("configs").glob("*.yaml"))
+ZOO = sorted(Path(__file__).parents[1].joinpath("configs", "rl_zoo").glob("*.yml"))
+#: RL Zoo's own keys, not arguments of the algorithm
+ZOO_KEYS = {"n_envs", "n_timesteps", "policy", "normalize", "frame_stack", "env_wrapper"}
+ZOO_ALGOS = {"ppo": "ppo", "sac": "sac", "ppo_lstm": "recurrentppo", "tqc": "tqc"}
+
+
+@pytest.mark.parametrize("path", CONFIGS, ids=lambda p: p.name)
+def test_every_committed_config_builds_its_model(path) -> None:
+    """Each ``configs/*.yaml`` passes validation, and its algorithm accepts every
+    hyperparameter and policy argument (a misspelt key fails here, not an hour in)."""
+    from rehab_gym.agents.train import env_class
+    from rehab_gym.agents.trained import algorithm_class, policy_name
+
+    cfg = TrainConfig.load(path)
+    assert cfg.eval_patients == "validation" and cfg.train_patients == "train"
+    env = env_class(cfg.env_id)(patients="train", session_s=1.0)
+    model = algorithm_class(cfg.algo)(
+        policy_name(cfg.algo), env, device="cpu", policy_kwargs=cfg.policy_kwargs or None,
+        **cfg.hyperparameters,
+    )  # fmt: skip
+    assert model.gamma == cfg.hyperparameters["gamma"]  # unknown keys raised above
+
+
+@pytest.mark.parametrize("path", ZOO, ids=lambda p: p.name)
+def test_every_rl_zoo_file_names_a_registered_env_and_arguments_of_its_algorithm(path) -> None:
+    import gymnasium as gym
+
+    import rehab_gym  # noqa: F401
+    from rehab_gym.agents.trained import algorithm_class, policy_name
+
+    algo = ZOO_ALGOS[path.stem]
+    for env_id, hyper in yaml.load(path.read_text(), Loader=yaml.UnsafeLoader).items():
+        env = gym.make(env_id, session_s=1.0)
+        args = {k: v for k, v in hyper.items() if k not in ZOO_KEYS}
+        kwargs = eval(args.pop("policy_kwargs", "dict()"))  # RL Zoo evaluates this string too
+        assert hyper["policy"] == policy_name(algo)
+        algorithm_class(algo)(hyper["policy"], env, device="cpu", policy_kwargs=kwargs, **args)

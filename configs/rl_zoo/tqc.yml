@@ -1,0 +1,16 @@
+# RL Zoo hyperparameters for RehabCircle-v1 (TQC; configs/tqc_v1.yaml):
+#   python -m rl_zoo3.train --algo tqc --env RehabCircle-v1 --gym-packages rehab_gym \
+#       --conf-file configs/rl_zoo/tqc.yml
+RehabCircle-v1:
+  n_timesteps: !!float 2e5
+  policy: 'MlpPolicy'
+  normalize: true
+  learning_rate: !!float 3e-4
+  buffer_size: 200000
+  batch_size: 256
+  learning_starts: 2000
+  train_freq: 2
+  gradient_steps: 1
+  gamma: 0.995
+  top_quantiles_to_drop_per_net: 2
+  policy_kwargs: "dict(net_arch=[64, 64], n_critics=2)"

@@ -1,0 +1,30 @@
+# TQC (sb3-contrib) on RehabCircle-v1: the off-policy comparison.
+#   rehab-gym train --config configs/tqc_v1.yaml --seeds 0,1,2
+# A starting point: these values are SAC's usual ones, not yet tuned on this task.
+name: tqc_rehab_circle_v1
+algo: tqc
+total_timesteps: 200000
+env_id: RehabCircle-v1
+n_envs: 2
+vec_env: batched
+seed: 0
+train_patients: train
+eval_patients: validation
+eval_freq: 20000
+eval_sessions_per_patient: 1
+checkpoint_freq: 20000
+normalize: true
+env:
+  session_s: 60.0
+hyperparameters:
+  learning_rate: 0.0003
+  buffer_size: 200000
+  batch_size: 256
+  learning_starts: 2000
+  train_freq: 2
+  gradient_steps: 1
+  gamma: 0.995
+  top_quantiles_to_drop_per_net: 2
+policy_kwargs:
+  net_arch: [64, 64]
+  n_critics: 2
