@@ -15,6 +15,7 @@ from typing import NoReturn
 
 from rehab_gym import __version__
 from rehab_gym.cli import (
+    aggregate,
     assess,
     bench,
     characterize,
@@ -41,6 +42,7 @@ SUBCOMMANDS = (
     population,
     train,
     compare,
+    aggregate,
     video,
     bench,
     soak,

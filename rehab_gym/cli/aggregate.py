@@ -1,0 +1,77 @@
+"""Aggregate a comparison's trained agents over their training seeds with rliable.
+
+Reads the JSON that `rehab-gym compare --out FILE` wrote. The models of one
+configuration trained with `rehab-gym train --seeds` (`ALGO:.../seed_<s>/...`) form one
+method whose runs are the seeds; every other policy is one run. Prints, per method, the
+interquartile mean (IQM) and the mean of gap_closed over runs x patients with 95 %
+stratified-bootstrap intervals (patients resampled too) and each seed's own mean;
+--plot writes rliable's performance profiles.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from rehab_gym.agents.aggregate import BOOTSTRAP_REPS
+from rehab_gym.cli.common import (
+    UserError,
+    add_output_arguments,
+    check_plot_path,
+    emit_json,
+    positive_int,
+)
+
+NAME = "aggregate"
+HELP = "gap_closed over training seeds x patients (IQM, bootstrap CIs, profiles)"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("comparison", type=Path, metavar="COMPARE.json", help="compare --out FILE")
+    p.add_argument("--faults", action="store_true", help="the sessions with sensor faults")
+    p.add_argument(
+        "--reps", type=positive_int, default=BOOTSTRAP_REPS, metavar="N",
+        help=f"bootstrap repetitions (default {BOOTSTRAP_REPS})",
+    )  # fmt: skip
+    add_output_arguments(p)
+
+
+def run(args: argparse.Namespace) -> int:
+    from rehab_gym.agents.aggregate import aggregate, plot_performance_profiles, seed_groups
+
+    check_plot_path(args.plot)
+    try:
+        data = json.loads(args.comparison.read_text("utf-8"))
+    except json.JSONDecodeError as err:
+        raise UserError(f"{args.comparison} is not JSON: {err}") from None
+    source = data.get("faults") if args.faults else data
+    if not isinstance(source, dict) or not isinstance(source.get("episodes"), list):
+        what = "sessions with faults (compare --faults)" if args.faults else "episodes"
+        raise UserError(f"{args.comparison}: no {what}; write it with rehab-gym compare --out")
+    scores = seed_groups(source["episodes"])
+    if not scores or min(x.shape[1] for x in scores.values()) == 0:
+        raise UserError(f"{args.comparison}: no patient with a defined gap_closed")
+    result = {"comparison": str(args.comparison), "methods": aggregate(scores, args.reps)}
+    if args.plot is not None:
+        plot_performance_profiles(scores, args.plot, args.reps)
+        result["plot"] = str(args.plot)
+    if args.json:
+        emit_json(result)
+        return 0
+    print(
+        "gap_closed over runs x patients: IQM and mean [95 % stratified-bootstrap CI], "
+        "then each run's mean"
+    )
+    width = max(len(m) for m in result["methods"])
+    for method, r in result["methods"].items():
+        (ilo, ihi), (mlo, mhi) = r["iqm_ci95"], r["mean_ci95"]
+        runs = " ".join(f"{v:+.3f}" for v in r["run_means"])
+        print(
+            f"  {method:<{width}}  {r['runs']} run{'s' if r['runs'] > 1 else ' '} x "
+            f"{r['patients']}  IQM {r['iqm']:+.3f} [{ilo:+.3f}, {ihi:+.3f}]  "
+            f"mean {r['mean']:+.3f} [{mlo:+.3f}, {mhi:+.3f}]  runs: {runs}"
+        )
+    if args.plot is not None:
+        print(f"performance profiles: {args.plot}")
+    return 0

@@ -1,0 +1,103 @@
+"""Trained agents over seeds: grouping a comparison's models by seed folder, rliable's
+IQM and intervals against independent computations, and the command."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from rehab_gym.agents.aggregate import aggregate, method_of, seed_groups
+from rehab_gym.cli import main
+
+PATIENTS = [f"test-{i:03d}" for i in range(6)]
+
+
+def _episodes(rng: np.random.Generator) -> list[dict]:
+    """fixed (0 by definition), a baseline and a three-seed PPO; test-002's gap is
+    undefined (the fixed circle at the oracle's effort) for every policy."""
+    rows = []
+    specs = {"fixed": None, "bo": None}
+    specs.update({f"ppo:models/a/seed_{s}/best/best_model.zip": s for s in (2, 0, 1)})
+    for spec in specs:
+        for p in PATIENTS:
+            gap = None if p == "test-002" else (0.0 if spec == "fixed" else float(rng.uniform()))
+            rows.append({"policy": spec.split(":")[0], "policy_spec": spec, "patient": p,
+                         "gap_closed": gap})  # fmt: skip
+    return rows
+
+
+def test_a_seed_folder_makes_the_method_and_the_run() -> None:
+    spec = "ppo:m/seed_12/best/best_model.zip"
+    assert method_of(spec) == ("ppo:m/seed_*/best/best_model.zip", 12)
+    assert method_of("bo") == ("bo", None)
+    assert method_of("ppo:m/best_model.zip") == ("ppo:m/best_model.zip", None)
+    assert method_of("ppo:seed_3.zip") == ("ppo:seed_3.zip", None)  # a file, not a folder
+    with pytest.raises(ValueError, match="more than one"):
+        method_of("ppo:a/seed_1/seed_2/m.zip")
+
+
+def test_seed_groups_are_runs_by_seed_times_patients_with_a_defined_gap() -> None:
+    rows = _episodes(np.random.default_rng(0))
+    groups = seed_groups(rows)
+    assert list(groups) == ["fixed", "bo", "ppo:models/a/seed_*/best/best_model.zip"]
+    ppo = groups["ppo:models/a/seed_*/best/best_model.zip"]
+    assert ppo.shape == (3, 5) and groups["bo"].shape == (1, 5)
+    kept = [p for p in PATIENTS if p != "test-002"]
+    for s in range(3):  # row s is seed s, whatever order the comparison ran them in
+        want = [r["gap_closed"] for r in rows
+                if r["policy_spec"] == f"ppo:models/a/seed_{s}/best/best_model.zip"
+                and r["patient"] in kept]  # fmt: skip
+        assert ppo[s].tolist() == want
+    with pytest.raises(ValueError, match="seed 1 has no session of patient test-005"):
+        seed_groups([r for r in rows if not (r["patient"] == "test-005" and "seed_1" in
+                                             r["policy_spec"])])  # fmt: skip
+    with pytest.raises(ValueError, match="appears twice"):
+        seed_groups([*rows, rows[-1]])
+
+
+def test_iqm_and_mean_with_intervals_agree_with_direct_computation() -> None:
+    rng = np.random.default_rng(1)
+    spread = rng.normal(0.5, 0.3, (3, 24))
+    scores = {"spread": spread, "constant": np.full((1, 24), 0.25)}
+    out = aggregate(scores, reps=500)
+    s = out["spread"]
+    # the IQM is the 25 % trimmed mean of all runs x patients (scipy, a second method)
+    assert s["iqm"] == pytest.approx(stats.trim_mean(spread.ravel(), 0.25), rel=1e-12)
+    assert s["mean"] == pytest.approx(spread.mean(), rel=1e-12)
+    assert s["run_means"] == pytest.approx(spread.mean(axis=1).tolist())
+    for key in ("iqm", "mean"):
+        lo, hi = s[f"{key}_ci95"]
+        assert lo < s[key] < hi and spread.min() < lo and hi < spread.max()
+    # the mean's interval is about the normal one, 1.96 standard errors over 72 values
+    se = spread.std(ddof=1) / np.sqrt(spread.size)
+    assert s["mean_ci95"][1] - s["mean_ci95"][0] == pytest.approx(2 * 1.96 * se, rel=0.3)
+    c = out["constant"]
+    assert c["iqm"] == c["mean"] == 0.25 and c["iqm_ci95"] == [0.25, 0.25]
+    before = np.random.get_state()[1].copy()  # noqa: NPY002
+    assert aggregate(scores, reps=500) == out  # seeded: the same intervals again
+    assert np.array_equal(np.random.get_state()[1], before)  # noqa: NPY002 (left as it was)
+
+
+def test_the_aggregate_command(tmp_path, capsys) -> None:
+    path = tmp_path / "compare.json"
+    path.write_text(json.dumps({"episodes": _episodes(np.random.default_rng(0))}))
+    plot = tmp_path / "profiles.png"
+    assert main(["aggregate", str(path), "--plot", str(plot), "--json", "--reps", "200"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    methods = out["methods"]
+    assert methods["ppo:models/a/seed_*/best/best_model.zip"]["runs"] == 3
+    assert methods["fixed"]["iqm"] == 0.0 and methods["bo"]["patients"] == 5
+    assert plot.stat().st_size > 10_000
+    assert main(["aggregate", str(path), "--reps", "200"]) == 0
+    text = capsys.readouterr().out
+    assert "3 runs x 5" in text and "IQM" in text
+    for content, needle in (("{", "is not JSON"), ('{"x": 1}', "no episodes")):
+        path.write_text(content)
+        assert main(["aggregate", str(path)]) == 2
+        err = capsys.readouterr().err
+        assert needle in err and len(err.strip().splitlines()) == 1
+    assert main(["aggregate", str(path), "--faults"]) == 2
+    assert "compare --faults" in capsys.readouterr().err
