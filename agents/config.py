@@ -57,6 +57,9 @@ class TrainConfig:
     eval_sessions_per_patient: int = 1
     checkpoint_freq: int = 20_000
     normalize: bool = True
+    #: the policy sees the last ``frame_stack`` observations side by side (SB3's
+    #: ``VecFrameStack`` over the normalised ones): an explicit short history
+    frame_stack: int = 1
     env: dict[str, Any] = field(default_factory=dict)
     hyperparameters: dict[str, Any] = field(default_factory=dict)
     policy_kwargs: dict[str, Any] = field(default_factory=dict)
@@ -76,7 +79,7 @@ class TrainConfig:
             )
         for key in (
             "total_timesteps", "n_envs", "eval_freq", "eval_sessions_per_patient",
-            "checkpoint_freq",
+            "checkpoint_freq", "frame_stack",
         ):  # fmt: skip
             value = getattr(self, key)
             if not isinstance(value, int) or isinstance(value, bool) or value < 1:

@@ -53,7 +53,7 @@ def _make_env(env_id: str, patients: str, env_kwargs: dict[str, Any], seed: int,
 def _vec_env(cfg: TrainConfig, patients: str, n: int, seed: int, training: bool, kind: str):  # type: ignore[no-untyped-def]
     """``n`` environments run as ``kind`` (a config's ``vec_env``); every kind gives the
     same transitions for the same seeds (SB3 seeds them at the first reset)."""
-    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNormalize
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
     from rehab_gym.agents.vec_env import BatchedVecEnv
 
@@ -64,10 +64,20 @@ def _vec_env(cfg: TrainConfig, patients: str, n: int, seed: int, training: bool,
     else:
         fns = [_make_env(cfg.env_id, patients, cfg.env, seed, i) for i in range(n)]
         venv = SubprocVecEnv(fns) if n > 1 and kind == "subproc" else DummyVecEnv(fns)
+    return _wrap(cfg, venv, training)
+
+
+def _wrap(cfg: TrainConfig, venv: Any, training: bool) -> Any:
+    """``VecNormalize`` (with ``normalize``), then ``VecFrameStack`` (``frame_stack`` > 1)
+    of the normalised observations, as RL Zoo orders them."""
+    from stable_baselines3.common.vec_env import VecFrameStack, VecNormalize
+
     if cfg.normalize:
         venv = VecNormalize(
             venv, norm_obs=True, norm_reward=training, clip_obs=10.0, training=training
         )
+    if cfg.frame_stack > 1:
+        venv = VecFrameStack(venv, cfg.frame_stack)
     return venv
 
 
@@ -76,7 +86,7 @@ def eval_env(cfg: TrainConfig):  # type: ignore[no-untyped-def]
     set's order (SB3's ``DummyVecEnv`` of ``Monitor``-wrapped environments; with
     ``normalize``, a ``VecNormalize`` that neither updates nor normalises rewards)."""
     from stable_baselines3.common.monitor import Monitor
-    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+    from stable_baselines3.common.vec_env import DummyVecEnv
 
     from rehab_gym.physiology.patient import resolve_patients
 
@@ -85,9 +95,7 @@ def eval_env(cfg: TrainConfig):  # type: ignore[no-untyped-def]
     venv = DummyVecEnv(
         [lambda pid=pid: Monitor(cls(patients=pid, **cfg.env)) for pid in ids]  # type: ignore[misc]
     )
-    if cfg.normalize:
-        venv = VecNormalize(venv, norm_obs=True, norm_reward=False, clip_obs=10.0, training=False)
-    return venv
+    return _wrap(cfg, venv, training=False)
 
 
 def eval_seed(cfg: TrainConfig) -> int:
@@ -151,7 +159,7 @@ def train(
     evaluation lines on stdout, 0 nothing. Returns the ``training.json`` record."""
     import stable_baselines3 as sb3
     from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
-    from stable_baselines3.common.vec_env import VecNormalize
+    from stable_baselines3.common.vec_env import VecFrameStack, VecNormalize
 
     algo_cls = algorithm_class(cfg.algo)
     out.mkdir(parents=True, exist_ok=True)
@@ -163,7 +171,10 @@ def train(
         model = algo_cls.load(str(ckpt), env=venv, device="cpu")
         stats = ckpt.with_name(ckpt.stem.replace("model_", "model_vecnormalize_") + ".pkl")
         if cfg.normalize and stats.exists():
-            venv = VecNormalize.load(str(stats), venv.venv)
+            norm = model.get_vec_normalize_env()
+            venv = VecNormalize.load(str(stats), norm.venv)
+            if cfg.frame_stack > 1:
+                venv = VecFrameStack(venv, cfg.frame_stack)
             model.set_env(venv)
         done_steps = model.num_timesteps
     else:
@@ -206,7 +217,7 @@ def train(
     wall = time.time() - start
     model.save(str(out / "model.zip"))
     if cfg.normalize:
-        venv.save(str(out / "model_vecnormalize.pkl"))
+        model.get_vec_normalize_env().save(str(out / "model_vecnormalize.pkl"))
     info = {
         "name": cfg.name,
         "algo": cfg.algo,

@@ -7,6 +7,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
+
+from rehab_gym.agents.episodes import EpisodeStates
 
 
 def algorithm_class(algo: str) -> Any:
@@ -43,6 +46,18 @@ class TrainedPolicy:
         self.model = model
         self.normalization = normalization
         self.name = name or type(model).__name__
+        #: the last observations of each environment's episode, when the model was
+        #: trained on a frame stack (``VecFrameStack``): oldest first, as SB3 stacks them
+        self._frames: EpisodeStates[NDArray[np.float32]] | None = None
+
+    def frame_stack(self, obs_dim: int) -> int:
+        """How many observations of ``obs_dim`` entries the model takes side by side."""
+        dim = int(self.model.observation_space.shape[0])
+        if dim % obs_dim:
+            raise ValueError(
+                f"{self.name} takes observations of {dim} entries, not a stack of {obs_dim}"
+            )
+        return dim // obs_dim
 
     @property
     def obs_rms(self) -> Any:
@@ -72,4 +87,25 @@ class TrainedPolicy:
         obs = np.asarray(observation, dtype=np.float32)
         if self.normalization is not None:
             obs = self.normalization.normalize_obs(obs)
+        k = self.frame_stack(obs.shape[-1])
+        if k > 1:
+            obs = self._stacked(np.asarray(observation), obs, k, episode_start)
         return self.model.predict(obs, state, episode_start, deterministic)
+
+    def _stacked(
+        self, raw: NDArray[Any], obs: NDArray[np.float32], k: int, episode_start: Any
+    ) -> NDArray[np.float32]:
+        """``VecFrameStack``'s view: each episode starts from zeros, the newest last.
+        Episodes begin at ``episode_start`` or, without it, at the observation's session
+        time 0 (:class:`~rehab_gym.agents.episodes.EpisodeStates`)."""
+        if self._frames is None:
+            dim = obs.shape[-1]
+            self._frames = EpisodeStates(lambda: np.zeros((k, dim), np.float32), 1.0)
+        _, episodes, single = self._frames.step(raw, episode_start)
+        rows = np.atleast_2d(obs)
+        out = np.empty((rows.shape[0], k * rows.shape[1]), np.float32)
+        for i, (frames, _) in enumerate(episodes):
+            frames[:-1] = frames[1:].copy()
+            frames[-1] = rows[i]
+            out[i] = frames.ravel()
+        return out[0] if single else out

@@ -91,8 +91,11 @@ def test_training_evaluates_an_unchanged_policy_alike_every_time(tmp_path) -> No
     assert (results == results[0]).all()
 
 
-def test_tiny_training_checkpoints_and_resumes(tmp_path) -> None:
-    cfg = TrainConfig.load(write(tmp_path, {**TINY, "total_timesteps": 64}))
+@pytest.mark.parametrize("frame_stack", [1, 2])
+def test_tiny_training_checkpoints_and_resumes(tmp_path, frame_stack) -> None:
+    cfg = TrainConfig.load(
+        write(tmp_path, {**TINY, "total_timesteps": 64, "frame_stack": frame_stack})
+    )
     out = tmp_path / "run"
     first = train(cfg, out, progress_bar=False)
     assert first["total_timesteps"] == 64
@@ -244,3 +247,44 @@ def test_every_rl_zoo_file_names_a_registered_env_and_arguments_of_its_algorithm
         kwargs = eval(args.pop("policy_kwargs", "dict()"))  # RL Zoo evaluates this string too
         assert hyper["policy"] == policy_name(algo)
         algorithm_class(algo)(hyper["policy"], env, device="cpu", policy_kwargs=kwargs, **args)
+
+
+def test_a_frame_stack_trains_and_plays_as_sb3s_own_wrappers_stack_it(tmp_path) -> None:
+    """``frame_stack: 3`` trains on VecFrameStack of the normalised observations; the
+    loaded policy stacks raw observations itself and acts exactly as the model does on
+    SB3's own VecFrameStack(VecNormalize(...)) over a session crossing an episode end."""
+    import numpy as np
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecFrameStack, VecNormalize
+
+    from rehab_gym.agents.trained import TrainedPolicy
+    from rehab_gym.envs.rehab_circle_v1 import RehabCircleV1Env
+
+    data = {**TINY, "env_id": "RehabCircle-v1", "total_timesteps": 64, "frame_stack": 3}
+    train(TrainConfig.load(write(tmp_path, data)), tmp_path / "run", progress_bar=False)
+    policy = TrainedPolicy.load("ppo", tmp_path / "run" / "model.zip")
+    assert policy.model.observation_space.shape == (3 * 23,) and policy.frame_stack(23) == 3
+    mine = RehabCircleV1Env(patients="validation-001", session_s=1.0)
+    theirs = VecNormalize.load(
+        str(tmp_path / "run" / "model_vecnormalize.pkl"),
+        DummyVecEnv([lambda: RehabCircleV1Env(patients="validation-001", session_s=1.0)]),
+    )
+    theirs.training, theirs.norm_reward = False, False
+    theirs = VecFrameStack(theirs, 3)
+    theirs.seed(4)
+    stacked = theirs.reset()
+    obs, _ = mine.reset(seed=4)
+    start = True
+    for _ in range(15):  # 10 decisions a session: the second episode starts at step 10
+        a_mine, _ = policy.predict(obs, None, np.array([start]))
+        a_theirs, _ = policy.model.predict(stacked, deterministic=True)
+        assert np.array_equal(a_mine, a_theirs[0])
+        obs, _, terminated, truncated, _ = mine.step(a_mine)
+        stacked, _, _, _ = theirs.step(a_theirs)
+        start = terminated or truncated
+        if start:
+            obs, _ = mine.reset()
+    # without episode_start, the session time 0 marks the episode's start
+    plain = TrainedPolicy.load("ppo", tmp_path / "run" / "model.zip")
+    obs, _ = mine.reset(seed=4)
+    first, _ = plain.predict(obs)
+    assert np.array_equal(first, policy.predict(obs, None, np.array([True]))[0])
