@@ -123,6 +123,18 @@ def plot_performance_profiles(
 ) -> None:
     """rliable's performance profiles of ``gap_closed`` (fraction of runs x patients
     above each threshold, with 95 % bands), written to ``path``."""
+    import matplotlib.pyplot as plt
+
+    fig = performance_profile_figure(scores, reps)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def performance_profile_figure(
+    scores: Mapping[str, NDArray[np.float64]], reps: int = BOOTSTRAP_REPS
+) -> Any:
+    """The figure :func:`plot_performance_profiles` writes (a matplotlib ``Figure``)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -148,6 +160,4 @@ def plot_performance_profiles(
     ax.legend(handles, list(scores), loc="lower left", fontsize="small", frameon=False)
     ax.set_title("performance profiles (0: the fixed circle, 1: the oracle)", fontsize="medium")
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    return fig

@@ -101,3 +101,61 @@ def test_the_aggregate_command(tmp_path, capsys) -> None:
         assert needle in err and len(err.strip().splitlines()) == 1
     assert main(["aggregate", str(path), "--faults"]) == 2
     assert "compare --faults" in capsys.readouterr().err
+
+
+def test_the_intervals_resample_patients_and_keep_the_iqm_apart_from_the_mean() -> None:
+    """A one-run method still gets an interval (the patients are resampled), and with
+    outliers the IQM's interval stays with the IQM, apart from the mean's."""
+    rng = np.random.default_rng(2)
+    one_run = rng.normal(0.5, 0.2, (1, 24))
+    skewed = rng.normal(0.6, 0.05, (3, 24))
+    skewed[:, :2] = -4.0  # two patients where every seed fails badly
+    lucky = skewed.copy()
+    lucky[:, :2] = 9.0  # ... or two where the score is (impossibly) far above the rest
+    out = aggregate({"one run": one_run, "skewed": skewed, "lucky": lucky}, reps=500)
+    lo, hi = out["one run"]["mean_ci95"]
+    assert hi - lo > 0.05
+    for name, outside in (("skewed", -4.0), ("lucky", 9.0)):
+        s = out[name]
+        assert abs(s["mean"] - 0.6) > 0.3 and s["iqm"] == pytest.approx(0.6, abs=0.02)
+        lo, hi = s["iqm_ci95"]
+        assert 0.5 < lo <= s["iqm"] <= hi < 0.7  # the IQM's own interval, not the mean's
+        mlo, mhi = s["mean_ci95"]
+        assert mlo <= s["mean"] <= mhi and (mlo < 0.0 if outside < 0 else mhi > 1.0)
+    # the default seed is 0; another seed gives other intervals
+    assert aggregate({"skewed": skewed}, reps=200) == aggregate({"skewed": skewed}, 200, 0)
+    assert aggregate({"skewed": skewed}, 200, 1) != aggregate({"skewed": skewed}, 200, 0)
+
+
+def test_a_row_without_a_policy_spec_is_grouped_by_its_policy_name() -> None:
+    rows = [{"policy": name, "patient": p, "gap_closed": 0.5}
+            for name in ("A", "B") for p in PATIENTS]  # fmt: skip
+    groups = seed_groups(rows)
+    assert list(groups) == ["A", "B"] and groups["A"].shape == (1, 6)
+
+
+def test_the_profile_figure_shows_the_fraction_above_each_threshold() -> None:
+    """Each method's line is the fraction of its runs x patients with gap_closed above
+    tau, computed here directly; the legend names the methods in order, the thresholds
+    span the worst score to 1.05."""
+    import matplotlib.pyplot as plt
+
+    from rehab_gym.agents.aggregate import performance_profile_figure
+
+    rng = np.random.default_rng(3)
+    scores = {"low": rng.uniform(-0.8, 0.4, (2, 10)), "high": rng.uniform(0.2, 1.0, (3, 10))}
+    fig = performance_profile_figure(scores, reps=100)
+    ax = fig.axes[0]
+    lines = [ln for ln in ax.get_lines() if len(ln.get_xdata()) > 2]
+    assert len(lines) == 2
+    for line, x in zip(lines, scores.values(), strict=True):
+        taus, fraction = line.get_xdata(), line.get_ydata()
+        assert taus[0] == pytest.approx(min(-0.5, scores["low"].min()))
+        assert taus[-1] == pytest.approx(1.05)
+        direct = [(x > t).mean() for t in taus]
+        np.testing.assert_allclose(fraction, direct)
+    assert [t.get_text() for t in ax.get_legend().get_texts()] == ["low", "high"]
+    colors = [h.get_color() for h in ax.get_legend().legend_handles]
+    assert colors == [ln.get_color() for ln in lines] and colors[0] != colors[1]
+    assert "tau" in ax.get_xlabel() and "fraction" in ax.get_ylabel()
+    plt.close(fig)

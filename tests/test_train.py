@@ -45,6 +45,85 @@ def test_bad_configs_are_refused_before_anything_runs(tmp_path, change, needle) 
         TrainConfig.load(write(tmp_path, {**TINY, **change}))
 
 
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        (
+            {"env_id": "Pong-v5"},
+            "config key 'env_id': 'Pong-v5' is not one of RehabCircle-v0, RehabCircle-v1",
+        ),
+        ({"vec_env": "ray"}, "config key 'vec_env': 'ray' is not one of batched, subproc, dummy"),
+        (
+            {"algo": "dqn"},
+            "config key 'algo': 'dqn' is not one of ppo, sac, td3, a2c, recurrentppo, tqc",
+        ),
+        ({"n_envs": True}, "config key 'n_envs' must be a positive integer, got True"),
+        ({"n_envs": "2"}, "config key 'n_envs' must be a positive integer, got '2'"),
+        ({"frame_stack": 0}, "config key 'frame_stack' must be a positive integer, got 0"),
+        (
+            {"train_patients": "nobody"},
+            "config key 'train_patients': no patient set 'nobody'; "
+            "choose from train, validation, test",
+        ),
+        (
+            {"train_patients": "test"},
+            "the test set is held out: train and evaluate on train / validation",
+        ),
+        ({"env": {"session_s": 0}}, "config key 'env.session_s' must be a positive number, got 0"),
+        (
+            {"env": {"session_s": True}},
+            "config key 'env.session_s' must be a positive number, got True",
+        ),
+        (
+            {"env": {"session_s": "60"}},
+            "config key 'env.session_s' must be a positive number, got '60'",
+        ),
+        (
+            {"env": {"gravity": 1}},
+            "config key 'env.gravity' is unknown; allowed: session_s, "
+            "decision_s, prescribed_radius, omega, max_center_speed, max_radius_rate",
+        ),
+        ({"env": [1]}, "config key 'env' must be a mapping"),
+        ({"hyperparameters": 3}, "config key 'hyperparameters' must be a mapping"),
+        ({"policy_kwargs": "big"}, "config key 'policy_kwargs' must be a mapping"),
+    ],
+)
+def test_config_errors_name_the_key_the_value_and_the_choices(tmp_path, change, message) -> None:
+    with pytest.raises(ValueError) as err:
+        TrainConfig.load(write(tmp_path, {**TINY, **change}))
+    assert str(err.value) == message
+
+
+def test_config_file_errors_say_which_file_and_what(tmp_path) -> None:
+    import re
+
+    from rehab_gym.agents.config import TrainConfig as C
+
+    missing = tmp_path / "nope.yaml"
+    with pytest.raises(ValueError, match=f"^no config file {re.escape(str(missing))}$"):
+        C.load(missing)
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("name: [unclosed\n")
+    with pytest.raises(ValueError) as err:
+        C.load(bad)
+    assert str(err.value).startswith(f"config {bad} is not valid YAML: while parsing")
+    assert "\n" not in str(err.value)  # the parser's first line only
+    for text, message in (("- 1\n", "must be a mapping of keys to values"),
+                          ("name: x\nalgo: ppo\n", "needs the key 'total_timesteps'")):  # fmt: skip
+        bad.write_text(text)
+        with pytest.raises(ValueError) as err:
+            C.load(bad)
+        assert str(err.value) == f"config {bad} {message}"
+    bad.write_text(yaml.safe_dump({**TINY, "learning_rat": 1}))
+    with pytest.raises(ValueError) as err:
+        C.load(bad)
+    allowed = sorted(f.name for f in __import__("dataclasses").fields(C))
+    assert str(err.value) == f"config key 'learning_rat' is unknown; allowed: {', '.join(allowed)}"
+    # a positive fraction of a second is a valid setting
+    assert C.load(write(tmp_path, {**TINY, "env": {"session_s": 0.5}})).env == {"session_s": 0.5}
+    assert C.load(write(tmp_path, {**TINY, "env": {"session_s": 1}})).env == {"session_s": 1}
+
+
 def test_cli_reports_a_bad_config_in_one_line(tmp_path, capsys) -> None:
     assert main(["train", "--config", write(tmp_path, {**TINY, "n_envs": 0})]) == 2
     err = capsys.readouterr().err
