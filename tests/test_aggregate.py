@@ -84,7 +84,7 @@ def test_iqm_and_mean_with_intervals_agree_with_direct_computation() -> None:
 def test_the_aggregate_command(tmp_path, capsys) -> None:
     path = tmp_path / "compare.json"
     path.write_text(json.dumps({"episodes": _episodes(np.random.default_rng(0))}))
-    plot = tmp_path / "profiles.png"
+    plot = tmp_path / "new" / "folder" / "profiles.png"  # folders made as needed
     assert main(["aggregate", str(path), "--plot", str(plot), "--json", "--reps", "200"]) == 0
     out = json.loads(capsys.readouterr().out)
     methods = out["methods"]
@@ -158,4 +158,18 @@ def test_the_profile_figure_shows_the_fraction_above_each_threshold() -> None:
     colors = [h.get_color() for h in ax.get_legend().legend_handles]
     assert colors == [ln.get_color() for ln in lines] and colors[0] != colors[1]
     assert "tau" in ax.get_xlabel() and "fraction" in ax.get_ylabel()
+    # dotted guides at the fixed circle (0) and the oracle (1)
+    guides = sorted(ln.get_xdata()[0] for ln in ax.get_lines() if len(ln.get_xdata()) == 2)
+    assert guides == [0.0, 1.0]
+    # a band for each method (the seeds resampled), the same band every time (seeded)
+    bands = [c.get_paths()[0].vertices for c in ax.collections]
+    assert len(bands) == 2
+    again = performance_profile_figure(scores, reps=100)
+    for a, b in zip(bands, again.axes[0].collections, strict=True):
+        np.testing.assert_array_equal(a, b.get_paths()[0].vertices)
+    plt.close(fig)
+    plt.close(again)
+    # scores all above -0.5: the thresholds still start there
+    fig = performance_profile_figure({"a": np.full((1, 4), 0.3)}, reps=10)
+    assert fig.axes[0].get_lines()[0].get_xdata()[0] == -0.5
     plt.close(fig)
