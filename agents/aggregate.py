@@ -122,26 +122,23 @@ def plot_performance_profiles(
     scores: Mapping[str, NDArray[np.float64]], path: Path, reps: int = BOOTSTRAP_REPS
 ) -> None:
     """rliable's performance profiles of ``gap_closed`` (fraction of runs x patients
-    above each threshold, with 95 % bands), written to ``path``."""
-    import matplotlib.pyplot as plt
+    above each threshold, with 95 % bands), written to ``path`` (atomically, as every
+    figure of :mod:`rehab_gym.plots`)."""
+    from rehab_gym.plots import save_figure
 
-    fig = performance_profile_figure(scores, reps)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    save_figure(performance_profile_figure(scores, reps), path)
 
 
 def performance_profile_figure(
     scores: Mapping[str, NDArray[np.float64]], reps: int = BOOTSTRAP_REPS
 ) -> Any:
     """The figure :func:`plot_performance_profiles` writes (a matplotlib ``Figure``)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from matplotlib.lines import Line2D
     from rliable import library as rly
     from rliable import plot_utils
+
+    import rehab_gym.plots  # noqa: F401  (headless: the figures' backend)
 
     low = min(-0.5, float(min(np.min(x) for x in scores.values())))
     taus = np.linspace(low, 1.05, 121)

@@ -192,9 +192,9 @@ def train(
     on_best = (
         _save_normalization(out / "best" / "best_model_vecnormalize.pkl") if cfg.normalize else None
     )
+    validation_sessions = cfg.eval_sessions_per_patient * evaluation_env.num_envs
     evaluation = _same_sessions_evaluation(
-        eval_seed(cfg), eval_env=evaluation_env,
-        n_eval_episodes=cfg.eval_sessions_per_patient * evaluation_env.num_envs,
+        eval_seed(cfg), eval_env=evaluation_env, n_eval_episodes=validation_sessions,
         eval_freq=max(1, cfg.eval_freq // cfg.n_envs), best_model_save_path=str(out / "best"),
         log_path=str(out / "eval"), deterministic=True, callback_on_new_best=on_best,
         verbose=verbose,
@@ -226,8 +226,8 @@ def train(
         "vec_env": cfg.vec_env,
         "total_timesteps": int(model.num_timesteps),
         "wall_time_s": wall,
+        "validation_sessions": validation_sessions,
         # None when no evaluation ran (a run shorter than eval_freq)
-        "validation_sessions": cfg.eval_sessions_per_patient * evaluation_env.num_envs,
         "best_validation_reward": (
             float(evaluation.best_mean_reward)
             if math.isfinite(evaluation.best_mean_reward)
