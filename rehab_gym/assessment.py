@@ -61,6 +61,11 @@ def run_assessment(
     session.run(trajectory, n_ticks, log, emg_faults)
     a = log.arrays()
     got = a["emg_received"]
+    if got.sum() < 2 or tip_ok.sum() < 2:
+        raise ValueError(
+            f"the sensor faults left {int(got.sum())} EMG and {int(tip_ok.sum())} device "
+            "samples of the assessment; a recording needs at least 2 of each"
+        )
     metadata: dict[str, Any] = {
         "source": "simulated",
         "patient_id": patient.patient_id,
@@ -84,11 +89,6 @@ def run_assessment(
             "saturated_channel_samples": int((emg_faults.stuck != 0.0).sum()),
             "lost_device_samples": int((~tip_ok).sum()),
         }
-    if got.sum() < 2 or tip_ok.sum() < 2:
-        raise ValueError(
-            f"the sensor faults left {int(got.sum())} EMG and {int(tip_ok.sum())} device "
-            "samples of the assessment; a recording needs at least 2 of each"
-        )
     return Recording(
         device_time_s=a["time"][tip_ok],
         # what the device reports: the forward kinematics of the encoders' read-out

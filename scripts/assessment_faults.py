@@ -53,10 +53,11 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     patients = resolve_patients(args.patients)
     rows: dict[str, dict[str, list[float]]] = {}
+    # the scale of comparison first: the same patient's assessment with other sensor noise
+    cases: dict[str, SensorFaults | None] = {"no faults, another seed": None, **settings()}
     for i, p in enumerate(patients):
         clean = characterize(run_assessment(p, seed=i))
-        # the scale of comparison: the same patient's assessment with other sensor noise
-        for name, faults in {"no faults, another seed": None, **settings()}.items():
+        for name, faults in cases.items():
             r = rows.setdefault(name, {"minimum_m": [], "circle_m": [], "failed": []})
             seed = i + NOISE_SEED if faults is None else i
             try:
