@@ -19,6 +19,12 @@ threshold tau, the fraction of runs x patients with ``gap_closed`` above it (its
 the seeds resampled, so a one-run method has none). Patients
 for whom ``gap_closed`` is undefined (the fixed circle already at the oracle's effort)
 are left out for every method alike.
+
+:func:`adaptation` asks whether a method adapted to the patient rather than moved every
+patient alike: its final centre's distance from the patient's oracle centre, the share
+of runs x patients on which it spent less effort than a reference (the population
+centre), and, per other method, the paired difference of ``gap_closed`` over patients
+(the seeds averaged per patient) with its 95 % t-interval.
 """
 
 from __future__ import annotations
@@ -158,3 +164,62 @@ def performance_profile_figure(
     ax.set_title("performance profiles (0: the fixed circle, 1: the oracle)", fontsize="medium")
     fig.tight_layout()
     return fig
+
+
+def adaptation(
+    episodes: Sequence[Mapping[str, Any]], reference: str = "PopulationCircle"
+) -> dict[str, dict[str, Any]]:
+    """Per method (:func:`method_of`): the mean final-centre error (mm), the share of
+    runs x patients whose ``effort_truth`` is below ``reference``'s on the same patient
+    (``None`` without the reference), and, against every other method, the mean paired
+    difference of ``gap_closed`` over patients with its 95 % t-interval (the method's
+    seeds averaged per patient first; patients without ``gap_closed`` left out)."""
+    from scipy import stats
+
+    cells: dict[str, dict[str, list[Mapping[str, Any]]]] = {}
+    names: dict[str, str] = {}
+    for e in episodes:
+        method, _ = method_of(str(e.get("policy_spec", e["policy"])))
+        cells.setdefault(method, {}).setdefault(str(e["patient"]), []).append(e)
+        names.setdefault(str(e["policy"]), method)
+    ref = names.get(reference)
+    ref_effort = (
+        {p: float(rows[0]["effort_truth"]) for p, rows in cells[ref].items()}
+        if ref is not None
+        else None
+    )
+    gaps = {
+        m: {
+            p: float(np.mean([r["gap_closed"] for r in rows]))
+            for p, rows in by_patient.items()
+            if all(r["gap_closed"] is not None for r in rows)
+        }
+        for m, by_patient in cells.items()
+    }
+    out: dict[str, dict[str, Any]] = {}
+    for method, by_patient in cells.items():
+        rows = [r for rs in by_patient.values() for r in rs]
+        entry: dict[str, Any] = {
+            "final_center_error_mm": float(np.mean([r["final_center_error_mm"] for r in rows])),
+            "beats_reference": None,
+            "reference": reference if ref is not None else None,
+            "paired_gap_closed": {},
+        }
+        if ref_effort is not None and method != ref:
+            wins = [float(r["effort_truth"]) < ref_effort[p] for p, rs in by_patient.items()
+                    if p in ref_effort for r in rs]  # fmt: skip
+            entry["beats_reference"] = float(np.mean(wins))
+        for other in cells:
+            if other == method:
+                continue
+            common = [p for p in gaps[method] if p in gaps[other]]
+            d = np.array([gaps[method][p] - gaps[other][p] for p in common])
+            if len(d) < 2:
+                continue
+            half = float(stats.t.ppf(0.975, len(d) - 1) * np.std(d, ddof=1) / np.sqrt(len(d)))
+            mean = float(np.mean(d))
+            entry["paired_gap_closed"][other] = {
+                "mean": mean, "ci95": [mean - half, mean + half], "n": len(d),
+            }  # fmt: skip
+        out[method] = entry
+    return out

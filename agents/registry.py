@@ -52,6 +52,20 @@ def parse_policies(text: str) -> list[str]:
         )
     if len(set(names)) != len(names):
         raise ValueError(f"--policies names a policy twice: {text}")
+    from rehab_gym.agents.trained import trained_name
+
+    shown: dict[str, str] = {}
+    for n in names:
+        algo, _, path = n.partition(":")
+        if n in BUILTIN:
+            continue
+        label = trained_name(algo, Path(path))
+        if label in shown:
+            raise ValueError(
+                f"policies {shown[label]!r} and {n!r} would both be reported as {label}; "
+                "compare them in separate runs, or keep each model in its own seed_<s> folder"
+            )
+        shown[label] = n
     return names
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import pickle
+import re
 from pathlib import Path
 from typing import Any
 
@@ -27,6 +28,15 @@ def algorithm_class(algo: str) -> Any:
     if algo not in classes:
         raise ValueError(f"unknown algorithm {algo!r}; choose from {', '.join(ALGORITHMS)}")
     return classes[algo]
+
+
+def trained_name(algo: str, path: Path) -> str:
+    """How a model is named in tables: ``PPO(best_model)``, or ``PPO(seed_2/best_model)``
+    for a model under a training seed's folder (``rehab-gym train --seeds``), so that
+    the seeds of one configuration stay apart."""
+    seeds = [part for part in Path(path).parts if re.fullmatch(r"seed_\d+", part)]
+    label = "/".join([*seeds[-1:], Path(path).stem])
+    return f"{algo.upper()}({label})"
 
 
 def policy_name(algo: str) -> str:
@@ -75,7 +85,7 @@ class TrainedPolicy:
         if stats.exists():
             with stats.open("rb") as fh:
                 normalization = pickle.load(fh)
-        return cls(model, normalization, name=f"{algo.upper()}({path.stem})")
+        return cls(model, normalization, name=trained_name(algo, path))
 
     def predict(
         self,

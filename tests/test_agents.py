@@ -136,6 +136,25 @@ def test_bad_policy_lists(text, needle) -> None:
         parse_policies(text)
 
 
+def test_the_seeds_of_one_configuration_keep_their_own_names(tmp_path) -> None:
+    """Three seeds' best models are three rows, not one merged row; two models that
+    would print alike are refused before any session runs."""
+    from rehab_gym.agents.trained import trained_name
+
+    paths = []
+    for run in ("a", "b"):
+        for s in (0, 1):
+            path = tmp_path / run / f"seed_{s}" / "best" / "best_model.zip"
+            path.parent.mkdir(parents=True)
+            path.write_bytes(b"")
+            paths.append(path)
+    assert trained_name("ppo", paths[1]) == "PPO(seed_1/best_model)"
+    assert trained_name("tqc", tmp_path / "m.zip") == "TQC(m)"
+    assert parse_policies(f"fixed,ppo:{paths[0]},ppo:{paths[1]},tqc:{paths[2]}")
+    with pytest.raises(ValueError, match=r"would both be reported as PPO\(seed_0/best_model\)"):
+        parse_policies(f"ppo:{paths[0]},ppo:{paths[2]}")
+
+
 def test_short_comparison_passes_its_check(tmp_path, capsys, report) -> None:
     """CI's short comparison: baseline below the fixed circle, oracle at least as good."""
     out = tmp_path / "cmp.json"

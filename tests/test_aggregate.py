@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from rehab_gym.agents.aggregate import aggregate, method_of, seed_groups
+from rehab_gym.agents.aggregate import adaptation, aggregate, method_of, seed_groups
 from rehab_gym.cli import main
 
 PATIENTS = [f"test-{i:03d}" for i in range(6)]
@@ -25,7 +25,8 @@ def _episodes(rng: np.random.Generator) -> list[dict]:
         for p in PATIENTS:
             gap = None if p == "test-002" else (0.0 if spec == "fixed" else float(rng.uniform()))
             rows.append({"policy": spec.split(":")[0], "policy_spec": spec, "patient": p,
-                         "gap_closed": gap})  # fmt: skip
+                         "gap_closed": gap, "effort_truth": float(rng.uniform()),
+                         "final_center_error_mm": float(rng.uniform(0, 50))})  # fmt: skip
     return rows
 
 
@@ -94,6 +95,7 @@ def test_the_aggregate_command(tmp_path, capsys) -> None:
     assert main(["aggregate", str(path), "--reps", "200"]) == 0
     text = capsys.readouterr().out
     assert "3 runs x 5" in text and "IQM" in text
+    assert "paired gap_closed, ppo:models/a/seed_*/best/best_model.zip - other" in text
     for content, needle in (("{", "is not JSON"), ('{"x": 1}', "no episodes")):
         path.write_text(content)
         assert main(["aggregate", str(path)]) == 2
@@ -173,3 +175,54 @@ def test_the_profile_figure_shows_the_fraction_above_each_threshold() -> None:
     fig = performance_profile_figure({"a": np.full((1, 4), 0.3)}, reps=10)
     assert fig.axes[0].get_lines()[0].get_xdata()[0] == -0.5
     plt.close(fig)
+
+
+def test_adaptation_counts_wins_over_the_population_and_pairs_patients() -> None:
+    """Hand-made sessions of 4 patients: the population centre (one run) and two seeds
+    of an agent; the counts are by hand, the interval is scipy's one-sample t-test."""
+    pop_effort, pop_gap = [1.0, 2.0, 3.0, 4.0], [0.1, 0.2, 0.3, 0.4]
+    agent = {
+        0: ([0.5, 3.0, 2.0, 5.0], [0.9, 0.1, 0.5, 0.3], [10.0, 20.0, 30.0, 40.0]),
+        1: ([0.9, 1.0, 4.0, 3.0], [0.7, 0.5, 0.1, 0.6], [0.0, 0.0, 0.0, 20.0]),
+    }
+    rows = [
+        {
+            "policy": "PopulationCircle",
+            "policy_spec": "population",
+            "patient": f"p{i}",
+            "effort_truth": pop_effort[i],
+            "gap_closed": pop_gap[i],
+            "final_center_error_mm": 5.0,
+        }
+        for i in range(4)
+    ]
+    for s, (effort, gap, err) in agent.items():
+        rows += [
+            {
+                "policy": f"PPO(seed_{s}/best_model)",
+                "policy_spec": f"ppo:m/seed_{s}/b.zip",
+                "patient": f"p{i}",
+                "effort_truth": effort[i],
+                "gap_closed": gap[i],
+                "final_center_error_mm": err[i],
+            }
+            for i in range(4)
+        ]
+    out = adaptation(rows)
+    ppo = out["ppo:m/seed_*/b.zip"]
+    # seed 0 beats the population on p0 and p2, seed 1 on p0, p1 and p3: 5 of 8
+    assert ppo["beats_reference"] == 5 / 8
+    assert ppo["final_center_error_mm"] == 120.0 / 8
+    assert out["population"]["beats_reference"] is None
+    assert out["population"]["final_center_error_mm"] == 5.0
+    d = np.array([(0.9 + 0.7) / 2 - 0.1, (0.1 + 0.5) / 2 - 0.2, (0.5 + 0.1) / 2 - 0.3,
+                  (0.3 + 0.6) / 2 - 0.4])  # fmt: skip
+    want = stats.ttest_1samp(d, 0.0).confidence_interval(0.95)
+    got = ppo["paired_gap_closed"]["population"]
+    assert got["n"] == 4 and got["mean"] == pytest.approx(d.mean(), abs=1e-12)
+    assert got["ci95"] == pytest.approx([want.low, want.high], abs=1e-12)
+    back = out["population"]["paired_gap_closed"]["ppo:m/seed_*/b.zip"]
+    assert back["mean"] == pytest.approx(-d.mean(), abs=1e-12)
+    # without the population centre in the comparison there is nothing to beat
+    alone = adaptation([r for r in rows if r["policy"] != "PopulationCircle"])
+    assert alone["ppo:m/seed_*/b.zip"]["beats_reference"] is None

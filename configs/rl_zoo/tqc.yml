@@ -2,11 +2,13 @@
 #   python -m rl_zoo3.train --algo tqc --env RehabCircle-v1 --gym-packages rehab_gym \
 #       --conf-file configs/rl_zoo/tqc.yml
 RehabCircle-v1:
-  n_timesteps: !!float 2e5
+  n_envs: 2
+  n_timesteps: !!float 3.6e4
   policy: 'MlpPolicy'
   normalize: true
+  frame_stack: 8
   learning_rate: !!float 3e-4
-  buffer_size: 200000
+  buffer_size: 36000
   batch_size: 256
   learning_starts: 2000
   train_freq: 2

@@ -5,7 +5,9 @@ configuration trained with `rehab-gym train --seeds` (`ALGO:.../seed_<s>/...`) f
 method whose runs are the seeds; every other policy is one run. Prints, per method, the
 interquartile mean (IQM) and the mean of gap_closed over runs x patients with 95 %
 stratified-bootstrap intervals (patients resampled too) and each seed's own mean;
---plot writes rliable's performance profiles.
+--plot writes rliable's performance profiles. Then, per method, the evidence of
+adaptation: the final centre's distance from the oracle's, the share of runs x patients
+on which it beat the population centre, and its paired gap_closed differences.
 """
 
 from __future__ import annotations
@@ -38,7 +40,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from rehab_gym.agents.aggregate import aggregate, plot_performance_profiles, seed_groups
+    from rehab_gym.agents.aggregate import (
+        adaptation,
+        aggregate,
+        plot_performance_profiles,
+        seed_groups,
+    )
 
     check_plot_path(args.plot)
     try:
@@ -52,7 +59,11 @@ def run(args: argparse.Namespace) -> int:
     scores = seed_groups(source["episodes"])
     if not scores or min(x.shape[1] for x in scores.values()) == 0:
         raise UserError(f"{args.comparison}: no patient with a defined gap_closed")
-    result = {"comparison": str(args.comparison), "methods": aggregate(scores, args.reps)}
+    result = {
+        "comparison": str(args.comparison),
+        "methods": aggregate(scores, args.reps),
+        "adaptation": adaptation(source["episodes"]),
+    }
     if args.plot is not None:
         plot_performance_profiles(scores, args.plot, args.reps)
         result["plot"] = str(args.plot)
@@ -72,6 +83,20 @@ def run(args: argparse.Namespace) -> int:
             f"{r['patients']}  IQM {r['iqm']:+.3f} [{ilo:+.3f}, {ihi:+.3f}]  "
             f"mean {r['mean']:+.3f} [{mlo:+.3f}, {mhi:+.3f}]  runs: {runs}"
         )
+    print(
+        "adaptation: final centre's distance from the oracle's (mm), share of runs x "
+        "patients below the population centre's effort_truth"
+    )
+    for method, a in result["adaptation"].items():
+        share = a["beats_reference"]
+        beats = "" if share is None else f"  beats population {share:.0%}"
+        print(f"  {method:<{width}}  centre err {a['final_center_error_mm']:5.1f} mm{beats}")
+    learned = [m for m, r in result["methods"].items() if r["runs"] > 1]
+    for method in learned:
+        print(f"paired gap_closed, {method} - other, mean [95 % t-CI] over patients:")
+        for other, d in result["adaptation"][method]["paired_gap_closed"].items():
+            lo, hi = d["ci95"]
+            print(f"  {other:<{width}}  {d['mean']:+.3f} [{lo:+.3f}, {hi:+.3f}]")
     if args.plot is not None:
         print(f"performance profiles: {args.plot}")
     return 0

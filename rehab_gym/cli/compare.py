@@ -83,7 +83,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--learning-curve",
         type=Path,
         metavar="RUN_DIR",
-        help="with --plots: plot this training run's evaluations against the "
+        help="with --plots: plot this training run's evaluations (or, for a folder of "
+        "seed_<s> runs, every seed and their mean) against the "
         "compared policies' mean returns",
     )
     p.add_argument(
