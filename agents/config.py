@@ -92,6 +92,9 @@ class TrainConfig:
                 )
         if self.train_patients == "test" or self.eval_patients == "test":
             raise ValueError("the test set is held out: train and evaluate on train / validation")
+        if isinstance(self.hyperparameters.get("train_freq"), list):
+            # YAML has no tuples; SB3 takes (n, "step" | "episode"), as RL Zoo converts it
+            self.hyperparameters["train_freq"] = tuple(self.hyperparameters["train_freq"])
         for key, value in self.env.items():
             if key not in ENV_KEYS:
                 raise ValueError(

@@ -1,6 +1,9 @@
 # PPO on RehabCircle-v1 with an explicit history: the MLP policy sees the last 8
 # observations (0.8 s: more than one lap of the circle at omega = 10 rad/s) side by side,
-# so it can compare what it measured at the centres it has just visited.
+# so it can compare what it measured at the centres it has just visited. Exploration is
+# gSDE's (state-dependent noise drawn once per rollout): white noise on the target
+# centre, every 0.1 s through the centre's rate limit, only jitters the circle in place
+# (a first run with it was flat over 60 000 decisions).
 #   rehab-gym train --config configs/ppo_stack_v1.yaml --seeds 0,1,2
 name: ppo_stack_rehab_circle_v1
 algo: ppo
@@ -23,10 +26,12 @@ hyperparameters:
   batch_size: 300
   n_epochs: 10
   learning_rate: 0.0003
-  gamma: 0.995               # a session is 600 decisions; adaptation pays late
+  gamma: 0.99                # a better centre pays within seconds of reaching it
   gae_lambda: 0.95
   clip_range: 0.2
   ent_coef: 0.0
+  use_sde: true
+  sde_sample_freq: -1         # one noise draw per rollout: a consistent direction
 policy_kwargs:
   net_arch: [64, 64]
-  log_std_init: -1.0
+  log_std_init: -2.0

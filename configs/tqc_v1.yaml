@@ -23,10 +23,12 @@ hyperparameters:
   buffer_size: 36000
   batch_size: 256
   learning_starts: 2000
-  train_freq: 2
-  gradient_steps: 1
-  gamma: 0.995
+  train_freq: 600            # collect a whole session in each env (SB3 allows episodes with one env only)
+  gradient_steps: 600        # then one gradient step per 2 decisions
+  use_sde: true              # gSDE, one noise draw per collection: a session (see configs/ppo_stack_v1.yaml)
+  gamma: 0.99
   top_quantiles_to_drop_per_net: 2
 policy_kwargs:
   net_arch: [64, 64]
   n_critics: 2
+  log_std_init: -2.0

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import gymnasium as gym
 import pytest
 import yaml
 
@@ -92,6 +93,19 @@ def test_config_errors_name_the_key_the_value_and_the_choices(tmp_path, change, 
     with pytest.raises(ValueError) as err:
         TrainConfig.load(write(tmp_path, {**TINY, **change}))
     assert str(err.value) == message
+
+
+def test_a_yaml_list_train_freq_reaches_sb3_as_its_tuple(tmp_path) -> None:
+    """YAML has no tuples and SB3 wraps anything but a tuple as a step count, so a
+    ``[1, episode]`` train_freq must arrive as ``(1, "episode")`` (RL Zoo does the same)."""
+    from stable_baselines3 import SAC
+
+    data = {**TINY, "algo": "sac", "hyperparameters": {"train_freq": [1, "episode"]}}
+    cfg = TrainConfig.load(write(tmp_path, data))
+    assert cfg.hyperparameters["train_freq"] == (1, "episode")
+    env = gym.make("RehabCircle-v1", session_s=1.0)
+    model = SAC("MlpPolicy", env, device="cpu", **cfg.hyperparameters)
+    assert model.train_freq.unit.value == "episode" and model.train_freq.frequency == 1
 
 
 def test_config_file_errors_say_which_file_and_what(tmp_path) -> None:
@@ -323,6 +337,8 @@ def test_every_rl_zoo_file_names_a_registered_env_and_arguments_of_its_algorithm
     for env_id, hyper in yaml.load(path.read_text(), Loader=yaml.UnsafeLoader).items():
         env = gym.make(env_id, session_s=1.0)
         args = {k: v for k, v in hyper.items() if k not in ZOO_KEYS}
+        if isinstance(args.get("train_freq"), list):  # as RL Zoo's ExperimentManager does
+            args["train_freq"] = tuple(args["train_freq"])
         kwargs = eval(args.pop("policy_kwargs", "dict()"))  # RL Zoo evaluates this string too
         assert hyper["policy"] == policy_name(algo)
         algorithm_class(algo)(hyper["policy"], env, device="cpu", policy_kwargs=kwargs, **args)

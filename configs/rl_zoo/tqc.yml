@@ -11,8 +11,9 @@ RehabCircle-v1:
   buffer_size: 36000
   batch_size: 256
   learning_starts: 2000
-  train_freq: 2
-  gradient_steps: 1
-  gamma: 0.995
+  train_freq: 600
+  gradient_steps: 600
+  use_sde: true
+  gamma: 0.99
   top_quantiles_to_drop_per_net: 2
-  policy_kwargs: "dict(net_arch=[64, 64], n_critics=2)"
+  policy_kwargs: "dict(net_arch=[64, 64], n_critics=2, log_std_init=-2.0)"
