@@ -28,5 +28,8 @@ def test_one_run_and_the_mean_over_seeds_at_the_evaluations_they_share(tmp_path)
     assert out["timesteps"] == [10, 20]
     assert out["mean_return"] == pytest.approx([-3.0, -2.0])
     assert (tmp_path / "seeds.png").stat().st_size > 10_000
+    both = plot_learning_curve([run, seeds], {"fixed": -4.0}, tmp_path / "both.png")
+    assert list(both["curves"]) == ["single", "seeds"] and "timesteps" not in both
+    assert both["curves"]["seeds"]["mean_return"] == pytest.approx([-3.0, -2.0])
     with pytest.raises(ValueError, match="no evaluations in"):
         plot_learning_curve(tmp_path / "nothing", {}, tmp_path / "x.png")

@@ -82,10 +82,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--learning-curve",
         type=Path,
+        action="append",
         metavar="RUN_DIR",
         help="with --plots: plot this training run's evaluations (or, for a folder of "
-        "seed_<s> runs, every seed and their mean) against the "
-        "compared policies' mean returns",
+        "seed_<s> runs, every seed and their mean) against the compared policies' mean "
+        "returns; repeat it to draw several runs in one figure",
     )
     p.add_argument(
         "--check",

@@ -1,7 +1,8 @@
-"""Learning curve of a training run, or of its seeds, against the compared policies' returns."""
+"""Learning curves of training runs, or of their seeds, against the compared policies' returns."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -28,46 +29,66 @@ def _runs(run_dir: Path) -> dict[str, Path]:
     return {p.name: p / EVALUATIONS for p in seeds}
 
 
-def plot_learning_curve(
-    run_dir: Path, references: dict[str, float], path: Path, patients: str = "validation"
-) -> dict[str, Any]:
-    """Plot the periodic evaluations of ``run_dir`` with horizontal lines for
-    ``references``. A folder of seeds (``seed_<s>/eval/evaluations.npz``) is drawn seed
-    by seed, with the mean over the seeds at the evaluations they all reached."""
-    runs = _runs(Path(run_dir))
-    fig, ax = plt.subplots(figsize=(8, 4.5), layout="constrained")
+def learning_curves(run_dir: Path) -> dict[str, Any]:
+    """A run folder's evaluations: per run (the folder itself, or each seed) the
+    evaluation steps and mean returns, and their mean over the runs at the steps every
+    run reached."""
     curves: dict[str, dict[str, list[float]]] = {}
-    for i, (name, npz) in enumerate(runs.items()):
+    for name, npz in _runs(Path(run_dir)).items():
         data = np.load(npz)
-        steps, results = data["timesteps"], data["results"]
-        mean = results.mean(axis=1)
-        curves[name] = {"timesteps": steps.tolist(), "mean_return": mean.tolist()}
-        label = f"{name} (mean of {results.shape[1]} sessions)"
+        curves[name] = {
+            "timesteps": data["timesteps"].tolist(),
+            "mean_return": data["results"].mean(axis=1).tolist(),
+            "sd_return": data["results"].std(axis=1).tolist(),
+            "sessions": int(data["results"].shape[1]),
+        }
+    common = sorted(set.intersection(*(set(c["timesteps"]) for c in curves.values())))
+    mean = np.mean(
+        [[dict(zip(c["timesteps"], c["mean_return"], strict=True))[t] for t in common]
+         for c in curves.values()], axis=0,
+    )  # fmt: skip
+    return {"runs": curves, "timesteps": common, "mean_return": mean.tolist()}
+
+
+def plot_learning_curve(
+    run_dirs: Path | Sequence[Path],
+    references: dict[str, float],
+    path: Path,
+    patients: str = "validation",
+) -> dict[str, Any]:
+    """Plot the periodic evaluations of each of ``run_dirs`` with horizontal lines for
+    ``references``. A folder of seeds (``seed_<s>/eval/evaluations.npz``) is drawn seed
+    by seed, faint, with the mean over its seeds bold; one run with its spread over the
+    evaluation's sessions. Returns the curves (:func:`learning_curves`) by folder name,
+    and for a single folder its curve's keys at the top level too."""
+    dirs = [Path(run_dirs)] if isinstance(run_dirs, str | Path) else [Path(d) for d in run_dirs]
+    fig, ax = plt.subplots(figsize=(8, 4.5), layout="constrained")
+    out: dict[str, Any] = {"curves": {}, "plot": str(path)}
+    for k, run_dir in enumerate(dirs):
+        color = f"C{k}"
+        c = learning_curves(run_dir)
+        out["curves"][run_dir.name] = c
+        runs = c["runs"]
         if len(runs) == 1:
-            ax.plot(steps, mean, "o-", color="C0", label=label)
-            ax.fill_between(steps, mean - results.std(axis=1), mean + results.std(axis=1),
-                            color="C0", alpha=0.2)  # fmt: skip
-        else:
-            ax.plot(steps, mean, ".-", color="C0", alpha=0.35, lw=1, label=label if i == 0 else
-                    None)  # fmt: skip
-    out: dict[str, Any] = {"runs": curves, "plot": str(path)}
-    if len(runs) == 1:
-        out.update(next(iter(curves.values())))
-    else:
-        common = sorted(set.intersection(*(set(c["timesteps"]) for c in curves.values())))
-        steps = np.asarray(common)
-        mean = np.mean(
-            [[dict(zip(c["timesteps"], c["mean_return"], strict=True))[t] for t in common]
-             for c in curves.values()], axis=0,
-        )  # fmt: skip
-        ax.plot(steps, mean, "o-", color="C0", lw=2.2, label=f"mean over {len(runs)} seeds")
-        out.update({"timesteps": steps.tolist(), "mean_return": mean.tolist()})
+            r = next(iter(runs.values()))
+            steps, mean, sd = (
+                np.asarray(r[key]) for key in ("timesteps", "mean_return", "sd_return")
+            )
+            ax.plot(steps, mean, "o-", color=color,
+                    label=f"{run_dir.name} (mean of {r['sessions']} sessions)")  # fmt: skip
+            ax.fill_between(steps, mean - sd, mean + sd, color=color, alpha=0.2)
+            continue
+        for r in runs.values():
+            ax.plot(r["timesteps"], r["mean_return"], ".-", color=color, alpha=0.3, lw=1)
+        label = f"{run_dir.name}: mean over {len(runs)} seeds (faint: each seed)"
+        ax.plot(c["timesteps"], c["mean_return"], "o-", color=color, lw=2.2, label=label)
+    if len(dirs) == 1:
+        out.update(out["curves"][dirs[0].name])
     for i, (name, value) in enumerate(references.items()):
-        ax.axhline(value, color=f"C{i + 1}", ls="--", label=f"{name} ({value:.0f})")
+        ax.axhline(value, color=f"C{len(dirs) + i}", ls="--", lw=1, label=f"{name} ({value:.0f})")
     ax.set_xlabel("environment decisions (0.1 s each)")
-    ax.set_ylabel(f"episode return on {patients} patients")
-    title = Path(run_dir).name if len(runs) > 1 else "periodic evaluation during training"
-    ax.set_title(f"learning curve: {title}")
+    ax.set_ylabel(f"episode return, mean over {patients} sessions")
+    ax.set_title("learning curves: periodic evaluation during training")
     ax.legend(fontsize=7)
     save_figure(fig, path)
     return out
