@@ -28,6 +28,9 @@ from rehab_gym.agents.config import TrainConfig
 from rehab_gym.agents.trained import algorithm_class, policy_name
 from rehab_gym.io_utils import atomic_write_text
 
+#: the algorithms that learn from a replay buffer
+OFF_POLICY = ("sac", "td3", "tqc")
+
 
 def env_class(env_id: str):  # type: ignore[no-untyped-def]
     """The environment class a config's ``env_id`` names."""
@@ -67,16 +70,27 @@ def _vec_env(cfg: TrainConfig, patients: str, n: int, seed: int, training: bool,
     return _wrap(cfg, venv, training)
 
 
+def normalize_outside_stack(cfg: TrainConfig) -> bool:
+    """Whether ``VecNormalize`` goes outside ``VecFrameStack``: for the off-policy
+    algorithms, which store ``VecNormalize.get_original_obs()`` in their replay buffer,
+    so those must be the stacked observations. On-policy ones stack the normalised
+    observations, as RL Zoo orders the two wrappers."""
+    return cfg.frame_stack > 1 and cfg.algo in OFF_POLICY
+
+
 def _wrap(cfg: TrainConfig, venv: Any, training: bool) -> Any:
-    """``VecNormalize`` (with ``normalize``), then ``VecFrameStack`` (``frame_stack`` > 1)
-    of the normalised observations, as RL Zoo orders them."""
+    """``VecNormalize`` (with ``normalize``) and ``VecFrameStack`` (``frame_stack`` > 1),
+    in the order :func:`normalize_outside_stack` says."""
     from stable_baselines3.common.vec_env import VecFrameStack, VecNormalize
 
+    outside = normalize_outside_stack(cfg)
+    if cfg.frame_stack > 1 and outside:
+        venv = VecFrameStack(venv, cfg.frame_stack)
     if cfg.normalize:
         venv = VecNormalize(
             venv, norm_obs=True, norm_reward=training, clip_obs=10.0, training=training
         )
-    if cfg.frame_stack > 1:
+    if cfg.frame_stack > 1 and not outside:
         venv = VecFrameStack(venv, cfg.frame_stack)
     return venv
 
@@ -173,7 +187,7 @@ def train(
         if cfg.normalize and stats.exists():
             norm = model.get_vec_normalize_env()
             venv = VecNormalize.load(str(stats), norm.venv)
-            if cfg.frame_stack > 1:
+            if cfg.frame_stack > 1 and not normalize_outside_stack(cfg):
                 venv = VecFrameStack(venv, cfg.frame_stack)
             model.set_env(venv)
         done_steps = model.num_timesteps

@@ -94,12 +94,19 @@ class TrainedPolicy:
         episode_start: Any = None,
         deterministic: bool = True,
     ) -> tuple[np.ndarray, Any]:
-        obs = np.asarray(observation, dtype=np.float32)
-        if self.normalization is not None:
-            obs = self.normalization.normalize_obs(obs)
+        raw = np.asarray(observation)
+        obs = raw.astype(np.float32)
         k = self.frame_stack(obs.shape[-1])
+        rms = self.obs_rms
+        # statistics of the stacked observations: VecNormalize(VecFrameStack(env)), as
+        # off-policy training orders them; otherwise VecFrameStack(VecNormalize(env))
+        stacked_stats = k > 1 and rms is not None and rms.mean.shape[-1] == k * obs.shape[-1]
+        if self.normalization is not None and not stacked_stats:
+            obs = self.normalization.normalize_obs(obs)
         if k > 1:
-            obs = self._stacked(np.asarray(observation), obs, k, episode_start)
+            obs = self._stacked(raw, obs, k, episode_start)
+            if stacked_stats:
+                obs = self.normalization.normalize_obs(obs)
         return self.model.predict(obs, state, episode_start, deterministic)
 
     def _stacked(

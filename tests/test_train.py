@@ -383,3 +383,45 @@ def test_a_frame_stack_trains_and_plays_as_sb3s_own_wrappers_stack_it(tmp_path) 
     obs, _ = mine.reset(seed=4)
     first, _ = plain.predict(obs)
     assert np.array_equal(first, policy.predict(obs, None, np.array([True]))[0])
+
+
+def test_an_off_policy_frame_stack_trains_and_plays_as_its_wrappers_in_their_order(
+    tmp_path,
+) -> None:
+    """Off-policy training stacks first and normalises the stacks (their replay buffer
+    stores VecNormalize's original observations, so those must be stacked: the other
+    order failed at the first step with a shape error); the loaded policy normalises
+    its own stack with those statistics and acts as the model on
+    VecNormalize(VecFrameStack(...)), across an episode's end."""
+    import numpy as np
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecFrameStack, VecNormalize
+
+    from rehab_gym.agents.trained import TrainedPolicy
+    from rehab_gym.envs.rehab_circle_v1 import RehabCircleV1Env
+
+    data = {**TINY, "algo": "tqc", "env_id": "RehabCircle-v1", "total_timesteps": 64,
+            "frame_stack": 3, "env": {"session_s": 1.0},
+            "hyperparameters": {"learning_starts": 16, "batch_size": 16,
+                                "buffer_size": 200}}  # fmt: skip
+    train(TrainConfig.load(write(tmp_path, data)), tmp_path / "run", progress_bar=False)
+    policy = TrainedPolicy.load("tqc", tmp_path / "run" / "model.zip")
+    assert policy.obs_rms.mean.shape == (3 * 23,) and policy.frame_stack(23) == 3
+    mine = RehabCircleV1Env(patients="validation-001", session_s=1.0)
+    stack = VecFrameStack(
+        DummyVecEnv([lambda: RehabCircleV1Env(patients="validation-001", session_s=1.0)]), 3
+    )
+    theirs = VecNormalize.load(str(tmp_path / "run" / "model_vecnormalize.pkl"), stack)
+    theirs.training, theirs.norm_reward = False, False
+    theirs.seed(4)
+    stacked = theirs.reset()
+    obs, _ = mine.reset(seed=4)
+    start = True
+    for _ in range(15):  # 10 decisions a session: the second episode starts at step 10
+        a_mine, _ = policy.predict(obs, None, np.array([start]))
+        a_theirs, _ = policy.model.predict(stacked, deterministic=True)
+        assert np.array_equal(a_mine, a_theirs[0])
+        obs, _, terminated, truncated, _ = mine.step(a_mine)
+        stacked, _, _, _ = theirs.step(a_theirs)
+        start = terminated or truncated
+        if start:
+            obs, _ = mine.reset()
