@@ -16,6 +16,8 @@ ENV_TESTS := tests/test_env.py tests/test_env_v1.py tests/test_env_properties.py
 LINT_PATHS := rehab_gym agents tests
 # the agent compared: the checkpoint with the best validation return (training keeps it)
 MODEL := models/ppo_rehab_circle/best/best_model.zip
+# the v1 agent compared: the best of the trained seeds by validation return (README)
+V1_MODEL := models/ppo_stack_rehab_circle_v1/seed_2/best/best_model.zip
 export MUJOCO_GL ?= egl
 
 .PHONY: venv system-deps demo test test-slow test-oldest warm mutation lint format bench clean
@@ -51,7 +53,7 @@ warm: $(STAMP)
 
 demo: $(STAMP) warm
 	$(BIN)/rehab-gym compare --env RehabCircle-v1 --patients test \
-		--policies fixed,population,baseline,dwell,bo,esc,oracle \
+		--policies fixed,population,baseline,dwell,bo,esc,oracle,ppo:$(V1_MODEL) \
 		--plots out/compare_v1 --out out/compare_v1.json
 	$(BIN)/rehab-gym compare --patients test \
 		--policies fixed,baseline,oracle,ppo:$(MODEL) \

@@ -197,17 +197,33 @@ def test_trained_model_round_trips_exactly(tmp_path) -> None:
         _round_trip(model_path, tmp_path)
 
 
-def _round_trip(model_path, tmp_path) -> None:
+@pytest.mark.parametrize("algo, run", [("ppo", "ppo_stack_rehab_circle_v1"),
+                                        ("tqc", "tqc_rehab_circle_v1")])  # fmt: skip
+def test_the_committed_v1_agents_load_and_round_trip_exactly(tmp_path, algo, run) -> None:
+    """Every seed's best v1 model (what the README's comparison plays): it loads with
+    its statistics, takes the 23-entry observation and acts alike after a save."""
+    from pathlib import Path
+
+    folder = Path(__file__).resolve().parents[1] / "models" / run
+    seeds = sorted(folder.glob("seed_*/best/best_model.zip"))
+    assert len(seeds) >= 3, f"{folder}: fewer than 3 seeds"
+    for model_path in seeds:
+        _round_trip(model_path, tmp_path, algo, obs_dim=23, action_dim=3)
+
+
+def _round_trip(model_path, tmp_path, algo="ppo", obs_dim=24, action_dim=4) -> None:
     from rehab_gym.agents.trained import TrainedPolicy
 
-    policy = TrainedPolicy.load("ppo", model_path)
-    obs = np.random.default_rng(0).uniform(-1, 1, (16, 24)).astype(np.float32)
+    policy = TrainedPolicy.load(algo, model_path)
+    obs = np.random.default_rng(0).uniform(-1, 1, (16, obs_dim)).astype(np.float32)
+    t = 1.0 / 600  # not a session's start, so a stacked policy keeps one history a row
+    obs[:, -1] = t
     actions, _ = policy.predict(obs)
     copy = tmp_path / "copy.zip"
     policy.model.save(str(copy))
     (tmp_path / "copy_vecnormalize.pkl").write_bytes(
         model_path.with_name(f"{model_path.stem}_vecnormalize.pkl").read_bytes()
     )
-    again, _ = TrainedPolicy.load("ppo", copy).predict(obs)
-    assert actions.shape == (16, 4) and np.array_equal(actions, again)
+    again, _ = TrainedPolicy.load(algo, copy).predict(obs)
+    assert actions.shape == (16, action_dim) and np.array_equal(actions, again)
     assert policy.obs_rms is not None  # the normalisation statistics came with it
