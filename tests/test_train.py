@@ -365,19 +365,7 @@ def test_a_frame_stack_trains_and_plays_as_sb3s_own_wrappers_stack_it(tmp_path) 
     )
     theirs.training, theirs.norm_reward = False, False
     theirs = VecFrameStack(theirs, 3)
-    theirs.seed(4)
-    stacked = theirs.reset()
-    obs, _ = mine.reset(seed=4)
-    start = True
-    for _ in range(15):  # 10 decisions a session: the second episode starts at step 10
-        a_mine, _ = policy.predict(obs, None, np.array([start]))
-        a_theirs, _ = policy.model.predict(stacked, deterministic=True)
-        assert np.array_equal(a_mine, a_theirs[0])
-        obs, _, terminated, truncated, _ = mine.step(a_mine)
-        stacked, _, _, _ = theirs.step(a_theirs)
-        start = terminated or truncated
-        if start:
-            obs, _ = mine.reset()
+    _acts_as_the_model_on(policy, mine, theirs)
     # without episode_start, the session time 0 marks the episode's start
     plain = TrainedPolicy.load("ppo", tmp_path / "run" / "model.zip")
     obs, _ = mine.reset(seed=4)
@@ -393,7 +381,6 @@ def test_an_off_policy_frame_stack_trains_and_plays_as_its_wrappers_in_their_ord
     order failed at the first step with a shape error); the loaded policy normalises
     its own stack with those statistics and acts as the model on
     VecNormalize(VecFrameStack(...)), across an episode's end."""
-    import numpy as np
     from stable_baselines3.common.vec_env import DummyVecEnv, VecFrameStack, VecNormalize
 
     from rehab_gym.agents.trained import TrainedPolicy
@@ -412,11 +399,20 @@ def test_an_off_policy_frame_stack_trains_and_plays_as_its_wrappers_in_their_ord
     )
     theirs = VecNormalize.load(str(tmp_path / "run" / "model_vecnormalize.pkl"), stack)
     theirs.training, theirs.norm_reward = False, False
+    _acts_as_the_model_on(policy, mine, theirs)
+
+
+def _acts_as_the_model_on(policy, mine, theirs) -> None:
+    """``policy`` on the bare env ``mine`` takes, step for step, the actions its model
+    takes on SB3's wrappers ``theirs`` over the same sessions, across an episode's end
+    (10 decisions a session: the second episode starts at step 10)."""
+    import numpy as np
+
     theirs.seed(4)
     stacked = theirs.reset()
     obs, _ = mine.reset(seed=4)
     start = True
-    for _ in range(15):  # 10 decisions a session: the second episode starts at step 10
+    for _ in range(15):
         a_mine, _ = policy.predict(obs, None, np.array([start]))
         a_theirs, _ = policy.model.predict(stacked, deterministic=True)
         assert np.array_equal(a_mine, a_theirs[0])
