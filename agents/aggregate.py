@@ -174,7 +174,7 @@ def adaptation(
     (``None`` without the reference), and, against every other method, the mean paired
     difference of ``gap_closed`` over patients with its 95 % t-interval (the method's
     seeds averaged per patient first; patients without ``gap_closed`` left out)."""
-    from scipy import stats
+    from rehab_gym.agents.compare import mean_ci95
 
     cells: dict[str, dict[str, list[Mapping[str, Any]]]] = {}
     names: dict[str, str] = {}
@@ -213,13 +213,9 @@ def adaptation(
             if other == method:
                 continue
             common = [p for p in gaps[method] if p in gaps[other]]
-            d = np.array([gaps[method][p] - gaps[other][p] for p in common])
-            if len(d) < 2:
+            if len(common) < 2:
                 continue
-            half = float(stats.t.ppf(0.975, len(d) - 1) * np.std(d, ddof=1) / np.sqrt(len(d)))
-            mean = float(np.mean(d))
-            entry["paired_gap_closed"][other] = {
-                "mean": mean, "ci95": [mean - half, mean + half], "n": len(d),
-            }  # fmt: skip
+            mean, ci = mean_ci95([gaps[method][p] - gaps[other][p] for p in common])
+            entry["paired_gap_closed"][other] = {"mean": mean, "ci95": list(ci), "n": len(common)}
         out[method] = entry
     return out
