@@ -237,11 +237,11 @@ def test_population_centre_origin_effort_is_at_the_grid_point_nearest_the_origin
 
 def test_population_centre_needs_a_stack_of_maps() -> None:
     axes = [np.array([0.0, 1.0])] * 3
-    with pytest.raises(ValueError, match="at least one effort map"):
+    with pytest.raises(ValueError, match=r"^population_center needs at least one effort map \(nx, ny, nz\)$"):
         population_center(axes, [], [])
-    with pytest.raises(ValueError, match="at least one effort map"):
+    with pytest.raises(ValueError, match=r"^population_center needs at least one effort map \(nx, ny, nz\)$"):
         population_center(axes, [np.ones((2, 2))], ["a"])
-    with pytest.raises(ValueError, match="at least one effort map"):
+    with pytest.raises(ValueError, match=r"^population_center needs at least one effort map \(nx, ny, nz\)$"):
         population_center(axes, np.zeros((0, 2, 2, 2)), [])
     # one map alone is its own mean
     m = np.ones((2, 2, 2))
@@ -510,3 +510,135 @@ def test_slow_circles_are_valid_and_only_non_positive_speeds_refused() -> None:
     for bad in (0.0, -1.0, float("nan"), float("inf")):
         with pytest.raises(ValueError, match="omega must be a positive number"):
             CircleEvaluator(DEFAULT_PATIENT, omega=bad)
+
+
+# -- the defaults and corners the first mutation runs left open ---------------------------
+
+
+def test_the_documented_defaults_of_the_evaluator_and_the_session_search(
+    session_landscape,
+) -> None:
+    """Two periods measured and seed 0 for the evaluator; seed 0 and three levels (the
+    grid step halved twice) for the session search, each seen in what it returns."""
+    ev = CircleEvaluator(DEFAULT_PATIENT)
+    assert (ev.periods, ev.seed, ev.warmup_s) == (2, 0, 0.4)
+    asked, state = session_landscape
+    minimum = np.array([0.0063, 0.0291, -0.0071])
+    state["f"] = Bowl(minimum).effort
+    start = (-0.02, -0.06, 0.015)
+    default = session_oracle(DEFAULT_PATIENT, start=start)
+    assert default.seed == 0
+    by_level = {n: session_oracle(DEFAULT_PATIENT, start=start, levels=n).center for n in (2, 3, 4)}
+    assert len(set(by_level.values())) == 3  # the levels give three different centres
+    assert default.center == by_level[3]
+
+
+def test_the_sessions_are_of_the_patient_asked_for(monkeypatch) -> None:
+    """The search's environment plays the given patient, not one drawn from a set."""
+    seen: list[str] = []
+
+    def fake(env, center, seed):  # type: ignore[no-untyped-def]
+        env.reset(seed=seed)
+        seen.append(env.patient.patient_id)
+        return 1.0, 1.0
+
+    monkeypatch.setattr(oracle, "session_effort", fake)
+    patient = get_patient("test-003")
+    session_oracle(patient, start=(0.0, 0.0, 0.0), levels=1, seed=2)
+    assert seen and set(seen) == {"test-003"}
+
+
+def test_the_search_minimises_the_true_effort_not_the_observed_n_emg(monkeypatch) -> None:
+    """Where N_EMG orders the centres the other way round, the oracle still follows the
+    ground truth (it is the ground truth of the comparison)."""
+    bowl = Bowl((0.01, 0.0325, -0.00875))
+
+    def fake(env, center, seed):  # type: ignore[no-untyped-def]
+        e = bowl.effort(center)
+        return e, 10.0 - e
+
+    monkeypatch.setattr(oracle, "session_effort", fake)
+    res = session_oracle(DEFAULT_PATIENT, start=(0.0, 0.0, 0.0), levels=1)
+    assert res.center == pytest.approx((0.01, 0.0325, -0.00875), abs=1e-12)
+    assert res.effort_truth == pytest.approx(1.0)
+    assert res.n_emg_mvc == pytest.approx(9.0)
+
+
+def test_the_session_oracle_lies_on_the_nanometre(session_landscape) -> None:
+    """A start given finer than a nanometre is searched and reported at its rounding."""
+    asked, state = session_landscape
+    state["f"] = Bowl((0.0, 0.0, 0.0)).effort
+    res = session_oracle(DEFAULT_PATIENT, start=(1.2e-10, -3e-11, 0.0), levels=1)
+    assert res.center == (0.0, 0.0, 0.0)
+    assert (0.0, 0.0, 0.0) in asked and res.evaluations == 7
+
+
+def test_a_start_of_exact_numbers_is_searched_as_floats(session_landscape) -> None:
+    from fractions import Fraction
+
+    asked, state = session_landscape
+    state["f"] = Bowl((0.01, 0.0, 0.0)).effort
+    res = session_oracle(DEFAULT_PATIENT, start=(Fraction(0), Fraction(0), Fraction(0)), levels=1)
+    assert res.center == pytest.approx((0.01, 0.0, 0.0), abs=1e-12)
+
+
+def test_a_flat_session_landscape_ends_the_search_at_its_start(session_landscape) -> None:
+    """Only strictly better centres are taken, in the compass and in the restarts: on a
+    flat landscape the start and its six grid neighbours are asked, and the start kept."""
+    asked, state = session_landscape
+    state["f"] = lambda c: 1.0
+    res = session_oracle(DEFAULT_PATIENT, start=(0.0, 0.0, 0.0), levels=1)
+    assert res.center == (0.0, 0.0, 0.0)
+    assert res.evaluations == len(asked) == 7
+
+
+def test_a_restart_takes_the_best_of_several_better_grid_neighbours(session_landscape) -> None:
+    """As the restart test above, with a second grid neighbour of the finer minimum
+    (+5, +16.25, 0) mm better than it (0.3 against 0.5) but worse than (+15, 0, 0) mm
+    (0.1): the search restarts from the best of the two."""
+    _asked, state = session_landscape
+    g = {-20: 2.0, -15: 2.0, -10: 2.0, -5: 2.0, 0: 1.0, 5: 0.5, 10: 2.0, 15: 0.1, 20: 0.3}
+
+    def effort(c: np.ndarray) -> float:
+        x_mm, y_mm = round(float(c[0]) * 1e3), float(c[1]) * 1e3
+        if x_mm == 5 and abs(y_mm - 16.25) < 1e-6:
+            return 0.3 + abs(float(c[2]))
+        return g[x_mm] + abs(float(c[1])) + abs(float(c[2]))
+
+    state["f"] = effort
+    res = session_oracle(DEFAULT_PATIENT, start=(0.0, 0.0, 0.0), levels=2)
+    assert res.center == pytest.approx((0.015, 0.0, 0.0), abs=1e-12)
+    assert res.effort_truth == pytest.approx(0.1)
+
+
+def test_the_compass_search_keeps_moving_at_a_level_until_no_neighbour_is_better() -> None:
+    """On a coupled bowl (x and y correlated) one pass over the axes is not enough: a
+    move in y makes a move in x pay again. The search must go on at each level until no
+    neighbour at that level's step is better, so at the end none of the six neighbours
+    at the last step beats the oracle."""
+
+    class Valley(Bowl):
+        def effort(self, center) -> float:  # type: ignore[no-untyped-def]
+            u = (np.asarray(center, dtype=float) - self.minimum) / self.scale
+            return 1.0 + u[0] ** 2 + u[1] ** 2 + 1.2 * u[0] * u[1] + u[2] ** 2
+
+    valley = Valley((0.011, 0.024, 0.0))
+    grid = (3, 3, 3)
+    emap = effort_map(DEFAULT_PATIENT, grid=grid, refine_levels=2, evaluator=valley)
+    last = (REGION_HI - REGION_LO) / (np.array(grid) - 1) / 2**2
+    best = np.array(emap.oracle.center)
+    for axis in range(3):
+        for sign in (-1.0, 1.0):
+            n = best.copy()
+            n[axis] = np.clip(n[axis] + sign * last[axis], REGION_LO[axis], REGION_HI[axis])
+            assert valley.effort(best) <= valley.effort(n), (axis, sign, best)
+
+
+def test_a_worker_maps_its_own_patient_with_its_own_arguments(monkeypatch) -> None:
+    """What each process of :func:`effort_maps` runs: the effort map of the patient and
+    keyword arguments it is handed."""
+    calls = []
+    monkeypatch.setattr(oracle, "effort_map", lambda p, **kw: calls.append((p, kw)) or "map")
+    patient = get_patient("validation-001")
+    assert oracle._oracle_of((patient, {"grid": (2, 2, 2), "seed": 5})) == "map"
+    assert calls == [(patient, {"grid": (2, 2, 2), "seed": 5})]
