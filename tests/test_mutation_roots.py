@@ -89,3 +89,110 @@ def test_newton_from_the_centres_is_all_when_it_stays_in_the_boxes(monkeypatch) 
     t = _subdivision._refine(Q, 0.5 * (lo + hi), lo, hi)
     assert calls == [80]
     np.testing.assert_allclose(t, [[0.4], [-0.4], [0.0]], atol=1e-12)
+
+
+# -- the one-dimensional search (companion-matrix roots of the derivative) ------------------
+
+
+def test_a_one_dimensional_quadratic_has_its_vertex_as_the_only_critical_point() -> None:
+    """q(x) = 2 (x - 0.3)^2 + 1 on [-1, 2]: a linear derivative, one root, the minimum."""
+    from rehab_gym.effort import search_critical_points
+
+    q = NestedPolynomial([2 * 0.09 + 1, -2 * 2 * 0.3, 2.0])
+    result = search_critical_points(q, -1.0, 2.0)
+    assert result.method == "companion_roots" and result.complete
+    [p] = result.points
+    assert p.kind == "minimum" and p.point[0] == pytest.approx(0.3, abs=1e-12)
+    assert p.value == pytest.approx(1.0, abs=1e-12)
+
+
+@pytest.mark.parametrize("upper", [2.0, 1.5])
+def test_a_one_dimensional_critical_point_on_the_boxs_face_is_included(upper) -> None:
+    """q(x) = (x - 1.5)^2 (x + 3): q'(x) = (x - 1.5)(3x + 4.5), critical points at +1.5
+    and -1.5. On [0, upper] only the minimum at 1.5 lies in the box; with upper = 1.5 it
+    is on the box's face (u = 1 exactly in the search's coordinates) and is still listed."""
+    from rehab_gym.effort import search_critical_points
+
+    c = np.polynomial.polynomial.polyfromroots([1.5, 1.5, -3.0])  # (x - 1.5)^2 (x + 3)
+    q = NestedPolynomial(c)
+    roots = np.roots(np.polynomial.polynomial.polyder(c)[::-1]).real
+    inside = sorted(r for r in roots if 0.0 <= r <= upper)
+    assert inside == pytest.approx([1.5])
+    [p] = search_critical_points(q, 0.0, upper).points
+    assert p.kind == "minimum" and p.point[0] == pytest.approx(1.5, abs=1e-9)
+
+
+@pytest.mark.parametrize(
+    "real_roots, pair",
+    [((0.25,), (-0.3, 0.4)), ((-0.6, 0.5), (0.1, 0.05)), ((), (0.2, 0.9))],
+)
+def test_complex_roots_of_the_derivative_are_not_critical_points(real_roots, pair) -> None:
+    """A derivative with a complex pair a +- bi (b well above the 1e-6 tolerance) has only
+    its real roots as critical points, however close the pair lies to the real axis."""
+    from rehab_gym.effort import search_critical_points
+
+    a, b = pair
+    d = np.polynomial.polynomial.polyfromroots([*real_roots, complex(a, b), complex(a, -b)]).real
+    q = NestedPolynomial(np.polynomial.polynomial.polyint(d))
+    result = search_critical_points(q, -1.0, 1.0)
+    found = sorted(float(p.point[0]) for p in result.points)
+    assert found == pytest.approx(sorted(real_roots), abs=1e-9)
+
+
+def test_a_critical_points_repr_names_each_coordinate() -> None:
+    from rehab_gym.effort import search_critical_points
+
+    c = np.zeros((3, 3))
+    c[0, 0], c[2, 0], c[0, 2], c[1, 0], c[0, 1] = 1.0, 1.0, 1.0, -0.2, 0.5  # min (0.1, -0.25)
+    q = NestedPolynomial(c, variables=("x", "y"))
+    [p] = search_critical_points(q, [-1, -1], [1, 1]).points
+    assert repr(p) == "CriticalPoint(x=+0.1, y=-0.25; value=0.9275, kind='minimum')"
+
+
+def test_the_incomplete_search_warning_points_at_the_caller() -> None:
+    from rehab_gym.effort import list_critical_points
+
+    with pytest.warns(RuntimeWarning, match="not proved complete") as caught:
+        list_critical_points(NestedPolynomial([5.0]), -1, 1)
+    assert [w.filename for w in caught] == [__file__]
+
+
+# -- gradient_roots: its count of boxes and its own defaults ---------------------------------
+
+
+def _two_wells() -> NestedPolynomial:
+    """q(u, v) = (u^2 - 0.25)^2 + v^2: minima at (+-0.5, 0), a saddle at (0, 0)."""
+    c = np.zeros((5, 3))
+    c[0, 0], c[2, 0], c[4, 0], c[0, 2] = 0.0625, -0.5, 1.0, 1.0
+    return NestedPolynomial(c)
+
+
+def test_the_count_of_boxes_is_every_box_the_enclosures_were_computed_for(monkeypatch) -> None:
+    """n_boxes, against a spy on the Bernstein enclosures: every box examined gets the
+    enclosure of the first gradient component, once, before anything else is decided."""
+    from rehab_gym.effort import _tensor
+
+    q = _two_wells()
+    first = q.derivative(0).coefficients
+    sizes: list[int] = []
+    real = _tensor.bernstein_bounds
+
+    def spy(c, lo, hi):  # type: ignore[no-untyped-def]
+        if c.shape == first.shape and np.array_equal(c, first):
+            sizes.append(lo.shape[0])
+        return real(c, lo, hi)
+
+    monkeypatch.setattr(_tensor, "bernstein_bounds", spy)
+    roots = _subdivision.gradient_roots(q)
+    assert len(sizes) > 2  # the search bisected several times
+    assert roots.n_boxes == sum(sizes)
+    found = sorted(map(tuple, np.round(roots.certified, 12)))
+    assert found == [(-0.5, 0.0), (0.0, 0.0), (0.5, 0.0)]
+
+
+def test_by_default_the_search_resolves_what_needs_a_few_bisections() -> None:
+    """The documented defaults (boxes down to 1e-7 wide, 200 000 boxes): the two wells
+    need boxes far narrower than the first, and every root is certified."""
+    roots = _subdivision.gradient_roots(_two_wells())
+    assert roots.n_unresolved_boxes == 0 and roots.unresolved_roots.shape == (0, 2)
+    assert roots.certified.shape == (3, 2)
