@@ -235,13 +235,16 @@ def test_population_centre_origin_effort_is_at_the_grid_point_nearest_the_origin
     assert pc.patients == ("a", "b")
 
 
+NEEDS_MAPS = r"^population_center needs at least one effort map \(nx, ny, nz\)$"
+
+
 def test_population_centre_needs_a_stack_of_maps() -> None:
     axes = [np.array([0.0, 1.0])] * 3
-    with pytest.raises(ValueError, match=r"^population_center needs at least one effort map \(nx, ny, nz\)$"):
+    with pytest.raises(ValueError, match=NEEDS_MAPS):
         population_center(axes, [], [])
-    with pytest.raises(ValueError, match=r"^population_center needs at least one effort map \(nx, ny, nz\)$"):
+    with pytest.raises(ValueError, match=NEEDS_MAPS):
         population_center(axes, [np.ones((2, 2))], ["a"])
-    with pytest.raises(ValueError, match=r"^population_center needs at least one effort map \(nx, ny, nz\)$"):
+    with pytest.raises(ValueError, match=NEEDS_MAPS):
         population_center(axes, np.zeros((0, 2, 2, 2)), [])
     # one map alone is its own mean
     m = np.ones((2, 2, 2))
@@ -522,7 +525,7 @@ def test_the_documented_defaults_of_the_evaluator_and_the_session_search(
     grid step halved twice) for the session search, each seen in what it returns."""
     ev = CircleEvaluator(DEFAULT_PATIENT)
     assert (ev.periods, ev.seed, ev.warmup_s) == (2, 0, 0.4)
-    asked, state = session_landscape
+    _asked, state = session_landscape
     minimum = np.array([0.0063, 0.0291, -0.0071])
     state["f"] = Bowl(minimum).effort
     start = (-0.02, -0.06, 0.015)
@@ -576,7 +579,7 @@ def test_the_session_oracle_lies_on_the_nanometre(session_landscape) -> None:
 def test_a_start_of_exact_numbers_is_searched_as_floats(session_landscape) -> None:
     from fractions import Fraction
 
-    asked, state = session_landscape
+    _asked, state = session_landscape
     state["f"] = Bowl((0.01, 0.0, 0.0)).effort
     res = session_oracle(DEFAULT_PATIENT, start=(Fraction(0), Fraction(0), Fraction(0)), levels=1)
     assert res.center == pytest.approx((0.01, 0.0, 0.0), abs=1e-12)
