@@ -286,9 +286,12 @@ def session_oracle(
 
     The search starts at ``start`` (default: the least-effort point of the patient's
     :data:`SESSION_ORACLE_GRID` effort map) with one grid step per axis, halves the
-    step ``levels - 1`` times, and ends only when no centre one grid step away on any
-    axis is better (if one is, the search restarts from it), so the oracle is never
-    beaten by its grid neighbours.
+    step ``levels - 1`` times, and ends when no centre one grid step away on any axis is
+    better; if one is, the search restarts from the best of them. It restarts at most 20
+    times: within that the oracle is never beaten by its grid neighbours, and after the
+    20th restart it returns that restart's centre unrefined (a landscape built to need
+    32 restarts shows it, ``tests/test_mutation_oracle.py``; the committed oracles took
+    at most 43 sessions each).
     """
     from rehab_gym.envs.rehab_circle_v1 import RehabCircleV1Env
 

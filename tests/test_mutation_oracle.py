@@ -645,3 +645,39 @@ def test_a_worker_maps_its_own_patient_with_its_own_arguments(monkeypatch) -> No
     patient = get_patient("validation-001")
     assert oracle._oracle_of((patient, {"grid": (2, 2, 2), "seed": 5})) == "map"
     assert calls == [(patient, {"grid": (2, 2, 2), "seed": 5})]
+
+
+def test_the_session_search_restarts_at_most_twenty_times(session_landscape) -> None:
+    """A landscape built to need 32 restarts. Centres are counted in quarter grid steps
+    from the region's lower corner. The path T0, F0, T1, F1, ... costs less at every
+    point, and every other centre costs more than any point of it:
+    * F_k is T_k one quarter step up in y: only the last level (quarter steps) finds it;
+    * T_(k+1) is F_k one grid step along x or z, round a cycle of six (x, z) columns
+      (0,0) (4,0) (8,0) (8,4) (4,4) (0,4): only the restart's check of the grid
+      neighbours finds it, and no column comes back within four steps of y.
+    The search stops after its 20th restart, at T_20, whose finer neighbour F_20 is
+    still better: the oracle is only guaranteed against its grid neighbours when it
+    needs fewer restarts (the committed oracles took at most 43 sessions)."""
+    _asked, state = session_landscape
+    lo = REGION_LO
+    quarter = (REGION_HI - REGION_LO) / (np.array(SESSION_ORACLE_GRID) - 1) / 4
+    cycle = [(0, 0), (4, 0), (8, 0), (8, 4), (4, 4), (0, 4)]
+    path: list[tuple[int, int, int]] = []
+    for k in range(32):
+        x, z = cycle[k % 6]
+        path += [(x, k, z), (x, k + 1, z)]  # T_k, F_k
+    x, z = cycle[32 % 6]
+    path.append((x, 32, z))  # T_32, the end
+    rank = {p: i for i, p in enumerate(path)}
+
+    def effort(c: np.ndarray) -> float:
+        idx = (c - lo) / quarter
+        key = tuple(int(v) for v in np.round(idx))
+        assert np.allclose(idx, key, atol=1e-6), c
+        return 1000.0 - rank[key] if key in rank else 1e6  # type: ignore[index]
+
+    state["f"] = effort
+    res = session_oracle(DEFAULT_PATIENT, start=tuple(lo), levels=3)
+    t20 = np.array(path[2 * 20])
+    assert res.center == pytest.approx(tuple(lo + quarter * t20), abs=1e-12)
+    assert effort(lo + quarter * np.array(path[2 * 20 + 1])) < res.effort_truth
