@@ -196,3 +196,41 @@ def test_by_default_the_search_resolves_what_needs_a_few_bisections() -> None:
     roots = _subdivision.gradient_roots(_two_wells())
     assert roots.n_unresolved_boxes == 0 and roots.unresolved_roots.shape == (0, 2)
     assert roots.certified.shape == (3, 2)
+
+
+def test_a_box_is_excluded_when_any_one_gradient_component_cannot_vanish() -> None:
+    """q(u, v) = u: the gradient (1, 0) never vanishes, though its second component is 0
+    everywhere. The first enclosure excludes the whole box at once."""
+    c = np.zeros((2, 2))
+    c[1, 0] = 1.0
+    roots = _subdivision.gradient_roots(NestedPolynomial(c))
+    assert roots.n_boxes == 1 and roots.n_unresolved_boxes == 0
+    assert roots.certified.shape == (0, 2) and roots.unresolved_roots.shape == (0, 2)
+
+
+@pytest.mark.parametrize("max_boxes", [7, 20, 34])
+def test_the_box_budget_is_never_exceeded(max_boxes) -> None:
+    """``max_boxes`` is the most boxes examined in all; a search it cuts short leaves the
+    rest unresolved (the two wells need 35 boxes in all)."""
+    roots = _subdivision.gradient_roots(_two_wells(), max_boxes=max_boxes)
+    assert roots.n_boxes <= max_boxes
+    assert roots.n_unresolved_boxes > 0
+
+
+def test_separate_degenerate_points_are_separate_unresolved_regions() -> None:
+    """q(u) = ((u - 0.5)(u + 0.4))^4: its derivative has triple zeros at 0.5 and -0.4
+    (degenerate minima, never certified) and a simple one at 0.05 (the maximum between).
+    The unresolved boxes form two regions, one round each degenerate point, and Newton's
+    method from each region's boxes ends at that region's point."""
+    f = np.polynomial.polynomial.polyfromroots([0.5, -0.4])
+    roots = _subdivision.gradient_roots(NestedPolynomial(np.polynomial.polynomial.polypow(f, 4)))
+    np.testing.assert_allclose(roots.certified, [[0.05]], atol=1e-12)
+    assert len(roots.regions) == 2
+    for k, point in enumerate(sorted([-0.4, 0.5])):
+        lo, hi = sorted(roots.regions, key=lambda r: float(r[0][0]))[k]
+        assert lo[0] <= point <= hi[0] and hi[0] - lo[0] < 1e-3
+    for label in (0, 1):
+        ends = roots.unresolved_roots[roots.unresolved_labels == label, 0]
+        target = -0.4 if ends.mean() < 0 else 0.5
+        np.testing.assert_allclose(ends, target, atol=1e-4)
+    assert set(np.unique(roots.unresolved_labels)) == {0, 1}
