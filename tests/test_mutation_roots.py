@@ -234,3 +234,77 @@ def test_separate_degenerate_points_are_separate_unresolved_regions() -> None:
         target = -0.4 if ends.mean() < 0 else 0.5
         np.testing.assert_allclose(ends, target, atol=1e-4)
     assert set(np.unique(roots.unresolved_labels)) == {0, 1}
+
+
+def test_each_region_gets_at_most_eight_newton_starts_within_the_budget() -> None:
+    """Up to 8 starts a region, and never more than ``max_newton`` in all while each
+    region still gets one (2 regions: 8 + 8 by default, 1 + 1 for a budget of 2 or 3)."""
+    f = np.polynomial.polynomial.polyfromroots([0.5, -0.4])
+    q = NestedPolynomial(np.polynomial.polynomial.polypow(f, 4))
+    for max_newton, per in [(4096, 8), (16, 8), (15, 7), (3, 1), (2, 1)]:
+        roots = _subdivision.gradient_roots(q, max_newton=max_newton)
+        counts = np.bincount(roots.unresolved_labels)
+        assert counts.tolist() == [per, per], max_newton
+        assert roots.unresolved_roots.shape == (2 * per, 1)
+
+
+def test_the_bounds_of_a_two_dimensional_unresolved_region_are_per_axis() -> None:
+    """q(u, v) = (u - 0.3)^4 + (v + 0.6)^4: one degenerate minimum; its region's corners
+    enclose it on each axis, not the least coordinate on both."""
+    c = np.zeros((5, 5))
+    for k, b in enumerate(np.polynomial.polynomial.polypow([-0.3, 1.0], 4)):
+        c[k, 0] += b
+    for k, b in enumerate(np.polynomial.polynomial.polypow([0.6, 1.0], 4)):
+        c[0, k] += b
+    roots = _subdivision.gradient_roots(NestedPolynomial(c), max_boxes=20_000)
+    [(lo, hi)] = roots.regions
+    assert lo.shape == hi.shape == (2,)
+    assert lo[0] <= 0.3 <= hi[0] and lo[1] <= -0.6 <= hi[1]
+    assert np.all(hi - lo < 0.05)
+
+
+def test_a_degenerate_point_counts_against_the_gradients_sup_over_the_box() -> None:
+    """Points are accepted if their gradient is small against the gradient's largest value
+    over the whole box. q'(u) = (u - 0.2)^3 (u - 1) vanishes at the box's face u = 1, so a
+    scale taken there (0) would refuse every point found only approximately."""
+    from rehab_gym.effort import search_critical_points
+
+    d = np.polynomial.polynomial.polymul(np.polynomial.polynomial.polypow([-0.2, 1.0], 3), [-1, 1])
+    q = NestedPolynomial(np.polynomial.polynomial.polyint(d))
+    result = search_critical_points(q, -1.0, 1.0, method="subdivision")
+    found = sorted(float(p.point[0]) for p in result.points)
+    assert found == pytest.approx([0.2, 1.0], abs=1e-4)
+
+
+def test_duplicates_are_dropped_against_every_kept_root() -> None:
+    """``_deduplicate`` by hand: certified roots closer than 1e-7 (box-scaled, per axis) are
+    one root, whichever earlier root they are near; an unresolved point near a certified
+    root is dropped, and each unresolved region is reported once, by its least gradient."""
+    from rehab_gym.effort.critical_points import _deduplicate
+
+    u = np.array(
+        [
+            [0.1, 0.1],  # 0 certified
+            [0.5, 0.5],  # 1 certified
+            [0.5 + 5e-8, 0.5],  # 2 certified, a duplicate of 1
+            [0.1, 0.1 - 5e-8],  # 3 certified, a duplicate of 0
+            [0.5, 0.5 + 5e-8],  # 4 unresolved, near 1: dropped
+            [-0.7, 0.2],  # 5 unresolved, region 0
+            [-0.7 + 1e-3, 0.2],  # 6 unresolved, region 0, smaller gradient
+            [0.9, -0.9],  # 7 unresolved, region 1
+        ]
+    )
+    certified = np.array([True, True, True, True, False, False, False, False])
+    labels = np.array([-1, -1, -1, -1, 2, 0, 0, 1])
+    g_norm = np.array([1e-12, 2e-12, 3e-12, 4e-12, 1e-13, 5e-10, 1e-10, 1e-9])
+    keep = _deduplicate(u, certified, labels, g_norm)
+    assert sorted(keep.tolist()) == [0, 1, 6, 7]
+
+
+def test_the_companion_method_refuses_a_polynomial_of_two_variables() -> None:
+    from rehab_gym.effort import search_critical_points
+
+    with pytest.raises(ValueError, match=r"^method 'companion_roots' needs a 1-D polynomial$"):
+        search_critical_points(
+            NestedPolynomial(np.ones((2, 2))), [-1, -1], [1, 1], method="companion_roots"
+        )
