@@ -308,3 +308,60 @@ def test_the_companion_method_refuses_a_polynomial_of_two_variables() -> None:
         search_critical_points(
             NestedPolynomial(np.ones((2, 2))), [-1, -1], [1, 1], method="companion_roots"
         )
+
+
+# -- search_critical_points: what it passes on, and what it keeps ----------------------------
+
+
+def test_unresolved_regions_are_reported_in_the_boxs_own_units() -> None:
+    """q(x) = (x - 3)^4 on [2, 5]: a degenerate minimum at x = 3; the region round it,
+    mapped back from the search's [-1, 1] to metres, encloses x = 3 and is narrow."""
+    from rehab_gym.effort import search_critical_points
+
+    q = NestedPolynomial(np.polynomial.polynomial.polypow([-3.0, 1.0], 4))
+    result = search_critical_points(q, 2.0, 5.0, method="subdivision")
+    assert not result.complete
+    [(lo, hi)] = result.unresolved_regions
+    assert lo[0] <= 3.0 <= hi[0] and 0 < hi[0] - lo[0] < 1e-3
+    [p] = result.points
+    assert p.kind == "degenerate" and p.point[0] == pytest.approx(3.0, abs=1e-4)
+
+
+def test_the_companion_method_examines_no_boxes() -> None:
+    from rehab_gym.effort import search_critical_points
+
+    result = search_critical_points(NestedPolynomial([0.0, -3.0, 0.0, 1.0]), -2, 2)
+    assert result.method == "companion_roots"
+    assert (result.n_boxes, result.n_unresolved, result.unresolved_regions) == (0, 0, ())
+
+
+def test_the_subdivisions_width_and_budget_are_the_callers() -> None:
+    from rehab_gym.effort import search_critical_points
+
+    wide = search_critical_points(_two_wells(), [-1, -1], [1, 1], min_width=0.5)
+    assert not wide.complete and wide.n_unresolved > 0
+    short = search_critical_points(_two_wells(), [-1, -1], [1, 1], max_boxes=7)
+    assert not short.complete and short.n_boxes <= 7
+    full = search_critical_points(_two_wells(), [-1, -1], [1, 1])
+    assert full.complete and len(full.points) == 3
+
+
+def test_critical_points_just_outside_the_box_are_left_out() -> None:
+    """q'(x) = (x - 0.3)(x - 1.0000005) on [-1, 1]: the second root is outside the box by
+    5e-7, more than the search's 1e-10; only 0.3 is listed."""
+    from rehab_gym.effort import search_critical_points
+
+    d = np.polynomial.polynomial.polyfromroots([0.3, 1.0 + 5e-7])
+    q = NestedPolynomial(np.polynomial.polynomial.polyint(d))
+    [p] = search_critical_points(q, -1.0, 1.0).points
+    assert p.point[0] == pytest.approx(0.3, abs=1e-12)
+
+
+def test_critical_points_within_rounding_of_the_faces_are_put_on_them() -> None:
+    """q'(x) = x^2 - (1 + 5e-11)^2 on [-1, 1]: roots within 1e-10 outside both faces count
+    as on the box, and are reported on its faces, never outside."""
+    from rehab_gym.effort import search_critical_points
+
+    q = NestedPolynomial(np.polynomial.polynomial.polyint([-((1 + 5e-11) ** 2), 0.0, 1.0]))
+    points = search_critical_points(q, -1.0, 1.0).points
+    assert sorted(float(p.point[0]) for p in points) == [-1.0, 1.0]
