@@ -365,3 +365,62 @@ def test_critical_points_within_rounding_of_the_faces_are_put_on_them() -> None:
     q = NestedPolynomial(np.polynomial.polynomial.polyint([-((1 + 5e-11) ** 2), 0.0, 1.0]))
     points = search_critical_points(q, -1.0, 1.0).points
     assert sorted(float(p.point[0]) for p in points) == [-1.0, 1.0]
+
+
+def test_the_degeneracy_tolerance_is_the_callers() -> None:
+    """q = u^2 + 1e-6 v^2: Hessian eigenvalues 2 and 2e-6. A minimum at the default
+    relative tolerance (1e-9), degenerate at 1e-3."""
+    from rehab_gym.effort import search_critical_points
+
+    c = np.zeros((3, 3))
+    c[2, 0], c[0, 2] = 1.0, 1e-6
+    q = NestedPolynomial(c)
+    [default] = search_critical_points(q, [-1, -1], [1, 1]).points
+    [loose] = search_critical_points(q, [-1, -1], [1, 1], degenerate_rtol=1e-3).points
+    assert (default.kind, loose.kind) == ("minimum", "degenerate")
+
+
+def test_the_result_records_the_box_it_searched() -> None:
+    from rehab_gym.effort import search_critical_points
+
+    for q, lo, hi in [
+        (NestedPolynomial([0.0, -3.0, 0.0, 1.0]), [-2.0], [2.5]),
+        (_two_wells(), [-1.0, -0.5], [1.0, 0.75]),
+    ]:
+        result = search_critical_points(q, lo, hi)
+        np.testing.assert_array_equal(result.lower, lo)
+        np.testing.assert_array_equal(result.upper, hi)
+
+
+def test_a_box_with_one_infinite_corner_is_refused() -> None:
+    for lower, upper in [([0.0, np.nan], [1.0, 1.0]), ([0.0, 0.0], [1.0, np.inf])]:
+        with pytest.raises(ValueError, match=r"^box corners must be finite$"):
+            _subdivision.as_box(2, lower, upper)
+
+
+# -- the polynomial model and its kernels -------------------------------------------------
+
+
+def test_derivatives_and_affine_maps_keep_the_variables_names() -> None:
+    q = NestedPolynomial(np.arange(6.0).reshape(2, 3), variables=("x", "y"))
+    assert q.derivative(0).variables == q.derivative(1).variables == ("x", "y")
+    assert q.compose_affine([2.0, 0.5], [0.1, -0.2]).variables == ("x", "y")
+
+
+def test_a_derivative_along_a_missing_axis_is_refused() -> None:
+    q = NestedPolynomial(np.ones((2, 3)))
+    for axis in (2, -1, 5):
+        with pytest.raises(ValueError, match=rf"^axis must be in \[0, 2\), got {axis}$"):
+            q.derivative(axis)
+
+
+def test_the_tensor_kernels_support_up_to_23_dimensions() -> None:
+    """Axes are named by 24 letters, one of them kept for the contraction: 23 dimensions
+    contract (here all of size 1: the constant 3), 24 are refused with a message."""
+    from rehab_gym.effort import _tensor
+
+    ones = [np.ones((1, 1))] * 23
+    out = _tensor.contract_axes(np.full((1,) * 23, 3.0), ones)
+    assert out.shape == (1,) * 23 and float(out.ravel()[0]) == 3.0
+    with pytest.raises(ValueError, match=r"^at most 23 dimensions are supported$"):
+        _tensor.contract_axes(np.full((1,) * 24, 3.0), [*ones, np.ones((1, 1))])
