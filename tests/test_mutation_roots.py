@@ -424,3 +424,18 @@ def test_the_tensor_kernels_support_up_to_23_dimensions() -> None:
     assert out.shape == (1,) * 23 and float(out.ravel()[0]) == 3.0
     with pytest.raises(ValueError, match=r"^at most 23 dimensions are supported$"):
         _tensor.contract_axes(np.full((1,) * 24, 3.0), [*ones, np.ones((1, 1))])
+
+
+def test_the_model_holds_float_coefficients_whatever_numbers_it_is_given() -> None:
+    from fractions import Fraction
+
+    for given in ([1, 2, 3], [True, False], [Fraction(1, 3), 2, 0.5]):
+        c = NestedPolynomial(given).coefficients
+        assert c.dtype == np.float64 and not c.flags.writeable
+    np.testing.assert_array_equal(NestedPolynomial([Fraction(1, 4), 2]).coefficients, [0.25, 2.0])
+
+
+def test_non_finite_coefficients_are_refused_with_the_message() -> None:
+    for bad in ([1.0, np.nan], [np.inf], [[0.0, -np.inf]]):
+        with pytest.raises(ValueError, match=r"^coefficients must be finite \(no NaN or inf\)$"):
+            NestedPolynomial(bad)
