@@ -8,6 +8,8 @@ them, so the tests force them and compare with roots computed another way
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -150,11 +152,16 @@ def test_a_critical_points_repr_names_each_coordinate() -> None:
 
 
 def test_the_incomplete_search_warning_points_at_the_caller() -> None:
+    import rehab_gym
     from rehab_gym.effort import list_critical_points
 
     with pytest.warns(RuntimeWarning, match="not proved complete") as caught:
         list_critical_points(NestedPolynomial([5.0]), -1, 1)
-    assert [w.filename for w in caught] == [__file__]
+    [w] = caught
+    where = Path(w.filename)
+    assert not where.is_relative_to(Path(rehab_gym.__file__).parent)  # not the library's line
+    if "mutmut" not in where.parts:  # mutation testing's trampoline adds a frame of its own
+        assert w.filename == __file__
 
 
 # -- gradient_roots: its count of boxes and its own defaults ---------------------------------
