@@ -1,0 +1,143 @@
+"""The contest's methods, step by step against their documented equations (written
+against the mutants mutation testing left alive, see docs/mutation.md).
+
+Each test feeds a policy observations it chooses (N_EMG and time at their documented
+places, ``rehab_gym.agents.episodes``) and checks what the policy does against the
+equations of its module docstring, worked out here by hand.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from rehab_gym import paper
+from rehab_gym.agents.esc import ExtremumSeeking
+from rehab_gym.envs.rehab_circle_v1 import OBS_FIELDS
+from rehab_gym.task.action_map import CenterActionMap
+
+SESSION_S, DT = 60.0, 0.1
+
+
+class _Map:
+    """An env stand-in that only hands out its action map, as the policies take it."""
+
+    def __init__(self) -> None:
+        self.action_map = CenterActionMap(paper.admissible_box(), 0.05, SESSION_S, DT)
+
+    @property
+    def unwrapped(self):  # type: ignore[no-untyped-def]
+        return self
+
+
+def _obs(am: CenterActionMap, t: float, n_emg: float, center=(0.0, 0.0, 0.0)) -> np.ndarray:  # type: ignore[no-untyped-def]
+    obs = np.zeros(len(OBS_FIELDS), np.float32)
+    obs[9:12] = am.circle_to_action(np.asarray(center, dtype=float))
+    obs[-3] = n_emg
+    obs[-1] = t / SESSION_S
+    return obs
+
+
+def test_extremum_seeking_follows_its_equations_for_three_decisions() -> None:
+    """Gain 3 (not the default) so that one step moves the estimate visibly; N_EMG 0.2,
+    then 0.5, 0.1, 0.7 and 0.3. By the module docstring, with a = amplitude, f = frequencies:
+    * t = 0: the estimate starts at the origin; the command is it plus a sin(2 pi f dt);
+    * t = dt: the high-pass starts at the first cost (eta = 0.2), so J - eta = 0 and
+      nothing moves;
+    * t = 2 dt: eta = 0.2 + (0.5 - 0.2) dt / tau_hp; g = (2 / a) (0.5 - eta)
+      sin(2 pi f (2 dt - dt / 2 - lag)); grad = g dt / tau_lp; in the unit cube (the
+      region's span s per axis) the estimate moves by -gain * (grad * s) dt, so in
+      metres by -gain * grad * s^2 * dt;
+    * t = 3 dt ... 5 dt: the same with J = 0.1, 0.7, 0.3 and the previous eta and grad
+      (at 2 dt the demodulating sine is sin(0): the lag and half a decision are 2 dt)."""
+    env = _Map()
+    am = env.action_map
+    a = np.array([0.006, 0.012, 0.005])
+    f = np.array([0.2, 0.15, 0.3])
+    gain, tau_hp, tau_lp, lag = 3.0, 2.0, 2.0, 0.15
+    span = np.array([0.04, 0.13, 0.035])  # the centre region for r = 0.05 m
+    np.testing.assert_allclose(am.region.hi - am.region.lo, span, atol=1e-15)
+    esc = ExtremumSeeking(env, amplitude_m=tuple(a), frequencies_hz=tuple(f), gain=gain)
+    assert (esc.tau_hp, esc.tau_lp, esc.lag_s) == (tau_hp, tau_lp, lag)  # the defaults
+
+    action, _ = esc.predict(_obs(am, 0.0, 0.0))
+    c_hat = np.zeros(3)
+    expected = am.circle_to_action(c_hat + a * np.sin(2 * math.pi * f * DT))
+    np.testing.assert_allclose(action, expected, atol=1e-6)
+    np.testing.assert_allclose(esc.estimate(), c_hat, atol=1e-12)
+
+    action, _ = esc.predict(_obs(am, DT, 0.2))
+    eta, grad = float(np.float32(0.2)), np.zeros(3)
+    np.testing.assert_allclose(esc.estimate(), c_hat, atol=1e-12)
+    np.testing.assert_allclose(
+        action, am.circle_to_action(c_hat + a * np.sin(2 * math.pi * f * 2 * DT)), atol=1e-6
+    )
+
+    for k, cost in [(2, 0.5), (3, 0.1), (4, 0.7), (5, 0.3)]:
+        action, _ = esc.predict(_obs(am, k * DT, cost))
+        # the policy reads both from the float32 observation
+        t, cost = float(np.float32(k * DT / SESSION_S)) * SESSION_S, float(np.float32(cost))
+        eta = eta + (cost - eta) * DT / tau_hp
+        g = (2.0 / a) * (cost - eta) * np.sin(2 * math.pi * f * (t - DT / 2 - lag))
+        grad = grad + (g - grad) * DT / tau_lp
+        c_hat = c_hat - gain * grad * span**2 * DT
+        np.testing.assert_allclose(esc.estimate(), c_hat, rtol=0, atol=1e-12)
+        expected = am.circle_to_action(c_hat + a * np.sin(2 * math.pi * f * (t + DT)))
+        np.testing.assert_allclose(action, expected, atol=1e-6)
+    assert np.all(np.abs(c_hat) > 1e-6)  # the estimate did move on every axis
+    path = esc.last_episode.path  # type: ignore[union-attr]
+    assert [p[0] for p in path] == pytest.approx([k * DT for k in range(6)])
+
+
+def test_the_estimate_keeps_the_dithered_centre_in_the_region() -> None:
+    """A huge cost step drives the estimate against the region's faces: it stops one
+    amplitude inside them (per axis), where the dithered centre still fits."""
+    env = _Map()
+    am = env.action_map
+    a = np.array([0.006, 0.012, 0.005])
+    esc = ExtremumSeeking(env, gain=1e6)
+    esc.predict(_obs(am, 0.0, 0.0))
+    esc.predict(_obs(am, DT, 0.0))
+    for k in range(2, 40):
+        esc.predict(_obs(am, k * DT, 50.0 * (-1) ** k))
+    est = esc.estimate()
+    lo, hi = am.region.lo, am.region.hi
+    assert est is not None
+    on_face = np.isclose(est, lo + a, atol=1e-12) | np.isclose(est, hi - a, atol=1e-12)
+    assert on_face.all(), (est, lo + a, hi - a)
+
+
+PER_AXIS = r"^amplitude_m and frequencies_hz need one value per axis \(x, y, z\)$"
+POSITIVE = r"^dither amplitudes and frequencies must be positive$"
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        ({"amplitude_m": (0.006, 0.012)}, PER_AXIS),
+        ({"frequencies_hz": (0.2, 0.15)}, PER_AXIS),
+        ({"amplitude_m": (0.006, 0.0, 0.005)}, POSITIVE),
+        ({"frequencies_hz": (0.2, -0.15, 0.3)}, POSITIVE),
+        ({"frequencies_hz": (0.2, 0.2, 0.3)}, r"^the dither frequencies must be distinct, "
+                                              r"got \(0.2, 0.2, 0.3\)$"),
+        ({"amplitude_m": (0.02, 0.02, 0.02), "frequencies_hz": (0.1, 0.12, 0.14)},
+         r"^the dither's peak speed 26.4 mm/s must stay below the centre's rate limit "
+         r"20.0 mm/s$"),
+    ],
+)  # fmt: skip
+def test_extremum_seeking_refuses_bad_dithers_with_messages(kwargs, message) -> None:
+    with pytest.raises(ValueError, match=message):
+        ExtremumSeeking(_Map(), **kwargs)
+
+
+def test_a_dither_just_below_the_rate_limit_is_accepted() -> None:
+    """Peak speed |2 pi f a| = 19.99 mm/s (one axis) is allowed; 20 mm/s is not."""
+    speed = 0.02
+    f = 0.25
+    ExtremumSeeking(_Map(), amplitude_m=(0.9995 * speed / (2 * math.pi * f), 1e-9, 1e-9),
+                    frequencies_hz=(f, 0.1, 0.2))  # fmt: skip
+    with pytest.raises(ValueError, match="rate limit"):
+        ExtremumSeeking(_Map(), amplitude_m=(speed / (2 * math.pi * f), 1e-12, 1e-12),
+                        frequencies_hz=(f, 0.1, 0.2))  # fmt: skip
