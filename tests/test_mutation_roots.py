@@ -446,3 +446,14 @@ def test_non_finite_coefficients_are_refused_with_the_message() -> None:
     for bad in ([1.0, np.nan], [np.inf], [[0.0, -np.inf]]):
         with pytest.raises(ValueError, match=r"^coefficients must be finite \(no NaN or inf\)$"):
             NestedPolynomial(bad)
+
+
+def test_box_corners_given_as_exact_numbers_are_accepted() -> None:
+    from fractions import Fraction
+
+    from rehab_gym.effort import search_critical_points
+
+    q = NestedPolynomial([0.0, -3.0, 0.0, 1.0])  # x^3 - 3x: minimum at 1, maximum at -1
+    result = search_critical_points(q, [Fraction(-3, 2)], [Fraction(5, 2)])
+    assert [p.kind for p in result.points] == ["minimum", "maximum"]
+    assert result.lower.dtype == np.float64 and result.upper.tolist() == [2.5]
