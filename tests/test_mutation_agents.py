@@ -9,6 +9,7 @@ equations of its module docstring, worked out here by hand.
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -141,3 +142,120 @@ def test_a_dither_just_below_the_rate_limit_is_accepted() -> None:
     with pytest.raises(ValueError, match="rate limit"):
         ExtremumSeeking(_Map(), amplitude_m=(speed / (2 * math.pi * f), 1e-12, 1e-12),
                         frequencies_hz=(f, 0.1, 0.2))  # fmt: skip
+
+
+# -- the dwell design's fit ----------------------------------------------------------------
+
+
+def _dwell_episode(policy, cost):  # type: ignore[no-untyped-def]
+    """An episode whose dwells measured ``cost`` at the origin and then the design."""
+    from rehab_gym.agents.dwelling import Dwell, DwellEpisode
+
+    ep = DwellEpisode()
+    centres = [np.zeros(3), *policy.design]
+    ep.dwells = [Dwell(tuple(map(float, c)), float(cost(c)), 13, 0.0) for c in centres]
+    return ep
+
+
+def test_the_dwell_design_holds_the_least_corner_of_its_multilinear_fit() -> None:
+    """A bowl centred off the origin, measured at the origin and the 8 corners. The
+    degree (1, 1, 1) least-squares fit, done here with ``numpy.linalg.lstsq`` on the
+    monomials 1, x, z, y, xz, xy, zy, xzy, is multilinear, so its least value on the
+    region is at a corner: the policy holds that corner. The best *measured* centre, the
+    origin, is not it."""
+    from rehab_gym.agents.dwell import DwellDesignFit
+
+    env = _Map()
+    policy = DwellDesignFit(env)
+    minimum = np.array([0.004, -0.01, 0.002])
+
+    def cost(c):  # type: ignore[no-untyped-def]
+        d = (np.asarray(c) - minimum) / np.array([0.03, 0.05, 0.02])
+        return 0.2 + float(d @ d) + 0.3 * float(c[1])
+
+    ep = _dwell_episode(policy, cost)
+    held = policy.final_center(ep)
+    pts = np.array([d.center for d in ep.dwells])
+    y = np.array([d.n_emg for d in ep.dwells])
+    x_, y_, z_ = pts[:, 0], pts[:, 1], pts[:, 2]
+    design = np.column_stack([np.ones(len(y)), x_, z_, y_, x_ * z_, x_ * y_, z_ * y_, x_ * z_ * y_])
+    coef = np.linalg.lstsq(design, y, rcond=None)[0]
+    corners = np.array(policy.design)
+    cx, cy, cz = corners[:, 0], corners[:, 1], corners[:, 2]
+    fitted = (
+        np.column_stack([np.ones(8), cx, cz, cy, cx * cz, cx * cy, cz * cy, cx * cz * cy]) @ coef
+    )
+    expected = corners[int(np.argmin(fitted))]
+    np.testing.assert_allclose(held, expected, atol=1e-9)
+    assert np.argmin(y) == 0  # the origin measured least: the fit, not the best dwell
+    assert "characterization" in ep.extra
+    assert policy.notes == [
+        "degree (1, 1, 1): no interior minimum; the box-constrained one is held"
+    ]
+
+
+def test_a_failed_dwell_fit_holds_the_best_measured_centre(monkeypatch) -> None:
+    from rehab_gym.agents import dwell
+    from rehab_gym.characterization import CharacterizationError
+
+    def failing(*args, **kwargs):  # type: ignore[no-untyped-def]
+        raise CharacterizationError("too few distinct points")
+
+    monkeypatch.setattr(dwell, "characterize_matrix", failing)
+    policy = dwell.DwellDesignFit(_Map())
+    target = np.array(policy.design[5])
+    ep = _dwell_episode(policy, lambda c: 0.1 + float(np.sum(np.abs(np.asarray(c) - target))))
+    np.testing.assert_array_equal(policy.final_center(ep), target)
+    assert "characterization" not in ep.extra
+    assert policy.notes == [
+        "fit failed (too few distinct points); holding the best measured centre"
+    ]
+
+
+def test_the_dwell_fit_is_handed_its_rows_degrees_and_dwell_rate(monkeypatch) -> None:
+    """The matrix is MC = [x, z, y, N_EMG] (the paper's variable order), one row a dwell,
+    at one row per dwell_s."""
+    from rehab_gym.agents import dwell
+
+    seen = {}
+
+    def recording(mc, degree, dims, *, rate_hz):  # type: ignore[no-untyped-def]
+        seen.update(mc=np.array(mc), degree=degree, dims=dims, rate_hz=rate_hz)
+        raise dwell.CharacterizationError("stop here")
+
+    monkeypatch.setattr(dwell, "characterize_matrix", recording)
+    policy = dwell.DwellDesignFit(_Map(), levels=(2, 3, 4), dwell_s=0.7)
+    ep = _dwell_episode(policy, lambda c: 1.0 + float(c[0]))
+    policy.final_center(ep)
+    rows = [(d.center[0], d.center[2], d.center[1], d.n_emg) for d in ep.dwells]
+    np.testing.assert_array_equal(seen["mc"], np.array(rows))
+    assert (seen["degree"], seen["dims"]) == ((1, 2, 2), "xzy")
+    assert seen["rate_hz"] == pytest.approx(1 / 0.7)
+
+
+def test_the_dwell_designs_settings_and_degrees() -> None:
+    from rehab_gym.agents.dwell import DwellDesignFit
+
+    p = DwellDesignFit(_Map())
+    assert (p.settle_s, p.dwell_s, p.levels, p.degrees) == (0.3, 1.3, (2, 2, 2), (1, 1, 1))
+    p = DwellDesignFit(_Map(), levels=(2, 3, 4), settle_s=0.5, dwell_s=0.9)
+    assert (p.settle_s, p.dwell_s, p.degrees, len(p.design)) == (0.5, 0.9, (1, 2, 2), 24)
+    for bad in [(1, 2, 2), (2, 2), (2, 2, 2, 2), (2, 0, 3)]:
+        with pytest.raises(
+            ValueError,
+            match=rf"^levels needs at least 2 points on each of 3 axes, got {re.escape(str(bad))}$",
+        ):
+            DwellDesignFit(_Map(), levels=bad)
+
+
+def test_the_design_is_toured_nearest_first_from_the_start() -> None:
+    from rehab_gym.agents.dwell import nearest_neighbour_tour
+
+    a, b, c, d = (np.array(p, float) for p in ([5, 0, 0], [1, 0, 0], [3, 0, 0], [1, 3, 0]))
+    tour = nearest_neighbour_tour(np.array([0.5, 0.0, 0.0]), [a, b, c, d])
+    # from 0.5: b (0.5 away); from b: c (2; d is 3); from c: a (2; d is 3.6); then d
+    assert [t.tolist() for t in tour] == [b.tolist(), c.tolist(), a.tolist(), d.tolist()]
+
+
+def test_an_estimate_before_any_decision_is_none() -> None:
+    assert ExtremumSeeking(_Map()).estimate() is None
