@@ -85,10 +85,13 @@ class ExtremumSeeking(EpisodicPolicy[_EscState]):
             raise ValueError(f"the dither frequencies must be distinct, got {frequencies_hz}")
         region = self.action_map.region
         self._lo = region.lo
-        self._span = np.where(region.hi > region.lo, region.hi - region.lo, 1.0)
-        # the estimate stays where the dithered centre is still in the region
+        flat = region.hi <= region.lo  # a prescription as wide as the box leaves one centre
+        self._span = np.where(flat, 1.0, region.hi - region.lo)
+        # the estimate stays where the dithered centre is still in the region (on a flat
+        # axis, at the region's one value)
         margin = np.minimum(self.amplitude / self._span, 0.5)
-        self._u_lo, self._u_hi = margin, 1.0 - margin
+        self._u_lo = np.where(flat, 0.0, margin)
+        self._u_hi = np.where(flat, 0.0, 1.0 - margin)
         self.gain, self.tau_hp, self.tau_lp = float(gain), float(tau_hp), float(tau_lp)
         self.lag_s = float(lag_s)
         peak = float(np.linalg.norm(2 * math.pi * self.frequencies * self.amplitude))

@@ -259,3 +259,78 @@ def test_the_design_is_toured_nearest_first_from_the_start() -> None:
 
 def test_an_estimate_before_any_decision_is_none() -> None:
     assert ExtremumSeeking(_Map()).estimate() is None
+
+
+class _WideMap(_Map):
+    """The action map of a prescription r (m) and a centre rate limit (m/s) of choice."""
+
+    def __init__(self, radius: float = 0.05, speed: float = 0.02) -> None:
+        self.action_map = CenterActionMap(paper.admissible_box(), radius, SESSION_S, DT, speed)
+
+
+def test_on_a_region_flat_on_one_axis_the_estimate_keeps_its_one_value() -> None:
+    """r = 0.0675 m leaves the centre region one value wide in z (-2.5 mm): the estimate
+    stays there, whatever the dither and the cost, and every action is finite."""
+    env = _WideMap(radius=0.0675)
+    am = env.action_map
+    assert am.region.lo[2] == am.region.hi[2]
+    esc = ExtremumSeeking(env, gain=30.0)
+    for k in range(30):
+        action, _ = esc.predict(_obs(am, k * DT, 0.3 + 0.2 * math.sin(k)))
+        assert np.all(np.isfinite(action))
+        est = esc.estimate()
+        assert est is not None and est[2] == am.region.lo[2]
+        assert np.all(est >= am.region.lo - 1e-12) and np.all(est <= am.region.hi + 1e-12)
+
+
+def test_a_dither_wider_than_half_the_region_holds_the_estimate_at_its_middle() -> None:
+    """Amplitudes of 70 mm in y (region 130 mm) and 20 mm in z (35 mm) leave no room on
+    those axes: the estimate starts, and stays, at the region's middle there, though the
+    session starts at the origin (below the middle in y, above it in z)."""
+    env = _Map()
+    am = env.action_map
+    esc = ExtremumSeeking(env, amplitude_m=(0.006, 0.07, 0.02), frequencies_hz=(0.2, 0.03, 0.05))
+    middle = 0.5 * (am.region.lo + am.region.hi)
+    for k in range(10):
+        esc.predict(_obs(am, k * DT, 0.3 + 0.1 * (-1) ** k))
+        est = esc.estimate()
+        assert est is not None
+        assert est[1:] == pytest.approx(middle[1:], abs=1e-12)
+
+
+def test_extremum_seeking_takes_exact_numbers_as_its_dither() -> None:
+    from fractions import Fraction
+
+    am = _Map().action_map
+    exact = ExtremumSeeking(
+        _Map(),
+        amplitude_m=(Fraction(3, 500), Fraction(3, 250), Fraction(1, 200)),
+        frequencies_hz=(Fraction(1, 5), Fraction(3, 20), Fraction(3, 10)),
+    )
+    floats = ExtremumSeeking(_Map())
+    for k in range(5):
+        a, _ = exact.predict(_obs(am, k * DT, 0.1 * k))
+        b, _ = floats.predict(_obs(am, k * DT, 0.1 * k))
+        np.testing.assert_array_equal(a, b)
+
+
+def test_the_speed_message_gives_both_speeds_in_millimetres_per_second() -> None:
+    with pytest.raises(
+        ValueError,
+        match=r"peak speed 110\.3 mm/s must stay below the centre's rate limit 90\.0 mm/s$",
+    ):
+        ExtremumSeeking(
+            _WideMap(speed=0.09), amplitude_m=(0.02, 0.02, 0.02), frequencies_hz=(0.4, 0.5, 0.6)
+        )
+    with pytest.raises(ValueError, match=r"^dither amplitudes and frequencies must be positive$"):
+        ExtremumSeeking(_Map(), frequencies_hz=(0.2, 0.0, 0.3))
+
+
+def test_the_path_records_the_observed_centre() -> None:
+    am = _Map().action_map
+    esc = ExtremumSeeking(_Map())
+    centre = (0.01, -0.02, 0.005)
+    for k in range(3):
+        esc.predict(_obs(am, k * DT, 0.2, center=centre))
+    for _, seen in esc.last_episode.path:  # type: ignore[union-attr]
+        assert seen == pytest.approx(centre, abs=1e-6)
