@@ -188,7 +188,8 @@ def test_the_dwell_design_holds_the_least_corner_of_its_multilinear_fit() -> Non
     expected = corners[int(np.argmin(fitted))]
     np.testing.assert_allclose(held, expected, atol=1e-9)
     assert np.argmin(y) == 0  # the origin measured least: the fit, not the best dwell
-    assert "characterization" in ep.extra
+    c = ep.extra["characterization"]
+    np.testing.assert_allclose(env.action_map.project(c.minimum_xyz), held, atol=1e-12)
     assert policy.notes == [
         "degree (1, 1, 1): no interior minimum; the box-constrained one is held"
     ]
@@ -255,6 +256,17 @@ def test_the_design_is_toured_nearest_first_from_the_start() -> None:
     tour = nearest_neighbour_tour(np.array([0.5, 0.0, 0.0]), [a, b, c, d])
     # from 0.5: b (0.5 away); from b: c (2; d is 3); from c: a (2; d is 3.6); then d
     assert [t.tolist() for t in tour] == [b.tolist(), c.tolist(), a.tolist(), d.tolist()]
+
+
+def test_the_dwell_design_starts_at_the_corner_nearest_the_origin() -> None:
+    """The session starts at the origin; of the region's 8 corners the nearest is
+    (-20, -60, +15) mm (x ties at +-20 mm, the first listed is kept), not the first of the
+    factorial's order (-20, -60, -20) mm."""
+    from rehab_gym.agents.dwell import DwellDesignFit
+
+    design = DwellDesignFit(_Map()).design
+    np.testing.assert_allclose(design[0], [-0.02, -0.06, 0.015], atol=1e-12)
+    assert len(design) == 8
 
 
 def test_an_estimate_before_any_decision_is_none() -> None:
