@@ -290,8 +290,9 @@ def session_oracle(
     better; if one is, the search restarts from the best of them. It restarts at most 20
     times: within that the oracle is never beaten by its grid neighbours, and after the
     20th restart it returns that restart's centre unrefined (a landscape built to need
-    32 restarts shows it, ``tests/test_mutation_oracle.py``; the committed oracles took
-    at most 43 sessions each).
+    32 restarts shows it, ``tests/test_mutation_oracle.py``). The restarts are not
+    recorded, so whether a committed oracle reached the cap is not known: they took 10
+    to 43 sessions each, and 20 restarts need at least 41.
     """
     from rehab_gym.envs.rehab_circle_v1 import RehabCircleV1Env
 

@@ -657,7 +657,7 @@ def test_the_session_search_restarts_at_most_twenty_times(session_landscape) -> 
       neighbours finds it, and no column comes back within four steps of y.
     The search stops after its 20th restart, at T_20, whose finer neighbour F_20 is
     still better: the oracle is only guaranteed against its grid neighbours when it
-    needs fewer restarts (the committed oracles took at most 43 sessions)."""
+    needs fewer restarts."""
     _asked, state = session_landscape
     lo = REGION_LO
     quarter = (REGION_HI - REGION_LO) / (np.array(SESSION_ORACLE_GRID) - 1) / 4
