@@ -292,7 +292,7 @@ def session_oracle(
     20th restart it returns that restart's centre unrefined (a landscape built to need
     32 restarts shows it, ``tests/test_mutation_oracle.py``). The restarts are not
     recorded, so whether a committed oracle reached the cap is not known: they took 10
-    to 43 sessions each, and 20 restarts need at least 41.
+    to 43 sessions each, and 20 restarts need at least 40.
     """
     from rehab_gym.envs.rehab_circle_v1 import RehabCircleV1Env
 
