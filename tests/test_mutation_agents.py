@@ -346,3 +346,85 @@ def test_the_path_records_the_observed_centre() -> None:
         esc.predict(_obs(am, k * DT, 0.2, center=centre))
     for _, seen in esc.last_episode.path:  # type: ignore[union-attr]
         assert seen == pytest.approx(centre, abs=1e-6)
+
+
+# -- the constant circles and the committed population centre ----------------------------
+
+
+def _v0_map():  # type: ignore[no-untyped-def]
+    from rehab_gym.task.action_map import ActionMap
+
+    return ActionMap(paper.admissible_box(), 0.01, 0.07, 0.05, SESSION_S, DT)
+
+
+def test_a_constant_circle_asks_for_its_circle_whatever_it_observes() -> None:
+    """On v0's map the radius is part of the action: the prescription by default, or the
+    one given. A batch gets one row per observation; the single action is a copy."""
+    from rehab_gym.agents.policies import ConstantCircle
+
+    am = _v0_map()
+    centre = (0.01, -0.02, 0.005)
+    policy = ConstantCircle(am, centre)
+    np.testing.assert_array_equal(
+        policy.predict(np.zeros(23))[0], am.circle_to_action(centre, 0.05)
+    )
+    other = ConstantCircle(am, centre, radius=0.03)
+    assert other.radius == 0.03
+    np.testing.assert_array_equal(other.predict(np.ones(23))[0], am.circle_to_action(centre, 0.03))
+    batch, state = other.predict(np.zeros((3, 23)), state="kept")
+    assert batch.shape == (3, 4) and state == "kept"
+    np.testing.assert_array_equal(batch, np.tile(am.circle_to_action(centre, 0.03), (3, 1)))
+    first, _ = policy.predict(np.zeros(23))
+    first[:] = 9.0
+    np.testing.assert_array_equal(
+        policy.predict(np.zeros(23))[0], am.circle_to_action(centre, 0.05)
+    )
+    with pytest.raises(
+        ValueError, match=r"^a centre has three components \(x, y, z\), got \(0\.0, 1\.0\)$"
+    ):
+        ConstantCircle(am, (0.0, 1.0))
+
+
+def test_the_fixed_population_and_oracle_circles_hold_their_centres(tmp_path) -> None:
+    import json
+
+    from rehab_gym.agents.policies import FixedCircle, OracleCircle, PopulationCircle
+
+    am = _Map().action_map
+    assert FixedCircle(am).center == (0.0, 0.0, 0.0)
+    assert OracleCircle(am, (0.01, 0.02, -0.01)).center == (0.01, 0.02, -0.01)
+    assert PopulationCircle(am, center=(0.0, 0.03, 0.0)).center == (0.0, 0.03, 0.0)
+    f = tmp_path / "population.json"
+    f.write_text(json.dumps({"center_m": [-0.01, 0.005, 0.015], "note": "x"}), "utf-8")
+    assert PopulationCircle(am, path=f).center == (-0.01, 0.005, 0.015)
+    for p in (FixedCircle(am), OracleCircle(am, (0, 0, 0)), PopulationCircle(am, path=f)):
+        assert p.radius == 0.05
+
+
+def test_a_population_file_that_cannot_be_used_is_an_error_naming_it(tmp_path) -> None:
+    from rehab_gym.agents.policies import load_population
+
+    missing = tmp_path / "none.json"
+    with pytest.raises(
+        ValueError,
+        match=rf"^no population centre at {re.escape(str(missing))}: "
+        r"run `rehab-gym population` to compute it$",
+    ):
+        load_population(missing)
+    bad = tmp_path / "bad.json"
+    bad.write_text("{not json", "utf-8")
+    with pytest.raises(
+        ValueError, match=rf"^population file {re.escape(str(bad))} is unreadable \(Expecting"
+    ):
+        load_population(bad)
+    for content in ('{"centre": [0, 0, 0]}', '{"center_m": [0, 0]}'):
+        bad.write_text(content, "utf-8")
+        with pytest.raises(
+            ValueError,
+            match=rf"^population file {re.escape(str(bad))} has no centre_m of three numbers$",
+        ):
+            load_population(bad)
+    good = tmp_path / "good.json"
+    good.write_text('{"center_m": [0.0, 0.01, 0.0], "patients": ["train-000"]}', "utf-8")
+    assert load_population(good) == {"center_m": [0.0, 0.01, 0.0], "patients": ["train-000"]}
+    assert load_population()["center_m"] == load_population(None)["center_m"]
