@@ -8,25 +8,39 @@ equations of its module docstring, worked out here by hand.
 
 from __future__ import annotations
 
+import json
 import math
 import re
+from fractions import Fraction
 
 import numpy as np
 import pytest
 
 from rehab_gym import paper
+from rehab_gym.agents import dwell
+from rehab_gym.agents.dwell import DwellDesignFit, nearest_neighbour_tour
+from rehab_gym.agents.dwelling import Dwell, DwellEpisode
 from rehab_gym.agents.esc import ExtremumSeeking
+from rehab_gym.agents.policies import (
+    ConstantCircle,
+    FixedCircle,
+    OracleCircle,
+    PopulationCircle,
+    load_population,
+)
+from rehab_gym.characterization import CharacterizationError
 from rehab_gym.envs.rehab_circle_v1 import OBS_FIELDS
-from rehab_gym.task.action_map import CenterActionMap
+from rehab_gym.task.action_map import ActionMap, CenterActionMap
 
 SESSION_S, DT = 60.0, 0.1
 
 
 class _Map:
-    """An env stand-in that only hands out its action map, as the policies take it."""
+    """An env stand-in that only hands out its action map, as the policies take it: v1's
+    for a prescription ``radius`` (m) and a centre rate limit ``speed`` (m/s)."""
 
-    def __init__(self) -> None:
-        self.action_map = CenterActionMap(paper.admissible_box(), 0.05, SESSION_S, DT)
+    def __init__(self, radius: float = 0.05, speed: float = 0.02) -> None:
+        self.action_map = CenterActionMap(paper.admissible_box(), radius, SESSION_S, DT, speed)
 
     @property
     def unwrapped(self):  # type: ignore[no-untyped-def]
@@ -41,7 +55,7 @@ def _obs(am: CenterActionMap, t: float, n_emg: float, center=(0.0, 0.0, 0.0)) ->
     return obs
 
 
-def test_extremum_seeking_follows_its_equations_for_three_decisions() -> None:
+def test_extremum_seeking_follows_its_equations_decision_by_decision() -> None:
     """Gain 3 (not the default) so that one step moves the estimate visibly; N_EMG 0.2,
     then 0.5, 0.1, 0.7 and 0.3. By the module docstring, with a = amplitude, f = frequencies:
     * t = 0: the estimate starts at the origin; the command is it plus a sin(2 pi f dt);
@@ -149,7 +163,6 @@ def test_a_dither_just_below_the_rate_limit_is_accepted() -> None:
 
 def _dwell_episode(policy, cost):  # type: ignore[no-untyped-def]
     """An episode whose dwells measured ``cost`` at the origin and then the design."""
-    from rehab_gym.agents.dwelling import Dwell, DwellEpisode
 
     ep = DwellEpisode()
     centres = [np.zeros(3), *policy.design]
@@ -163,8 +176,6 @@ def test_the_dwell_design_holds_the_least_corner_of_its_multilinear_fit() -> Non
     monomials 1, x, z, y, xz, xy, zy, xzy, is multilinear, so its least value on the
     region is at a corner: the policy holds that corner. The best *measured* centre, the
     origin, is not it."""
-    from rehab_gym.agents.dwell import DwellDesignFit
-
     env = _Map()
     policy = DwellDesignFit(env)
     minimum = np.array([0.004, -0.01, 0.002])
@@ -196,14 +207,11 @@ def test_the_dwell_design_holds_the_least_corner_of_its_multilinear_fit() -> Non
 
 
 def test_a_failed_dwell_fit_holds_the_best_measured_centre(monkeypatch) -> None:
-    from rehab_gym.agents import dwell
-    from rehab_gym.characterization import CharacterizationError
-
     def failing(*args, **kwargs):  # type: ignore[no-untyped-def]
         raise CharacterizationError("too few distinct points")
 
     monkeypatch.setattr(dwell, "characterize_matrix", failing)
-    policy = dwell.DwellDesignFit(_Map())
+    policy = DwellDesignFit(_Map())
     target = np.array(policy.design[5])
     ep = _dwell_episode(policy, lambda c: 0.1 + float(np.sum(np.abs(np.asarray(c) - target))))
     np.testing.assert_array_equal(policy.final_center(ep), target)
@@ -216,16 +224,15 @@ def test_a_failed_dwell_fit_holds_the_best_measured_centre(monkeypatch) -> None:
 def test_the_dwell_fit_is_handed_its_rows_degrees_and_dwell_rate(monkeypatch) -> None:
     """The matrix is MC = [x, z, y, N_EMG] (the paper's variable order), one row a dwell,
     at one row per dwell_s."""
-    from rehab_gym.agents import dwell
 
     seen = {}
 
     def recording(mc, degree, dims, *, rate_hz):  # type: ignore[no-untyped-def]
         seen.update(mc=np.array(mc), degree=degree, dims=dims, rate_hz=rate_hz)
-        raise dwell.CharacterizationError("stop here")
+        raise CharacterizationError("stop here")
 
     monkeypatch.setattr(dwell, "characterize_matrix", recording)
-    policy = dwell.DwellDesignFit(_Map(), levels=(2, 3, 4), dwell_s=0.7)
+    policy = DwellDesignFit(_Map(), levels=(2, 3, 4), dwell_s=0.7)
     ep = _dwell_episode(policy, lambda c: 1.0 + float(c[0]))
     policy.final_center(ep)
     rows = [(d.center[0], d.center[2], d.center[1], d.n_emg) for d in ep.dwells]
@@ -235,8 +242,6 @@ def test_the_dwell_fit_is_handed_its_rows_degrees_and_dwell_rate(monkeypatch) ->
 
 
 def test_the_dwell_designs_settings_and_degrees() -> None:
-    from rehab_gym.agents.dwell import DwellDesignFit
-
     p = DwellDesignFit(_Map())
     assert (p.settle_s, p.dwell_s, p.levels, p.degrees) == (0.3, 1.3, (2, 2, 2), (1, 1, 1))
     p = DwellDesignFit(_Map(), levels=(2, 3, 4), settle_s=0.5, dwell_s=0.9)
@@ -250,8 +255,6 @@ def test_the_dwell_designs_settings_and_degrees() -> None:
 
 
 def test_the_design_is_toured_nearest_first_from_the_start() -> None:
-    from rehab_gym.agents.dwell import nearest_neighbour_tour
-
     a, b, c, d = (np.array(p, float) for p in ([5, 0, 0], [1, 0, 0], [3, 0, 0], [1, 3, 0]))
     tour = nearest_neighbour_tour(np.array([0.5, 0.0, 0.0]), [a, b, c, d])
     # from 0.5: b (0.5 away); from b: c (2; d is 3); from c: a (2; d is 3.6); then d
@@ -262,8 +265,6 @@ def test_the_dwell_design_starts_at_the_corner_nearest_the_origin() -> None:
     """The session starts at the origin; of the region's 8 corners the nearest is
     (-20, -60, +15) mm (x ties at +-20 mm, the first listed is kept), not the first of the
     factorial's order (-20, -60, -20) mm."""
-    from rehab_gym.agents.dwell import DwellDesignFit
-
     design = DwellDesignFit(_Map()).design
     np.testing.assert_allclose(design[0], [-0.02, -0.06, 0.015], atol=1e-12)
     assert len(design) == 8
@@ -273,17 +274,10 @@ def test_an_estimate_before_any_decision_is_none() -> None:
     assert ExtremumSeeking(_Map()).estimate() is None
 
 
-class _WideMap(_Map):
-    """The action map of a prescription r (m) and a centre rate limit (m/s) of choice."""
-
-    def __init__(self, radius: float = 0.05, speed: float = 0.02) -> None:
-        self.action_map = CenterActionMap(paper.admissible_box(), radius, SESSION_S, DT, speed)
-
-
 def test_on_a_region_flat_on_one_axis_the_estimate_keeps_its_one_value() -> None:
     """r = 0.0675 m leaves the centre region one value wide in z (-2.5 mm): the estimate
     stays there, whatever the dither and the cost, and every action is finite."""
-    env = _WideMap(radius=0.0675)
+    env = _Map(radius=0.0675)
     am = env.action_map
     assert am.region.lo[2] == am.region.hi[2]
     esc = ExtremumSeeking(env, gain=30.0)
@@ -311,8 +305,6 @@ def test_a_dither_wider_than_half_the_region_holds_the_estimate_at_its_middle() 
 
 
 def test_extremum_seeking_takes_exact_numbers_as_its_dither() -> None:
-    from fractions import Fraction
-
     am = _Map().action_map
     exact = ExtremumSeeking(
         _Map(),
@@ -332,7 +324,7 @@ def test_the_speed_message_gives_both_speeds_in_millimetres_per_second() -> None
         match=r"peak speed 110\.3 mm/s must stay below the centre's rate limit 90\.0 mm/s$",
     ):
         ExtremumSeeking(
-            _WideMap(speed=0.09), amplitude_m=(0.02, 0.02, 0.02), frequencies_hz=(0.4, 0.5, 0.6)
+            _Map(speed=0.09), amplitude_m=(0.02, 0.02, 0.02), frequencies_hz=(0.4, 0.5, 0.6)
         )
     with pytest.raises(ValueError, match=r"^dither amplitudes and frequencies must be positive$"):
         ExtremumSeeking(_Map(), frequencies_hz=(0.2, 0.0, 0.3))
@@ -352,16 +344,12 @@ def test_the_path_records_the_observed_centre() -> None:
 
 
 def _v0_map():  # type: ignore[no-untyped-def]
-    from rehab_gym.task.action_map import ActionMap
-
     return ActionMap(paper.admissible_box(), 0.01, 0.07, 0.05, SESSION_S, DT)
 
 
 def test_a_constant_circle_asks_for_its_circle_whatever_it_observes() -> None:
     """On v0's map the radius is part of the action: the prescription by default, or the
     one given. A batch gets one row per observation; the single action is a copy."""
-    from rehab_gym.agents.policies import ConstantCircle
-
     am = _v0_map()
     centre = (0.01, -0.02, 0.005)
     policy = ConstantCircle(am, centre)
@@ -386,10 +374,6 @@ def test_a_constant_circle_asks_for_its_circle_whatever_it_observes() -> None:
 
 
 def test_the_fixed_population_and_oracle_circles_hold_their_centres(tmp_path) -> None:
-    import json
-
-    from rehab_gym.agents.policies import FixedCircle, OracleCircle, PopulationCircle
-
     am = _Map().action_map
     assert FixedCircle(am).center == (0.0, 0.0, 0.0)
     assert OracleCircle(am, (0.01, 0.02, -0.01)).center == (0.01, 0.02, -0.01)
@@ -402,8 +386,6 @@ def test_the_fixed_population_and_oracle_circles_hold_their_centres(tmp_path) ->
 
 
 def test_a_population_file_that_cannot_be_used_is_an_error_naming_it(tmp_path) -> None:
-    from rehab_gym.agents.policies import load_population
-
     missing = tmp_path / "none.json"
     with pytest.raises(
         ValueError,

@@ -8,12 +8,15 @@ them, so the tests force them and compare with roots computed another way
 
 from __future__ import annotations
 
+from fractions import Fraction
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from rehab_gym.effort import _subdivision
+import rehab_gym
+from rehab_gym.effort import _subdivision, _tensor, list_critical_points, search_critical_points
+from rehab_gym.effort.critical_points import _deduplicate
 from rehab_gym.effort.nested_polynomial import NestedPolynomial
 
 # q(u) = (u^2 - 0.16)^2: gradient 4u(u^2 - 0.16), zeros at -0.4, 0 and +0.4
@@ -98,8 +101,6 @@ def test_newton_from_the_centres_is_all_when_it_stays_in_the_boxes(monkeypatch) 
 
 def test_a_one_dimensional_quadratic_has_its_vertex_as_the_only_critical_point() -> None:
     """q(x) = 2 (x - 0.3)^2 + 1 on [-1, 2]: a linear derivative, one root, the minimum."""
-    from rehab_gym.effort import search_critical_points
-
     q = NestedPolynomial([2 * 0.09 + 1, -2 * 2 * 0.3, 2.0])
     result = search_critical_points(q, -1.0, 2.0)
     assert result.method == "companion_roots" and result.complete
@@ -113,8 +114,6 @@ def test_a_one_dimensional_critical_point_on_the_boxs_face_is_included(upper) ->
     """q(x) = (x - 1.5)^2 (x + 3): q'(x) = (x - 1.5)(3x + 4.5), critical points at +1.5
     and -1.5. On [0, upper] only the minimum at 1.5 lies in the box; with upper = 1.5 it
     is on the box's face (u = 1 exactly in the search's coordinates) and is still listed."""
-    from rehab_gym.effort import search_critical_points
-
     c = np.polynomial.polynomial.polyfromroots([1.5, 1.5, -3.0])  # (x - 1.5)^2 (x + 3)
     q = NestedPolynomial(c)
     roots = np.roots(np.polynomial.polynomial.polyder(c)[::-1]).real
@@ -131,8 +130,6 @@ def test_a_one_dimensional_critical_point_on_the_boxs_face_is_included(upper) ->
 def test_complex_roots_of_the_derivative_are_not_critical_points(real_roots, pair) -> None:
     """A derivative with a complex pair a +- bi (b well above the 1e-6 tolerance) has only
     its real roots as critical points, however close the pair lies to the real axis."""
-    from rehab_gym.effort import search_critical_points
-
     a, b = pair
     d = np.polynomial.polynomial.polyfromroots([*real_roots, complex(a, b), complex(a, -b)]).real
     q = NestedPolynomial(np.polynomial.polynomial.polyint(d))
@@ -142,8 +139,6 @@ def test_complex_roots_of_the_derivative_are_not_critical_points(real_roots, pai
 
 
 def test_a_critical_points_repr_names_each_coordinate() -> None:
-    from rehab_gym.effort import search_critical_points
-
     c = np.zeros((3, 3))
     c[0, 0], c[2, 0], c[0, 2], c[1, 0], c[0, 1] = 1.0, 1.0, 1.0, -0.2, 0.5  # min (0.1, -0.25)
     q = NestedPolynomial(c, variables=("x", "y"))
@@ -152,9 +147,6 @@ def test_a_critical_points_repr_names_each_coordinate() -> None:
 
 
 def test_the_incomplete_search_warning_points_at_the_caller() -> None:
-    import rehab_gym
-    from rehab_gym.effort import list_critical_points
-
     with pytest.warns(RuntimeWarning, match="not proved complete") as caught:
         list_critical_points(NestedPolynomial([5.0]), -1, 1)
     [w] = caught
@@ -177,8 +169,6 @@ def _two_wells() -> NestedPolynomial:
 def test_the_count_of_boxes_is_every_box_the_enclosures_were_computed_for(monkeypatch) -> None:
     """n_boxes, against a spy on the Bernstein enclosures: every box examined gets the
     enclosure of the first gradient component, once, before anything else is decided."""
-    from rehab_gym.effort import _tensor
-
     q = _two_wells()
     first = q.derivative(0).coefficients
     sizes: list[int] = []
@@ -274,8 +264,6 @@ def test_a_degenerate_point_counts_against_the_gradients_sup_over_the_box() -> N
     """Points are accepted if their gradient is small against the gradient's largest value
     over the whole box. q'(u) = (u - 0.2)^3 (u - 1) vanishes at the box's face u = 1, so a
     scale taken there (0) would refuse every point found only approximately."""
-    from rehab_gym.effort import search_critical_points
-
     d = np.polynomial.polynomial.polymul(np.polynomial.polynomial.polypow([-0.2, 1.0], 3), [-1, 1])
     q = NestedPolynomial(np.polynomial.polynomial.polyint(d))
     result = search_critical_points(q, -1.0, 1.0, method="subdivision")
@@ -287,8 +275,6 @@ def test_duplicates_are_dropped_against_every_kept_root() -> None:
     """``_deduplicate`` by hand: certified roots closer than 1e-7 (box-scaled, per axis) are
     one root, whichever earlier root they are near; an unresolved point near a certified
     root is dropped, and each unresolved region is reported once, by its least gradient."""
-    from rehab_gym.effort.critical_points import _deduplicate
-
     u = np.array(
         [
             [0.1, 0.1],  # 0 certified
@@ -309,8 +295,6 @@ def test_duplicates_are_dropped_against_every_kept_root() -> None:
 
 
 def test_the_companion_method_refuses_a_polynomial_of_two_variables() -> None:
-    from rehab_gym.effort import search_critical_points
-
     with pytest.raises(ValueError, match=r"^method 'companion_roots' needs a 1-D polynomial$"):
         search_critical_points(
             NestedPolynomial(np.ones((2, 2))), [-1, -1], [1, 1], method="companion_roots"
@@ -323,8 +307,6 @@ def test_the_companion_method_refuses_a_polynomial_of_two_variables() -> None:
 def test_unresolved_regions_are_reported_in_the_boxs_own_units() -> None:
     """q(x) = (x - 3)^4 on [2, 5]: a degenerate minimum at x = 3; the region round it,
     mapped back from the search's [-1, 1] to metres, encloses x = 3 and is narrow."""
-    from rehab_gym.effort import search_critical_points
-
     q = NestedPolynomial(np.polynomial.polynomial.polypow([-3.0, 1.0], 4))
     result = search_critical_points(q, 2.0, 5.0, method="subdivision")
     assert not result.complete
@@ -335,16 +317,12 @@ def test_unresolved_regions_are_reported_in_the_boxs_own_units() -> None:
 
 
 def test_the_companion_method_examines_no_boxes() -> None:
-    from rehab_gym.effort import search_critical_points
-
     result = search_critical_points(NestedPolynomial([0.0, -3.0, 0.0, 1.0]), -2, 2)
     assert result.method == "companion_roots"
     assert (result.n_boxes, result.n_unresolved, result.unresolved_regions) == (0, 0, ())
 
 
 def test_the_subdivisions_width_and_budget_are_the_callers() -> None:
-    from rehab_gym.effort import search_critical_points
-
     wide = search_critical_points(_two_wells(), [-1, -1], [1, 1], min_width=0.5)
     assert not wide.complete and wide.n_unresolved > 0
     short = search_critical_points(_two_wells(), [-1, -1], [1, 1], max_boxes=7)
@@ -356,8 +334,6 @@ def test_the_subdivisions_width_and_budget_are_the_callers() -> None:
 def test_critical_points_just_outside_the_box_are_left_out() -> None:
     """q'(x) = (x - 0.3)(x - 1.0000005) on [-1, 1]: the second root is outside the box by
     5e-7, more than the search's 1e-10; only 0.3 is listed."""
-    from rehab_gym.effort import search_critical_points
-
     d = np.polynomial.polynomial.polyfromroots([0.3, 1.0 + 5e-7])
     q = NestedPolynomial(np.polynomial.polynomial.polyint(d))
     [p] = search_critical_points(q, -1.0, 1.0).points
@@ -367,8 +343,6 @@ def test_critical_points_just_outside_the_box_are_left_out() -> None:
 def test_critical_points_within_rounding_of_the_faces_are_put_on_them() -> None:
     """q'(x) = x^2 - (1 + 5e-11)^2 on [-1, 1]: roots within 1e-10 outside both faces count
     as on the box, and are reported on its faces, never outside."""
-    from rehab_gym.effort import search_critical_points
-
     q = NestedPolynomial(np.polynomial.polynomial.polyint([-((1 + 5e-11) ** 2), 0.0, 1.0]))
     points = search_critical_points(q, -1.0, 1.0).points
     assert sorted(float(p.point[0]) for p in points) == [-1.0, 1.0]
@@ -377,8 +351,6 @@ def test_critical_points_within_rounding_of_the_faces_are_put_on_them() -> None:
 def test_the_degeneracy_tolerance_is_the_callers() -> None:
     """q = u^2 + 1e-6 v^2: Hessian eigenvalues 2 and 2e-6. A minimum at the default
     relative tolerance (1e-9), degenerate at 1e-3."""
-    from rehab_gym.effort import search_critical_points
-
     c = np.zeros((3, 3))
     c[2, 0], c[0, 2] = 1.0, 1e-6
     q = NestedPolynomial(c)
@@ -388,8 +360,6 @@ def test_the_degeneracy_tolerance_is_the_callers() -> None:
 
 
 def test_the_result_records_the_box_it_searched() -> None:
-    from rehab_gym.effort import search_critical_points
-
     for q, lo, hi in [
         (NestedPolynomial([0.0, -3.0, 0.0, 1.0]), [-2.0], [2.5]),
         (_two_wells(), [-1.0, -0.5], [1.0, 0.75]),
@@ -424,8 +394,6 @@ def test_a_derivative_along_a_missing_axis_is_refused() -> None:
 def test_the_tensor_kernels_support_up_to_23_dimensions() -> None:
     """Axes are named by 24 letters, one of them kept for the contraction: 23 dimensions
     contract (here all of size 1: the constant 3), 24 are refused with a message."""
-    from rehab_gym.effort import _tensor
-
     ones = [np.ones((1, 1))] * 23
     out = _tensor.contract_axes(np.full((1,) * 23, 3.0), ones)
     assert out.shape == (1,) * 23 and float(out.ravel()[0]) == 3.0
@@ -434,8 +402,6 @@ def test_the_tensor_kernels_support_up_to_23_dimensions() -> None:
 
 
 def test_the_model_holds_float_coefficients_whatever_numbers_it_is_given() -> None:
-    from fractions import Fraction
-
     for given in ([1, 2, 3], [True, False], [Fraction(1, 3), 2, 0.5]):
         c = NestedPolynomial(given).coefficients
         assert c.dtype == np.float64 and not c.flags.writeable
@@ -449,10 +415,6 @@ def test_non_finite_coefficients_are_refused_with_the_message() -> None:
 
 
 def test_box_corners_given_as_exact_numbers_are_accepted() -> None:
-    from fractions import Fraction
-
-    from rehab_gym.effort import search_critical_points
-
     q = NestedPolynomial([0.0, -3.0, 0.0, 1.0])  # x^3 - 3x: minimum at 1, maximum at -1
     result = search_critical_points(q, [Fraction(-3, 2)], [Fraction(5, 2)])
     assert [p.kind for p in result.points] == ["minimum", "maximum"]
