@@ -1,0 +1,176 @@
+"""The vector env's attribute and call plumbing against what each environment holds
+(written against the mutants mutation testing left alive in ``rehab_gym/envs/vector.py``,
+see docs/mutation.md): Gymnasium's ``call``, ``get_attr``, ``set_attr`` and ``render``
+must reach every environment, in order, and nothing else."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from rehab_gym.envs import vector
+from rehab_gym.envs.rehab_circle_v1 import RehabCircleV1Env
+from rehab_gym.envs.vector import RehabCircleVectorEnv
+
+KW = {"patients": "default", "session_s": 1.0}
+
+
+@pytest.fixture
+def batch():  # type: ignore[no-untyped-def]
+    vec = RehabCircleVectorEnv(3, env_class=RehabCircleV1Env, threads=1, **KW)
+    yield vec
+    vec.close()
+
+
+def test_get_attr_reads_each_environment_in_order(batch) -> None:  # type: ignore[no-untyped-def]
+    for i, env in enumerate(batch.envs):
+        env.label = f"env {i}"
+    assert batch.get_attr("label") == ("env 0", "env 1", "env 2")
+    assert batch.get_attr("decision_s") == (0.1, 0.1, 0.1)
+    with pytest.raises(AttributeError, match="no_such_attribute"):
+        batch.get_attr("no_such_attribute")
+
+
+def test_set_attr_sets_one_value_for_all_or_one_per_environment(batch) -> None:  # type: ignore[no-untyped-def]
+    batch.set_attr("label", "same")
+    assert [env.label for env in batch.envs] == ["same"] * 3
+    batch.set_attr("label", ["a", "b", "c"])
+    assert [env.label for env in batch.envs] == ["a", "b", "c"]
+    batch.set_attr("label", ("x", "y", "z"))
+    assert [env.label for env in batch.envs] == ["x", "y", "z"]
+    with pytest.raises(ValueError) as info:
+        batch.set_attr("label", ["a", "b"])
+    assert str(info.value) == "set_attr needs 3 values, got 2"
+    assert [env.label for env in batch.envs] == ["x", "y", "z"]  # nothing set
+
+
+def test_call_calls_methods_with_their_arguments_and_reads_plain_attributes(batch) -> None:  # type: ignore[no-untyped-def]
+    calls = []
+    for i, env in enumerate(batch.envs):
+        env.echo = lambda *a, i=i, **k: calls.append((i, a, k)) or (i, a, k)
+        env.label = i * 10
+    out = batch.call("echo", 1, 2, key="v")
+    assert out == tuple((i, (1, 2), {"key": "v"}) for i in range(3))
+    assert calls == list(out)  # each called once, in order
+    assert batch.call("label") == (0, 10, 20)
+
+
+def test_render_gives_one_frame_per_environment_or_none() -> None:
+    vec = RehabCircleVectorEnv(2, env_class=RehabCircleV1Env, threads=1, **KW)
+    try:
+        vec.reset(seed=0)
+        assert vec.render() is None
+    finally:
+        vec.close()
+    vec = RehabCircleVectorEnv(
+        2, env_class=RehabCircleV1Env, threads=1, render_mode="rgb_array", **KW
+    )
+    try:
+        assert vec.render_mode == "rgb_array"
+        vec.reset(seed=0)
+        frames = vec.render()
+        assert isinstance(frames, tuple) and len(frames) == 2
+        for frame, env in zip(frames, vec.envs, strict=True):
+            assert frame.shape == (480, 640, 3) and frame.dtype == np.uint8
+            np.testing.assert_array_equal(frame, env.render())  # each its own scene's
+    finally:
+        vec.close()
+
+
+def test_the_cores_fall_back_to_the_cpu_count_and_then_to_one(monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    monkeypatch.setattr(vector.os, "sched_getaffinity", lambda pid: {0, 1, 2}, raising=False)
+    assert vector.available_cores() == 3
+    monkeypatch.delattr(vector.os, "sched_getaffinity", raising=False)  # not Linux
+    monkeypatch.setattr(vector.os, "cpu_count", lambda: 4)
+    assert vector.available_cores() == 4
+    monkeypatch.setattr(vector.os, "cpu_count", lambda: None)  # unknown
+    assert vector.available_cores() == 1
+
+
+def test_a_list_of_seeds_seeds_each_environment_as_a_single_env_would(batch) -> None:  # type: ignore[no-untyped-def]
+    obs, _ = batch.reset(seed=[5, 11, 7])
+    for row, seed in zip(obs, (5, 11, 7), strict=True):
+        single = RehabCircleV1Env(**KW)
+        np.testing.assert_array_equal(row, single.reset(seed=seed)[0])
+    # the generators themselves: the next draw of each is a single env's next draw
+    for env, seed in zip(batch.envs, (5, 11, 7), strict=True):
+        single = RehabCircleV1Env(**KW)
+        single.reset(seed=seed)
+        assert env.np_random.random() == single.np_random.random()
+    with pytest.raises(ValueError) as info:
+        batch.reset(seed=[1, 2])
+    assert str(info.value) == "seed must be None, an int or 3 seeds, got 2"
+
+
+def test_reset_options_reach_every_reset_environment(batch) -> None:  # type: ignore[no-untyped-def]
+    batch.reset(seed=0, options={"patient": "train-004"})
+    assert batch.get_attr("patient")[0].patient_id == "train-004"
+    assert [p.patient_id for p in batch.get_attr("patient")] == ["train-004"] * 3
+    mask = np.array([False, True, False])
+    batch.reset(seed=0, options={"patient": "train-002", "reset_mask": mask})
+    assert [p.patient_id for p in batch.get_attr("patient")] == [
+        "train-004",
+        "train-002",
+        "train-004",
+    ]
+
+
+@pytest.mark.parametrize(
+    "mask",
+    [
+        np.array([True, True]),  # bool, one short
+        np.array([1, 1, 1]),  # the right shape, not bool
+        np.zeros(3, np.bool_),  # nothing to reset
+    ],
+)
+def test_a_reset_mask_must_be_one_bool_per_environment_with_one_true(batch, mask) -> None:  # type: ignore[no-untyped-def]
+    with pytest.raises(
+        ValueError, match=r"must be a bool array of shape \(3,\) with at least one True"
+    ):
+        batch.reset(options={"reset_mask": mask})
+
+
+def test_stepping_a_finished_environment_without_autoreset_says_what_to_do() -> None:
+    vec = RehabCircleVectorEnv(
+        2, env_class=RehabCircleV1Env, threads=1, autoreset_mode="Disabled",
+        max_episode_steps=1, **KW,
+    )  # fmt: skip
+    try:
+        vec.reset(seed=0)
+        _, _, _, truncated, _ = vec.step(np.zeros((2, 3), np.float32))
+        assert truncated.all()
+        with pytest.raises(RuntimeError) as info:
+            vec.step(np.zeros((2, 3), np.float32))
+        assert str(info.value) == (
+            "with autoreset_mode Disabled, reset the finished environments "
+            "(reset(options={'reset_mask': ...})) before stepping again"
+        )
+    finally:
+        vec.close()
+
+
+def test_close_stops_the_threads_and_closes_every_environment() -> None:
+    vec = RehabCircleVectorEnv(2, env_class=RehabCircleV1Env, threads=2, **KW)
+    closed = []
+    for i, env in enumerate(vec.envs):
+        env.close = lambda i=i: closed.append(i)  # type: ignore[method-assign]
+    vec.reset(seed=0)
+    vec.step(np.zeros((2, 3), np.float32))  # the intervals run on the pool
+    pool = vec._pool
+    assert pool is not None
+    vec.close()
+    assert vec._pool is None and pool._shutdown
+    assert closed == [0, 1]
+    # a batch whose __init__ refused its arguments has neither pool nor envs: closing it
+    # (as __del__ does) is quiet
+    half_built = RehabCircleVectorEnv.__new__(RehabCircleVectorEnv)
+    half_built.close_extras()
+
+
+def test_the_vector_entry_points_default_to_one_environment() -> None:
+    for make in (vector.make_v0, vector.make_v1):
+        vec = make(patients="default", session_s=1.0)
+        try:
+            assert vec.num_envs == 1 and len(vec.envs) == 1
+        finally:
+            vec.close()
