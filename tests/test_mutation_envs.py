@@ -174,3 +174,20 @@ def test_the_action_map_carries_the_envs_own_settings(version) -> None:
         assert (amap.min_radius, amap.max_radius) == (0.01, 0.07)
     assert cls(patients="default").compiled is True
     env.close()
+
+
+def test_the_observed_target_lies_on_the_commanded_circle() -> None:
+    """Entries 6-8 are the controller's last target in units of 0.1 m: a point of the
+    commanded circle (in its x-z plane, at its height), whatever the scale of the
+    other entries. Checked against the command, which the observation does not read."""
+    from rehab_gym.envs.rehab_circle_v1 import RehabCircleV1Env
+
+    env = RehabCircleV1Env(session_s=5.0)
+    env.reset(seed=2)
+    for a in ([0.3, -0.5, 0.2], [0.3, -0.5, 0.2], [-0.4, 0.6, 0.0]):
+        obs, *_ = env.step(np.array(a, dtype=np.float32))
+    target = obs[6:9].astype(float) * 0.1
+    center, radius = env.command.center, env.command.radius
+    assert abs(np.hypot(*(target - center)[[0, 2]]) - radius) < 1e-4  # within 0.1 mm
+    assert abs(target[1] - center[1]) < 1e-4
+    env.close()

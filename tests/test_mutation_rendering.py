@@ -126,6 +126,8 @@ def test_the_env_keeps_one_renderer_for_its_scene(env) -> None:  # type: ignore[
     assert first.model is env.session.model and first.camera == "oblique"
     env.render()
     assert env._renderer is first
+    # the env's frame carries the commanded circle: the ring and its centre
+    assert first._renderer.scene.ngeom == _scene_geoms_without_markers(env) + CIRCLE_MARKERS + 1
 
 
 @pytest.mark.parametrize(
