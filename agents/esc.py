@@ -45,7 +45,6 @@ class _EscState:
     u_hat: NDArray[np.float64] | None = None  # the estimate, unit-cube coordinates
     eta: float | None = None
     grad: NDArray[np.float64] = field(default_factory=lambda: np.zeros(3))
-    last_t: float = 0.0
     path: list[tuple[float, tuple[float, float, float]]] = field(default_factory=list)
 
 
@@ -124,7 +123,6 @@ class ExtremumSeeking(EpisodicPolicy[_EscState]):
             ep.u_hat = np.clip(
                 ep.u_hat - self.gain * (ep.grad * self._span) * dt, self._u_lo, self._u_hi
             )
-        ep.last_t = t
         target = self._lo + ep.u_hat * self._span + self.dither(t + dt)
         return am.circle_to_action(target, am.prescribed_radius)
 
