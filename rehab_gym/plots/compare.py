@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+import matplotlib
 import matplotlib.pyplot as plt
 import numpy as np
 
@@ -18,8 +19,18 @@ COLORS = {
 }  # fmt: skip
 
 
-def _color(name: str, i: int) -> str:
-    return COLORS.get(name, f"C{3 + i}")
+#: colours for the policies COLORS does not name (trained agents, new baselines): none of
+#: COLORS' own, so no two policies of a figure share one (up to 24 unnamed policies)
+OTHER_COLORS: tuple[Any, ...] = ("C6", "C7", "C8", "C9", *matplotlib.colormaps["tab20b"].colors)
+
+
+def _color(name: str, policies: Any) -> Any:
+    """The colour of policy ``name`` in every figure of a comparison of ``policies``."""
+    if name in COLORS:
+        return COLORS[name]
+    others = [p for p in dict.fromkeys(policies) if p not in COLORS]
+    k = others.index(name) if name in others else len(others)
+    return OTHER_COLORS[k % len(OTHER_COLORS)]
 
 
 def plot_comparison(comp: Any, folder: Path, max_patients: int = 4) -> list[Path]:
@@ -66,12 +77,12 @@ def _circles(comp: Any, path: Path, max_patients: int) -> None:
                 ls=":",
             )
         )
-        for i, r in enumerate(rows):
+        for r in rows:
             c, rad = r["final_center_m"], r["final_radius_m"]
             ax.plot(
                 (c[0] + rad * np.sin(theta)) * 1e3,
                 (c[2] + rad * np.cos(theta)) * 1e3,
-                color=_color(r["policy"], i),
+                color=_color(r["policy"], comp.policies),
                 lw=2,
                 label=f"{r['policy']} (y {c[1] * 1e3:+.0f} mm, r {rad * 1e3:.0f} mm)",
             )
@@ -90,7 +101,7 @@ def _circles(comp: Any, path: Path, max_patients: int) -> None:
 
 def _effort_series(comp: Any, path: Path) -> None:
     fig, ax = plt.subplots(figsize=(9, 4.5), layout="constrained")
-    for i, name in enumerate(comp.policies):
+    for name in comp.policies:
         series = [s for (pol, _), s in comp.series.items() if pol == name and len(s)]
         if not series:
             continue
@@ -100,7 +111,7 @@ def _effort_series(comp: Any, path: Path) -> None:
         # average over two circle periods (2 x 0.63 s at 10 rad/s) to remove the ripple
         k = max(1, round(4 * np.pi / 10.0 / max(t[1] - t[0], 1e-9))) if n > 1 else 1
         smooth = np.convolve(e, np.ones(k) / k, mode="valid")
-        ax.plot(t[k - 1 :], smooth, color=_color(name, i), label=name)
+        ax.plot(t[k - 1 :], smooth, color=_color(name, comp.policies), label=name)
     ax.set_xlabel("session time (s)")
     ax.set_ylabel("ground-truth effort (mean sq. activation)")
     ax.set_title(
@@ -116,7 +127,14 @@ def _tracking(comp: Any, path: Path) -> None:
     for i, name in enumerate(comp.policies):
         rows = np.array([e["tracking_rmse_xyz_mm"] for e in comp.episodes if e["policy"] == name])
         mean, sd = rows.mean(axis=0), rows.std(axis=0)
-        ax.bar(np.arange(3) + i * width, mean, width, yerr=sd, color=_color(name, i), label=name)
+        ax.bar(
+            np.arange(3) + i * width,
+            mean,
+            width,
+            yerr=sd,
+            color=_color(name, comp.policies),
+            label=name,
+        )
     ax.set_xticks(np.arange(3) + 0.4 - width / 2, ["x", "y", "z"])
     ax.set_ylabel("tracking RMSE (mm), mean ± sd over patients")
     ax.legend(fontsize=8)
@@ -170,13 +188,13 @@ def plot_center_paths(
                 fig.colorbar(mesh, ax=ax, shrink=0.8, pad=0.02).set_label(
                     "effort_truth", fontsize=7
                 )
-            for i, name_ in enumerate(comp.policies):
+            for name_ in comp.policies:
                 s_ = comp.series.get((name_, pid))
                 if not s_ or "center" not in s_ or len(s_["center"]) == 0:
                     continue
                 c = np.asarray(s_["center"]) * 1e3
-                ax.plot(c[:, h], c[:, 1], color=_color(name_, i), lw=1.4, label=name_)
-                ax.plot(c[-1, h], c[-1, 1], "o", color=_color(name_, i), ms=5)
+                ax.plot(c[:, h], c[:, 1], color=_color(name_, comp.policies), lw=1.4, label=name_)
+                ax.plot(c[-1, h], c[-1, 1], "o", color=_color(name_, comp.policies), ms=5)
             ax.plot(oracle[h] * 1e3, oracle[1] * 1e3, "g*", ms=15, mec="k", label="oracle")
             if population is not None:
                 ax.plot(population[h] * 1e3, population[1] * 1e3, "D", color="C0", mec="k",
