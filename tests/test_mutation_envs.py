@@ -11,7 +11,12 @@ import pytest
 
 from rehab_gym.envs.rehab_circle_v0 import RehabCircleEnv
 from rehab_gym.envs.rehab_circle_v1 import RehabCircleV1Env
-from rehab_gym.envs.session_env import REACH_SLACK_M, observation_fields, reach_problem
+from rehab_gym.envs.session_env import (
+    MASK_FIELDS,
+    REACH_SLACK_M,
+    observation_fields,
+    reach_problem,
+)
 from rehab_gym.geometry import Box
 
 #: a unit cube's far corner is sqrt(3) from a shoulder at its near corner
@@ -191,3 +196,17 @@ def test_the_observed_target_lies_on_the_commanded_circle() -> None:
     assert abs(np.hypot(*(target - center)[[0, 2]]) - radius) < 1e-4  # within 0.1 mm
     assert abs(target[1] - center[1]) < 1e-4
     env.close()
+
+
+@pytest.mark.parametrize("version", ["v0", "v1"])
+def test_the_faults_argument_reaches_the_session(version) -> None:
+    """With faults on, both versions carry the 9-entry validity mask before the last
+    three observation entries (the faults' own tests run on v1)."""
+    from rehab_gym.envs.rehab_circle_v0 import RehabCircleEnv
+    from rehab_gym.envs.rehab_circle_v1 import RehabCircleV1Env
+
+    cls = RehabCircleEnv if version == "v0" else RehabCircleV1Env
+    plain, faulty = cls(patients="default"), cls(patients="default", faults="mild")
+    assert plain.faults is None and faulty.faults is not None
+    assert faulty.observation_space.shape == (plain.observation_space.shape[0] + 9,)
+    assert faulty.obs_fields[-12:-3] == MASK_FIELDS

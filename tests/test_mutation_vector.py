@@ -174,3 +174,37 @@ def test_the_vector_entry_points_default_to_one_environment() -> None:
             assert vec.num_envs == 1 and len(vec.envs) == 1
         finally:
             vec.close()
+
+
+def test_a_batch_defaults_to_one_environment_and_runs_its_intervals_on_threads_threads() -> None:
+    vec = RehabCircleVectorEnv(env_class=RehabCircleV1Env, **KW)
+    try:
+        assert vec.num_envs == 1 and len(vec.envs) == 1
+    finally:
+        vec.close()
+    vec = RehabCircleVectorEnv(3, env_class=RehabCircleV1Env, threads=2, **KW)
+    try:
+        vec.reset(seed=0)
+        vec.step(np.zeros((3, 3), np.float32))
+        assert vec._pool is not None and vec._pool._max_workers == 2
+        names = {t.name for t in vec._pool._threads}
+        assert names and all(n.startswith("rehab_gym_") for n in names)
+    finally:
+        vec.close()
+
+
+def test_one_thread_runs_the_intervals_in_the_calling_thread() -> None:
+    vec = RehabCircleVectorEnv(3, env_class=RehabCircleV1Env, threads=1, **KW)
+    try:
+        vec.reset(seed=0)
+        vec.step(np.zeros((3, 3), np.float32))
+        assert vec._pool is None  # no pool was started
+    finally:
+        vec.close()
+
+
+def test_step_each_wants_one_action_per_chosen_environment(batch) -> None:  # type: ignore[no-untyped-def]
+    batch.reset(seed=0)
+    with pytest.raises(ValueError) as info:
+        batch.step_each(np.zeros((3, 3), np.float32), which=[0, 2])
+    assert str(info.value) == "actions must have one row per environment (2), got shape (3, 3)"
