@@ -155,3 +155,13 @@ def test_a_context_that_cannot_be_made_names_what_to_do(monkeypatch, backend, hi
         f"{hint}; MuJoCo said: gladLoadGL error"
     )
     assert isinstance(info.value.__cause__, mujoco.FatalError)
+
+
+def test_close_may_be_called_twice_and_a_closed_env_renders_again() -> None:
+    env = RehabCircleV1Env(patients="default", session_s=1.0, render_mode="rgb_array")
+    env.reset(seed=0)
+    first = env.render()
+    env.close()
+    env.close()  # Gymnasium allows it
+    np.testing.assert_array_equal(env.render(), first)  # a new context, the same frame
+    env.close()
