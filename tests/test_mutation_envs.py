@@ -210,3 +210,88 @@ def test_the_faults_argument_reaches_the_session(version) -> None:
     assert plain.faults is None and faulty.faults is not None
     assert faulty.observation_space.shape == (plain.observation_space.shape[0] + 9,)
     assert faulty.obs_fields[-12:-3] == MASK_FIELDS
+
+
+def _quiet_failure(env, kind: str):  # type: ignore[no-untyped-def]
+    """The session's own interval, but reporting a failure without raising: a state left
+    non-finite, or one of MuJoCo's instability warnings counted (the real session raises
+    in both cases; the env must end the episode on the report alone)."""
+    import dataclasses
+
+    import mujoco
+
+    run = env.session.run_interval
+
+    def run_interval(*args, **kwargs):  # type: ignore[no-untyped-def]
+        summary = run(*args, **kwargs)
+        if kind == "non_finite":
+            return dataclasses.replace(summary, finite_state=False)
+        env.session.data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number += 1
+        return summary
+
+    env.session.run_interval = run_interval
+
+
+@pytest.mark.parametrize(
+    ("kind", "reason"),
+    [
+        ("non_finite", "physics diverged (non-finite state)"),
+        ("warning", "MuJoCo warning mjWARN_BADQACC: the simulation became unstable"),
+    ],
+)
+def test_a_failure_the_interval_reports_without_raising_ends_the_session(kind, reason) -> None:  # type: ignore[no-untyped-def]
+    from rehab_gym.envs.rehab_circle_v1 import RehabCircleV1Env
+
+    env = RehabCircleV1Env(patients="default", session_s=1.0)
+    env.reset(seed=0)
+    action = np.zeros(3, np.float32)
+    _, r0, _, truncated, info = env.step(action)
+    assert not truncated and not info["failed"]
+    _quiet_failure(env, kind)
+    _, r, terminated, truncated, info = env.step(action)
+    assert truncated and not terminated and info["failed"]
+    assert info["truncation_reason"] == reason
+    assert r <= 9 * r0  # charged for itself and the 8 steps it cut short
+    env.close()
+
+
+def test_one_warning_is_enough_and_it_is_named() -> None:
+    """The count that ends the session is any warning (not two), and the warning named
+    is the one that fired (not the first of the list)."""
+    import mujoco
+
+    from rehab_gym.envs.rehab_circle_v1 import RehabCircleV1Env
+
+    env = RehabCircleV1Env(patients="default", session_s=1.0)
+    env.reset(seed=0)
+    run = env.session.run_interval
+
+    def one_badctrl(*args, **kwargs):  # type: ignore[no-untyped-def]
+        summary = run(*args, **kwargs)
+        env.session.data.warning[mujoco.mjtWarning.mjWARN_BADCTRL].number = 1
+        return summary
+
+    env.session.run_interval = one_badctrl
+    *_, truncated, info = env.step(np.zeros(3, np.float32))
+    assert truncated
+    assert (
+        info["truncation_reason"] == "MuJoCo warning mjWARN_BADCTRL: the simulation became unstable"
+    )
+    env.close()
+
+
+def test_a_failure_in_the_last_interval_keeps_its_reason() -> None:
+    """The session's end does not overwrite why its last interval failed."""
+    from rehab_gym.envs.rehab_circle_v1 import RehabCircleV1Env
+
+    env = RehabCircleV1Env(patients="default", session_s=1.0)
+    env.reset(seed=0)
+    action = np.zeros(3, np.float32)
+    for _ in range(9):
+        *_, truncated, info = env.step(action)
+        assert not truncated
+    _quiet_failure(env, "non_finite")
+    *_, truncated, info = env.step(action)
+    assert info["session_time_s"] == pytest.approx(1.0)
+    assert truncated and info["truncation_reason"] == "physics diverged (non-finite state)"
+    env.close()
