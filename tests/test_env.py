@@ -146,11 +146,12 @@ def test_session_ends_by_truncation() -> None:
     env = RehabCircleEnv(patients="default", session_s=0.5)
     env.reset(seed=0)
     steps = 0
-    truncated = False
-    while not truncated:
+    for _ in range(6):  # bounded: a session that never ends fails, not hangs
         *_, truncated, _ = env.step(np.zeros(4, np.float32))
         steps += 1
-    assert steps == 5
+        if truncated:
+            break
+    assert truncated and steps == 5
 
 
 @pytest.mark.parametrize("bad", [np.array([np.nan, 0, 0, 0]), np.array([0, np.inf, 0, 0])])

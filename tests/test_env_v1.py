@@ -60,7 +60,9 @@ def test_the_radius_is_the_prescription_and_the_target_never_leaves_the_box() ->
     env = RehabCircleV1Env(patients="default", session_s=4.0)
     env.reset(seed=1)
     rng = np.random.default_rng(0)
-    while True:
+    steps = 0
+    for _ in range(41):  # 40 decisions: bounded, so a session that never ends fails
+        steps += 1
         # extreme and out-of-range actions, switching often: the worst case for the box
         action = rng.choice([-3.0, -1.0, 1.0, 3.0], size=3).astype(np.float32)
         _, _, _, truncated, info = env.step(action)
@@ -72,6 +74,7 @@ def test_the_radius_is_the_prescription_and_the_target_never_leaves_the_box() ->
         if truncated:
             assert info["truncation_reason"] == "session_end"
             break
+    assert truncated and steps == 40
 
 
 def test_the_reward_never_uses_the_ground_truth(monkeypatch) -> None:

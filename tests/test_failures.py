@@ -15,12 +15,13 @@ from rehab_gym.task.reward import FAILURE_TERM_FLOOR, RewardWeights
 def session_return(env, action, seed: int = 0) -> tuple[float, int, dict]:  # type: ignore[no-untyped-def]
     env.reset(seed=seed)
     total, steps = 0.0, 0
-    while True:
+    for _ in range(round(env.session_s / env.decision_s) + 1):  # a session that never ends fails
         _, r, terminated, truncated, info = env.step(np.asarray(action, np.float32))
         total += r
         steps += 1
         if terminated or truncated:
             return total, steps, info
+    raise AssertionError(f"the session did not end after {steps} steps")
 
 
 def test_the_constant_corner_probe_returns_no_more_than_a_session_at_the_origin(report) -> None:
@@ -56,7 +57,7 @@ def test_a_failure_costs_at_least_the_worst_step_for_every_step_left(monkeypatch
     _fail_at(monkeypatch, 11)
     env.reset(seed=0)
     rewards = []
-    while True:
+    for _ in range(30):  # bounded: the session has 30 decisions
         _, r, terminated, truncated, info = env.step(action)
         rewards.append(r)
         if terminated or truncated:

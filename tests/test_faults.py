@@ -202,7 +202,7 @@ def test_presets_fault_every_kind_and_never_leak_a_nan(report) -> None:
         plain.reset(seed=seed)
         rng = np.random.default_rng(seed)
         done = False
-        while not done:
+        for _ in range(200):  # 200 decisions; bounded, so a session that never ends fails
             a = rng.uniform(-1, 1, 3).astype(np.float32)
             obs, reward, _, done, info = env.step(a)
             *_, plain_info = plain.step(a)
@@ -210,6 +210,9 @@ def test_presets_fault_every_kind_and_never_leak_a_nan(report) -> None:
             assert info["effort_truth"] == plain_info["effort_truth"]
             for k, v in info["faults"].items():
                 totals[k] += int(v)
+            if done:
+                break
+        assert done
     report(f"severe faults over 2 x 20 s: {totals}")
     assert all(v > 0 for v in totals.values()), totals
 
