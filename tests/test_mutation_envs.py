@@ -295,3 +295,55 @@ def test_a_failure_in_the_last_interval_keeps_its_reason() -> None:
     assert info["session_time_s"] == pytest.approx(1.0)
     assert truncated and info["truncation_reason"] == "physics diverged (non-finite state)"
     env.close()
+
+
+def test_the_observed_channels_and_n_emg_are_one_calibration() -> None:
+    """Entries 12-19 are the interval's mean channels in fractions of their MVC
+    amplitudes, entry 20 its mean N_EMG (the per-sample norm over the MVC amplitudes'
+    norm). The channels scaled back by the calibration give the norm of the mean, which
+    is at most the mean of the norms (Jensen) and, over one 0.1 s interval, close to it."""
+    from rehab_gym.envs.rehab_circle_v1 import RehabCircleV1Env
+
+    env = RehabCircleV1Env(patients="default", session_s=1.0)
+    env.reset(seed=0)
+    for _ in range(3):
+        obs, *_ = env.step(np.array([0.5, -0.3, 0.2], np.float32))
+    channels = obs[12:20].astype(float)
+    assert channels.min() > 0.0
+    mvc = env._mvc  # the armband's MVC amplitudes through the kernel
+    norm_of_mean = np.linalg.norm(channels * mvc) / np.linalg.norm(mvc)
+    assert 0.98 * obs[20] <= norm_of_mean <= obs[20] * (1 + 1e-6)
+    env.close()
+
+
+def test_a_failure_is_charged_the_worst_step_for_each_step_it_cut_short(monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    """Failing at decision 3 of 10 costs max(worst step, floor) for it and the 7 after
+    it: exactly, with a worst step (made costly here) above the floor."""
+    import rehab_gym.envs.session_env as module
+    from rehab_gym.envs.rehab_circle_v1 import RehabCircleV1Env
+    from rehab_gym.task.reward import FAILURE_TERM_FLOOR, RewardWeights
+
+    real = module.reward_terms
+    costly = {"step": 0}
+
+    def reward_terms(*args, **kwargs):  # type: ignore[no-untyped-def]
+        reward, terms = real(*args, **kwargs)
+        costly["step"] += 1
+        return (reward * 100.0 if costly["step"] == 2 else reward), terms
+
+    monkeypatch.setattr(module, "reward_terms", reward_terms)
+    env = RehabCircleV1Env(patients="default", session_s=1.0)
+    env.reset(seed=0)
+    action = np.zeros(3, np.float32)
+    rewards = [env.step(action)[1] for _ in range(2)]
+    w = RewardWeights()
+    floor = (
+        w.n_emg_mvc * FAILURE_TERM_FLOOR["n_emg_mvc"] + w.tracking * FAILURE_TERM_FLOOR["tracking"]
+    )
+    worst = -min(rewards)
+    assert worst > floor  # the costly step is the one charged
+    _quiet_failure(env, "non_finite")
+    _, r, _, truncated, info = env.step(action)
+    assert truncated and info["failed"]
+    assert r == pytest.approx(-worst * 8, rel=1e-12)  # decisions 3..10
+    env.close()

@@ -208,3 +208,42 @@ def test_step_each_wants_one_action_per_chosen_environment(batch) -> None:  # ty
     with pytest.raises(ValueError) as info:
         batch.step_each(np.zeros((3, 3), np.float32), which=[0, 2])
     assert str(info.value) == "actions must have one row per environment (2), got shape (3, 3)"
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"num_envs": 2.5}, "num_envs must be a positive integer, got 2.5"),
+        ({"num_envs": "3"}, "num_envs must be a positive integer, got '3'"),
+        ({"num_envs": True}, "num_envs must be a positive integer, got True"),
+        ({"num_envs": 2, "threads": 1.5}, "threads must be a positive integer, got 1.5"),
+        ({"num_envs": 2, "threads": True}, "threads must be a positive integer, got True"),
+        (
+            {"num_envs": 2, "max_episode_steps": 2.5},
+            "max_episode_steps must be None or a positive integer, got 2.5",
+        ),
+        (
+            {"num_envs": 2, "max_episode_steps": True},
+            "max_episode_steps must be None or a positive integer, got True",
+        ),
+        (
+            {"num_envs": 2, "autoreset_mode": "Later"},
+            "autoreset_mode must be one of NextStep, SameStep, Disabled, got 'Later'",
+        ),
+    ],
+)
+def test_arguments_that_are_not_whole_numbers_or_modes_are_refused(kwargs, message) -> None:  # type: ignore[no-untyped-def]
+    with pytest.raises(ValueError) as info:
+        RehabCircleVectorEnv(env_class=RehabCircleV1Env, **KW, **kwargs)
+    assert str(info.value) == message
+
+
+def test_the_autoreset_mode_may_be_gymnasiums_enum() -> None:
+    from gymnasium.vector import AutoresetMode  # gymnasium >= 1.1, as the project locks
+
+    mode = AutoresetMode.SAME_STEP
+    vec = RehabCircleVectorEnv(2, env_class=RehabCircleV1Env, autoreset_mode=mode, **KW)
+    try:
+        assert vec.autoreset_mode == mode and vec.metadata["autoreset_mode"] == mode
+    finally:
+        vec.close()
