@@ -347,3 +347,69 @@ def test_a_failure_is_charged_the_worst_step_for_each_step_it_cut_short(monkeypa
     assert truncated and info["failed"]
     assert r == pytest.approx(-worst * 8, rel=1e-12)  # decisions 3..10
     env.close()
+
+
+def test_after_a_failed_interval_the_observed_velocity_is_the_devices() -> None:
+    """A failed interval has no summary of its own (it ran no step): the velocity then
+    comes from the device, not from the empty summary's zeros."""
+    from rehab_gym.envs.rehab_circle_v1 import RehabCircleV1Env
+    from rehab_gym.session import UnstableSimulation
+
+    env = RehabCircleV1Env(patients="default", session_s=1.0)
+    env.reset(seed=0)
+    for _ in range(3):
+        env.step(np.array([0.5, 0.2, -0.3], np.float32))
+
+    def fail(*args, **kwargs):  # type: ignore[no-untyped-def]
+        raise UnstableSimulation.near(env.session.time)
+
+    env.session.run_interval = fail
+    obs, _, _, truncated, info = env.step(np.zeros(3, np.float32))
+    assert truncated and info["failed"]
+    velocity = env.session.device.tip_velocity
+    assert np.abs(velocity).max() > 0.05  # moving: zeros would be wrong
+    np.testing.assert_allclose(obs[3:6], velocity, rtol=1e-6)
+    env.close()
+
+
+def test_with_faults_on_a_failed_interval_lost_nothing_and_steps_past_the_plan_work() -> None:
+    """The validity mask tells which readings of the interval were lost; a failed
+    interval ran no tick, so none was, whatever the plan had for it. Past the plan's end
+    (stepping on after the session's end) nothing fails either."""
+    from rehab_gym.envs.rehab_circle_v1 import RehabCircleV1Env
+    from rehab_gym.session import UnstableSimulation
+
+    env = RehabCircleV1Env(patients="default", session_s=1.0, faults="severe")
+    env.reset(seed=1)
+    assert len(env._fault_plan.tip_ok) == 10
+    for _ in range(11):  # the 11th decision lies past the 10-decision plan
+        *_, info = env.step(np.zeros(3, np.float32))
+    assert info["faults"]["tip_dropout"] is False
+
+    env.reset(seed=1)
+    ticks = env.ticks_per_decision
+    faulty = [
+        k for k in range(10) if not env._fault_plan.interval(ticks * k, ticks).channel_valid().all()
+    ]
+    assert faulty  # this seed's plan faults a channel in some interval
+    for _ in range(faulty[0]):
+        env.step(np.zeros(3, np.float32))
+
+    def fail(*args, **kwargs):  # type: ignore[no-untyped-def]
+        raise UnstableSimulation.near(env.session.time)
+
+    env.session.run_interval = fail  # the faulty interval fails: its mask still says valid
+    obs, *_, info = env.step(np.zeros(3, np.float32))
+    assert info["failed"]
+    np.testing.assert_array_equal(obs[-12:-4], np.ones(8, np.float32))
+    env.close()
+
+
+def test_info_names_the_patient_of_the_session() -> None:
+    from rehab_gym.envs.rehab_circle_v1 import RehabCircleV1Env
+
+    env = RehabCircleV1Env(patients="train", session_s=1.0)
+    env.reset(seed=0, options={"patient": "train-003"})
+    *_, info = env.step(np.zeros(3, np.float32))
+    assert info["patient"] == "train-003"
+    env.close()
