@@ -17,6 +17,9 @@
 #   --fresh              forget earlier results (they are kept and reused otherwise)
 #   --no-run             set up and print the summary of the last run only
 #   --only "NAMES"       test only these mutants (names as `mutmut results` prints them)
+#   --timeout-multiplier M
+#                        a mutant's CPU-time limit is (its tests' measured time + 1 s) x M x 2
+#                        (default: mutmut's 15; a hanging mutant then holds a worker that long)
 #
 # It works on a copy of the tree in $MUTATION_DIR (default build/mutation/, ignored by git),
 # so the working tree is never mutated and edits made meanwhile do not disturb a run. The
@@ -35,6 +38,7 @@ isolation=fork
 fresh=0
 run=1
 only=""
+timeout_multiplier=""
 modules=()
 while (($#)); do
     case "$1" in
@@ -44,7 +48,8 @@ while (($#)); do
         --fresh) fresh=1; shift ;;
         --no-run) run=0; shift ;;
         --only) only="$2"; shift 2 ;;
-        -h|--help) sed -n '2,27p' "$0"; exit 0 ;;
+        --timeout-multiplier) timeout_multiplier="$2"; shift 2 ;;
+        -h|--help) sed -n '2,30p' "$0"; exit 0 ;;
         -*) echo "unknown option $1" >&2; exit 2 ;;
         *) modules+=("$1"); shift ;;
     esac
@@ -99,6 +104,7 @@ find "$work" -path "$work/mutants" -prune -o -name __pycache__ -type d -prune -e
     echo "pytest_add_cli_args = -p no:cacheprovider"
     echo "process_isolation = $isolation"
     echo "use_git_change_detection = false"
+    if [[ -n "$timeout_multiplier" ]]; then echo "timeout_multiplier = $timeout_multiplier"; fi
 } >"$work/setup.cfg"
 
 cd "$work"

@@ -413,3 +413,177 @@ def test_info_names_the_patient_of_the_session() -> None:
     *_, info = env.step(np.zeros(3, np.float32))
     assert info["patient"] == "train-003"
     env.close()
+
+
+@pytest.mark.parametrize("version", ["v0", "v1"])
+def test_a_session_starts_at_rest_on_the_circle_at_phase_zero(version) -> None:  # type: ignore[no-untyped-def]
+    """The circle x = c + r (sin wt, 0, cos wt) at t = 0 is c + (0, 0, r) with c the
+    origin: the hand starts there, the target shown is that point, and nothing has been
+    measured yet (N_EMG of the interval and of the session 0)."""
+    env = (RehabCircleEnv if version == "v0" else RehabCircleV1Env)(patients="default")
+    obs, _ = env.reset(seed=0)
+    start = np.array([0.0, 0.0, env.prescribed_radius])
+    np.testing.assert_allclose(env.session.device.tip_position, start, atol=1e-9)
+    np.testing.assert_allclose(obs[0:3], start / 0.1, atol=1e-6)
+    np.testing.assert_array_equal(obs[6:9], (start / 0.1).astype(np.float32))
+    assert obs[-3] == 0.0 and obs[-2] == 0.0 and obs[-1] == 0.0
+    env.close()
+
+
+def test_the_patient_of_an_episode_is_drawn_from_its_seed_and_only_from_a_choice() -> None:
+    """A pool's patient is the seed's first draw over the pool, as gymnasium seeds it (a
+    second derivation of the index); a one-patient env draws nothing for it, so its
+    generator after reset is the fresh one of its seed."""
+    from gymnasium.utils import seeding
+
+    env = RehabCircleV1Env(patients="train", session_s=1.0)
+    drawn = []
+    for seed in range(12):
+        _, info = env.reset(seed=seed)
+        expected = int(seeding.np_random(seed)[0].integers(64))
+        assert info["patient"] == f"train-{expected:03d}"
+        drawn.append(info["patient"])
+    assert len(set(drawn)) >= 8  # the seeds choose different patients
+    one = RehabCircleV1Env(patients="default", session_s=1.0)
+    one.reset(seed=5)
+    assert one.np_random.bit_generator.state == seeding.np_random(5)[0].bit_generator.state
+
+
+@pytest.mark.parametrize(("faults", "streams"), [(None, 2), ("severe", 3)])
+def test_an_episode_spawns_one_stream_per_component(faults, streams) -> None:  # type: ignore[no-untyped-def]
+    """The motor noise and the armband each get a child stream of the episode's
+    generator, and the fault plan (when faults are on) one more: no other stream is
+    spawned, so the next unseeded episode's children follow on from these."""
+    env = RehabCircleV1Env(patients="default", session_s=1.0, faults=faults)
+    env.reset(seed=0)
+    assert env.np_random.bit_generator.seed_seq.n_children_spawned == streams
+    env.reset()
+    assert env.np_random.bit_generator.seed_seq.n_children_spawned == 2 * streams
+
+
+def test_a_region_exactly_at_a_reach_limit_is_reachable() -> None:
+    """Reach "with the slack to spare": a corner exactly at the links' length less the slack,
+    or at the arm's outer limit, or a box exactly at the arm's inner limit, is in reach;
+    a micrometre more is not."""
+    segment = Box((0.0, 0.0, 0.0), (0.25, 0.0, 0.0))  # far corner 0.25 m from the origin
+    links = 0.25 + REACH_SLACK_M
+    assert links - REACH_SLACK_M == 0.25  # the tie is exact in floating point
+    assert reach_problem(segment, _device(links), None) is None
+    assert reach_problem(segment, _device(links - 1e-6), None) is not None
+    # a segment 0.5 to 0.75 m from the arm's shoulder
+    away, device = Box((0.5, 0.0, 0.0), (0.75, 0.0, 0.0)), _device(1e3)
+    lower = 0.375
+    upper = 0.75 + REACH_SLACK_M - lower
+    assert upper + lower - REACH_SLACK_M == 0.75
+    assert reach_problem(away, device, _arm(upper, lower)) is None
+    assert reach_problem(away, device, _arm(upper - 1e-6, lower)) is not None
+    upper, lower = 0.7, 0.205
+    assert abs(upper - lower) + REACH_SLACK_M == 0.5
+    assert reach_problem(away, device, _arm(upper, lower)) is None
+    assert reach_problem(away, device, _arm(upper + 1e-6, lower)) is not None
+
+
+def test_an_env_whose_region_the_device_cannot_reach_is_refused(monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    from rehab_gym.device.kinematics import DeviceKinematics
+    from rehab_gym.envs import session_env
+
+    monkeypatch.setattr(session_env, "DeviceKinematics", lambda: DeviceKinematics(0.1, 0.1))
+    with pytest.raises(RuntimeError) as err:
+        RehabCircleV1Env(patients="default")
+    message = str(err.value)
+    assert message.startswith("the commandable region reaches ")
+    assert message.endswith(" m from the device's shoulder, beyond its 0.200 m links")
+
+
+def test_before_reset_there_is_no_patient_session_or_command() -> None:
+    env = RehabCircleV1Env(patients="default")
+    assert env.patient is None and env.session is None and env.command is None
+    with pytest.raises(RuntimeError) as err:
+        env.step(np.zeros(3, np.float32))
+    assert str(err.value) == "call reset() before step()"
+
+
+def test_each_patient_is_checked_for_reach_not_only_the_first() -> None:
+    from rehab_gym.physiology.patient import Patient
+
+    env = RehabCircleV1Env(patients="default", session_s=1.0)
+    env.reset(seed=0)  # the default patient reaches: cached as such
+    far = Patient("far-away", shoulder_m=(0.0, 0.22, 1.5))
+    with pytest.raises(ValueError, match=r"^patient far-away: the commandable region reaches "):
+        env.reset(seed=0, options={"patient": far})
+
+
+def test_the_sessions_emg_filter_has_the_envs_time_constant() -> None:
+    env = RehabCircleV1Env(patients="default", session_s=1.0, ts_samples=4.0)
+    env.reset(seed=0)
+    assert env.session.emg_filter.ts == 4.0
+
+
+def test_info_reports_the_intervals_peak_force_and_saturation() -> None:
+    """The peak tip force |J^-T tau| of the interval is at least the force applied at its
+    end (computed here from MuJoCo's actuator forces); a failed interval reports none."""
+    from rehab_gym.device.physics import T_DEVICE_FROM_MJ
+
+    env = RehabCircleV1Env(patients="default", session_s=2.0)
+    env.reset(seed=0)
+    device = env.session.device
+    for _ in range(4):
+        *_, info = env.step(np.array([0.5, 0.5, 0.5], np.float32))
+        tau = np.linalg.solve(T_DEVICE_FROM_MJ.T, env.session.data.qfrc_actuator[device._dadr])
+        end = float(np.linalg.norm(device.kinematics.tip_force(device.q, tau)))
+        assert 0.1 < end <= info["peak_force_n"] + 1e-9
+        assert 0.0 <= info["saturation_fraction"] <= 1.0
+    _quiet_failure(env, "non_finite")
+    *_, info = env.step(np.zeros(3, np.float32))
+    assert info["failed"] and info["peak_force_n"] == 0.0
+
+
+def test_after_one_decision_the_session_mean_is_that_decisions_n_emg() -> None:
+    env = RehabCircleV1Env(patients="default", session_s=1.0)
+    env.reset(seed=0)
+    obs, *_ = env.step(np.zeros(3, np.float32))
+    assert obs[-3] > 0 and obs[-2] == obs[-3]
+
+
+def test_with_faults_on_the_observation_is_float32_and_in_its_space() -> None:
+    env = RehabCircleV1Env(patients="default", session_s=1.0, faults="severe")
+    obs, _ = env.reset(seed=0)
+    assert obs.dtype == np.float32 and env.observation_space.contains(obs)
+    obs, *_ = env.step(np.zeros(3, np.float32))
+    assert obs.dtype == np.float32 and env.observation_space.contains(obs)
+
+
+def test_a_failure_before_any_step_is_charged_the_floor_steps_cost(monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    """With no step completed there is no worst step: each step cut short costs what a
+    step at FAILURE_TERM_FLOOR's values would (computed here by reward_terms itself),
+    also when the weights make that less than 1."""
+    from rehab_gym.session import UnstableSimulation
+    from rehab_gym.task.reward import FAILURE_TERM_FLOOR, RewardWeights, reward_terms
+
+    weights = RewardWeights(n_emg_mvc=0.01, tracking=0.001)
+    env = RehabCircleV1Env(patients="default", session_s=1.0, reward_weights=weights)
+    env.reset(seed=0)
+
+    def fail(*args, **kwargs):  # type: ignore[no-untyped-def]
+        raise UnstableSimulation.near(env.session.time)
+
+    env.session.run_interval = fail
+    _, r, *_ = env.step(np.zeros(3, np.float32))
+    floor, _ = reward_terms(
+        weights, n_emg_mvc=FAILURE_TERM_FLOOR["n_emg_mvc"],
+        tracking_mm=FAILURE_TERM_FLOOR["tracking"], radius=env.prescribed_radius,
+        prescribed_radius=env.prescribed_radius, outside_fraction=0.0,
+        terms=env.REWARD_TERMS,
+    )  # fmt: skip
+    assert -floor < 1.0
+    assert r == pytest.approx(floor * 10, rel=1e-12)  # all 10 decisions of the session
+
+
+def test_v0s_radius_moves_at_its_own_rate_limit() -> None:
+    env = RehabCircleEnv(patients="default", max_radius_rate=0.02)
+    env.reset(seed=0)
+    radii = [env.prescribed_radius]
+    for _ in range(3):
+        *_, info = env.step(np.array([0.0, 0.0, 0.0, 1.0], np.float32))
+        radii.append(info["radius_m"])
+    np.testing.assert_allclose(np.diff(radii), 0.02 * env.decision_s, rtol=1e-9)
