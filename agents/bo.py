@@ -87,12 +87,15 @@ class BayesianOptimization(DwellingPolicy):
             raise ValueError(f"budget must be at least initial + 2 = {initial + 2}, got {budget}")
         self.budget, self.initial, self.seed = int(budget), int(initial), int(seed)
         lo, hi = self.region.lo, self.region.hi
-        self._lo, self._span = lo, np.where(hi > lo, hi - lo, 1.0)
+        # the unit cube spans the region; an axis on which the region is one value wide
+        # (a prescription as wide as the box) maps every unit coordinate to that value
+        self._lo, self._span = lo, hi - lo
+        self._divisor = np.where(hi > lo, hi - lo, 1.0)
         g = np.linspace(0.0, 1.0, CANDIDATES_PER_AXIS)
         self._candidates = np.array(list(itertools.product(g, g, g)))
 
     def _to_unit(self, x: Any) -> NDArray[np.float64]:
-        return (np.asarray(x, dtype=float) - self._lo) / self._span
+        return (np.asarray(x, dtype=float) - self._lo) / self._divisor
 
     def _from_unit(self, u: Any) -> NDArray[np.float64]:
         return self._lo + np.asarray(u, dtype=float) * self._span

@@ -19,7 +19,7 @@ import pytest
 from rehab_gym import paper
 from rehab_gym.agents import dwell
 from rehab_gym.agents.dwell import DwellDesignFit, nearest_neighbour_tour
-from rehab_gym.agents.dwelling import Dwell, DwellEpisode
+from rehab_gym.agents.dwelling import Dwell, DwellEpisode, DwellingPolicy
 from rehab_gym.agents.esc import ExtremumSeeking
 from rehab_gym.agents.policies import (
     ConstantCircle,
@@ -410,3 +410,225 @@ def test_a_population_file_that_cannot_be_used_is_an_error_naming_it(tmp_path) -
     good.write_text('{"center_m": [0.0, 0.01, 0.0], "patients": ["train-000"]}', "utf-8")
     assert load_population(good) == {"center_m": [0.0, 0.01, 0.0], "patients": ["train-000"]}
     assert load_population()["center_m"] == load_population(None)["center_m"]
+
+
+# -- the dwelling cycle and Bayesian optimisation ---------------------------------------
+
+#: a map whose decision times are exact in the observation's float32 time fraction
+#: (k / 128 of a 16 s session), so the cycle's phases can be counted to the decision
+EXACT_S, EXACT_DT = 16.0, 0.125
+
+
+class _ExactMap:
+    def __init__(self, radius: float = 0.05) -> None:
+        self.action_map = CenterActionMap(paper.admissible_box(), radius, EXACT_S, EXACT_DT, 0.02)
+
+    @property
+    def unwrapped(self):  # type: ignore[no-untyped-def]
+        return self
+
+
+def _drive(policy, cost, steps: int, am: CenterActionMap) -> list[np.ndarray]:  # type: ignore[no-untyped-def]
+    """Feed ``policy`` ``steps`` decisions: the commanded centre arrives at once where the
+    last action asked, and the N_EMG of the interval ending at decision k is
+    ``cost(centre, k)``; the centres observed."""
+    centre, seen = np.zeros(3), []
+    for k in range(steps):
+        obs = np.zeros(len(OBS_FIELDS), np.float32)
+        obs[9:12] = am.circle_to_action(centre)
+        obs[-3] = cost(centre, k)
+        obs[-1] = k * EXACT_DT / EXACT_S
+        seen.append(centre)
+        action, _ = policy.predict(obs)
+        centre = am.to_circle(action)[0]
+    return seen
+
+
+class _Scripted(DwellingPolicy):
+    """Dwells at the origin, then at the centres given, then holds ``final``; records what
+    the cycle hands it."""
+
+    def __init__(self, env, centres, final, **kwargs) -> None:  # type: ignore[no-untyped-def]
+        super().__init__(env, **kwargs)
+        self.centres, self.final, self.calls = list(centres), np.asarray(final), []
+
+    def first_center(self, ep):  # type: ignore[no-untyped-def]
+        self.calls.append(("first", ep))
+        return super().first_center(ep)
+
+    def next_center(self, ep, t):  # type: ignore[no-untyped-def]
+        self.calls.append(("next", t, len(ep.dwells)))
+        return np.asarray(self.centres.pop(0)) if self.centres else None
+
+    def final_center(self, ep):  # type: ignore[no-untyped-def]
+        return self.final
+
+
+def _f32(x: float) -> float:
+    return float(np.float32(x))
+
+
+def test_the_dwelling_cycle_decision_by_decision() -> None:
+    """settle 0.25 s = 2 decisions, dwell 1.25 s = 10. At the origin (already there):
+    settle from t = 0, dwell from 0.25 s, the intervals ending at decisions 3..12
+    measured, the dwell over at 1.5 s; then travel to A (there at 1.625 s), settle,
+    dwell from 1.875 s over decisions 16..25; at 3.125 s A again: already there, so it
+    settles at once and dwells from 3.375 s over decisions 28..37; then the final centre
+    is held from 4.625 s on."""
+    env = _ExactMap()
+    am = env.action_map
+    a = am.region.center + np.array([0.01, -0.02, 0.005])
+    final = am.region.center + np.array([-0.01, 0.03, 0.0])
+    policy = _Scripted(env, [a, a], final, settle_s=0.25, dwell_s=1.25)
+
+    def cost(centre, k):  # type: ignore[no-untyped-def]
+        return 0.1 + 0.01 * k
+
+    seen = _drive(policy, cost, 45, am)
+    ep = policy.last_episode
+
+    def mean(ks):  # type: ignore[no-untyped-def]
+        return float(np.mean([_f32(cost(None, k)) for k in ks]))
+
+    origin = am.project(np.zeros(3))
+    expected = [
+        (origin, mean(range(3, 13)), 0.25),
+        (a, mean(range(16, 26)), 1.875),
+        (a, mean(range(28, 38)), 3.375),
+    ]
+    assert len(ep.dwells) == 3
+    for d, (centre, n_emg, start) in zip(ep.dwells, expected, strict=True):
+        np.testing.assert_allclose(d.center, centre, atol=1e-12)
+        assert d.n_emg == pytest.approx(n_emg, rel=1e-12)
+        assert d.samples == 10 and d.started_s == start
+    assert policy.calls[0] == ("first", ep)
+    assert [c[1:] for c in policy.calls[1:]] == [(1.5, 1), (3.125, 2), (4.625, 3)]
+    assert ep.phase == "hold" and ep.extra["held_from_s"] == 4.625
+    assert policy.exploration_s == 4.625
+    np.testing.assert_allclose(ep.held, final, atol=0)
+    np.testing.assert_allclose(seen[-1], final, atol=1e-9)
+    # the path: every decision's time and the centre it observed
+    assert [t for t, _ in ep.path] == [k * EXACT_DT for k in range(45)]
+    np.testing.assert_allclose([c for _, c in ep.path], seen, atol=1e-8)
+
+
+def test_travel_takes_the_distance_at_the_rate_limit() -> None:
+    policy = _Scripted(_ExactMap(), [], np.zeros(3))
+    assert policy.travel_s((0.01, 0.0, 0.0), (0.01, 0.03, 0.04)) == pytest.approx(0.05 / 0.02)
+
+
+def test_a_dwelling_policy_on_v0_asks_for_the_prescribed_radius() -> None:
+    from rehab_gym.envs.rehab_circle_v0 import RehabCircleEnv
+
+    env = RehabCircleEnv(patients="default")
+    am = env.action_map
+    policy = _Scripted(env, [], np.zeros(3))
+    obs = np.zeros(env.observation_space.shape, np.float32)
+    action, _ = policy.predict(obs)
+    assert action.shape == (4,)
+    np.testing.assert_array_equal(
+        action, am.circle_to_action(am.project(np.zeros(3)), am.prescribed_radius)
+    )
+
+
+def test_bayesian_optimizations_settings() -> None:
+    from rehab_gym.agents.bo import BayesianOptimization
+
+    default = BayesianOptimization(_ExactMap())
+    assert (default.budget, default.initial, default.seed) == (8, 2, 0)
+    assert (default.settle_s, default.dwell_s) == (0.3, 1.3)
+    chosen = BayesianOptimization(_ExactMap(), settle_s=0.2, dwell_s=0.9)
+    assert (chosen.settle_s, chosen.dwell_s) == (0.2, 0.9)
+    assert BayesianOptimization(_ExactMap(), budget=2, initial=0).initial == 0
+    assert BayesianOptimization(_ExactMap(), budget=4, initial=2).budget == 4
+    for kwargs, message in [
+        ({"initial": 3}, "initial must be 0..2, got 3"),
+        ({"initial": -1}, "initial must be 0..2, got -1"),
+        ({"budget": 3}, "budget must be at least initial + 2 = 4, got 3"),
+        ({"budget": 2, "initial": 1}, "budget must be at least initial + 2 = 3, got 2"),
+    ]:
+        with pytest.raises(ValueError) as err:
+            BayesianOptimization(_ExactMap(), **kwargs)
+        assert str(err.value) == message
+
+
+def _bowl(centre, k):  # type: ignore[no-untyped-def]
+    return 0.2 + 40.0 * float(np.sum((np.asarray(centre) - [-0.01, 0.03, 0.005]) ** 2))
+
+
+@pytest.mark.parametrize("initial", [0, 2])
+def test_each_bo_choice_maximises_expected_improvement_per_second(initial) -> None:  # type: ignore[no-untyped-def]
+    """A second computation of the acquisition: the GP refitted to the dwells known at
+    each choice gives the posterior mean and sd of -N_EMG at the candidates; EI over the
+    best measured -N_EMG by the closed form (mu - best) Phi(z) + sd phi(z), per second of
+    travel (distance / rate limit) + settle + dwell. The centre BO visits next is the
+    argmax, and the score it recorded is the maximum."""
+    import torch
+    from botorch.models.transforms.outcome import Standardize
+    from scipy.stats import norm
+
+    from rehab_gym.agents.bo import BayesianOptimization
+
+    env = _ExactMap()
+    am = env.action_map
+    policy = BayesianOptimization(env, budget=5, initial=initial)
+    _drive(policy, _bowl, 100, am)
+    ep = policy.last_episode
+    assert len(ep.dwells) == 5 and "notes" not in ep.extra  # every fit converged
+    scores = ep.extra["log_ei_per_s"]
+    assert len(scores) == 5 - 1 - initial
+    cand = policy._from_unit(policy._candidates)
+    for j, score in enumerate(scores):
+        n = 1 + initial + j  # dwells known at this choice
+        model = policy._model(DwellEpisode(dwells=ep.dwells[:n]))
+        assert isinstance(model.outcome_transform, Standardize)
+        with torch.no_grad():
+            post = model.posterior(torch.tensor(policy._candidates, dtype=torch.float64))
+            mu = post.mean.numpy().ravel()
+            sd = post.variance.clamp_min(1e-30).sqrt().numpy().ravel()
+        best = max(-d.n_emg for d in ep.dwells[:n])
+        z = (mu - best) / sd
+        with np.errstate(divide="ignore"):
+            log_ei = np.log(sd * (z * norm.cdf(z) + norm.pdf(z)))
+        here = np.asarray(ep.dwells[n - 1].center)
+        seconds = np.linalg.norm(cand - here, axis=1) / 0.02 + 0.3 + 1.3
+        expected = log_ei - np.log(seconds)
+        k = int(np.argmax(expected))
+        assert score == pytest.approx(expected[k], abs=1e-3)
+        np.testing.assert_allclose(ep.dwells[n].center, cand[k], atol=1e-12)
+
+
+def test_the_gp_is_fitted_and_a_failed_fit_is_noted(monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    import botorch.fit
+
+    from rehab_gym.agents.bo import BayesianOptimization
+
+    env = _ExactMap()
+    policy = BayesianOptimization(env, budget=4)
+    _drive(policy, _bowl, 80, env.action_map)
+    ep = policy.last_episode
+    fitted = policy._model(ep).covar_module.lengthscale.detach().numpy()
+
+    def boom(mll):  # type: ignore[no-untyped-def]
+        raise RuntimeError("boom")
+
+    monkeypatch.setattr(botorch.fit, "fit_gpytorch_mll", boom)
+    prior = policy._model(ep).covar_module.lengthscale.detach().numpy()
+    assert ep.extra["notes"] == ["GP fit failed (boom)"]
+    policy._model(ep)
+    assert ep.extra["notes"] == ["GP fit failed (boom)"] * 2
+    assert not np.allclose(fitted, prior, rtol=1e-3)  # the fit moved the length scales
+
+
+def test_bo_on_a_region_flat_on_one_axis_visits_only_its_one_value() -> None:
+    from rehab_gym.agents.bo import BayesianOptimization
+
+    env = _ExactMap(radius=0.0675)
+    am = env.action_map
+    assert am.region.lo[2] == am.region.hi[2]
+    policy = BayesianOptimization(env, budget=4)
+    _drive(policy, _bowl, 80, am)
+    ep = policy.last_episode
+    assert len(ep.dwells) == 4 and "notes" not in ep.extra
+    assert all(d.center[2] == am.region.lo[2] for d in ep.dwells)
+    assert ep.held[2] == am.region.lo[2]
