@@ -513,10 +513,13 @@ def test_each_patient_is_checked_for_reach_not_only_the_first() -> None:
         env.reset(seed=0, options={"patient": far})
 
 
-def test_the_sessions_emg_filter_has_the_envs_time_constant() -> None:
+def test_the_session_gets_the_envs_filter_time_constant_and_loop() -> None:
     env = RehabCircleV1Env(patients="default", session_s=1.0, ts_samples=4.0)
     env.reset(seed=0)
-    assert env.session.emg_filter.ts == 4.0
+    assert env.session.emg_filter.ts == 4.0 and env.session.compiled is True
+    reference = RehabCircleV1Env(patients="default", session_s=1.0, compiled=False)
+    reference.reset(seed=0)
+    assert reference.session.compiled is False
 
 
 def test_info_reports_the_intervals_peak_force_and_saturation() -> None:
