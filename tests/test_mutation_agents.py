@@ -29,6 +29,7 @@ from rehab_gym.agents.policies import (
     load_population,
 )
 from rehab_gym.characterization import CharacterizationError
+from rehab_gym.envs.rehab_circle_v0 import OBS_FIELDS as V0_FIELDS
 from rehab_gym.envs.rehab_circle_v1 import OBS_FIELDS
 from rehab_gym.task.action_map import ActionMap, CenterActionMap
 
@@ -632,3 +633,163 @@ def test_bo_on_a_region_flat_on_one_axis_visits_only_its_one_value() -> None:
     assert len(ep.dwells) == 4 and "notes" not in ep.extra
     assert all(d.center[2] == am.region.lo[2] for d in ep.dwells)
     assert ep.held[2] == am.region.lo[2]
+
+
+# -- the paper's method as a policy ------------------------------------------------------
+
+
+def _baseline_obs(n_fields: int, k: int, tip, n_emg: float) -> np.ndarray:  # type: ignore[no-untyped-def]
+    obs = np.zeros(n_fields, np.float32)
+    obs[0:3] = np.asarray(tip) / 0.1
+    obs[-3] = n_emg
+    obs[-1] = k * EXACT_DT / EXACT_S
+    return obs
+
+
+def test_the_baselines_arguments_are_checked_with_messages() -> None:
+    from rehab_gym.agents.baseline import NestedPolynomialBaseline
+
+    env = _ExactMap()  # a 16 s session
+    assert NestedPolynomialBaseline(env, levels=2, level_s=7.9).levels == 2
+    short = "the assessment needs at least 2 levels of positive length"
+    long = "the assessment (16.0 s) must be shorter than the session (16.0 s)"
+    for kwargs, message in [
+        ({"levels": 1}, short),
+        ({"levels": 1, "level_s": 1.0}, short),
+        ({"levels": 3, "level_s": 0.0}, short),
+        ({"levels": 3, "level_s": -1.0}, short),
+        ({"levels": 2, "level_s": 8.0}, long),
+    ]:  # fmt: skip
+        with pytest.raises(ValueError) as err:
+            NestedPolynomialBaseline(env, **kwargs)
+        assert str(err.value) == message
+
+
+def test_the_spiral_on_v1_alternates_half_way_offsets_through_the_regions_heights() -> None:
+    """The prescribed radius at every level; heights evenly from the region's lowest y
+    to its highest; x and z half-way from the region's middle to its corners (default
+    offset fraction 0.5: a quarter of the span), on alternate sides."""
+    from rehab_gym.agents.baseline import NestedPolynomialBaseline
+
+    env = _ExactMap()
+    region = env.action_map.region
+    policy = NestedPolynomialBaseline(env, levels=5, level_s=2.0)
+    mid, span = region.center, region.hi - region.lo
+    for a in range(5):
+        centre, radius = policy.spiral_circle(a * 2.0 + 0.5)
+        assert radius == 0.05
+        side = -1 if a % 2 == 0 else 1
+        assert centre[0] == pytest.approx(mid[0] + side * 0.25 * span[0], abs=1e-15)
+        assert centre[2] == pytest.approx(mid[2] + side * 0.25 * span[2], abs=1e-15)
+        assert centre[1] == pytest.approx(region.lo[1] + a * span[1] / 4, abs=1e-15)
+    wide = NestedPolynomialBaseline(env, levels=5, level_s=2.0, offset_fraction=1.0)
+    assert wide.spiral_circle(0.0)[0][0] == pytest.approx(region.lo[0], abs=1e-15)
+
+
+def test_the_spiral_on_v0_grows_its_radius_through_the_boxs_heights() -> None:
+    """The paper's spiral: radius 0.02 + 0.01 a capped at the largest radius, centred in x
+    and z, at heights evenly through the box's y range."""
+    from rehab_gym.agents.baseline import NestedPolynomialBaseline
+
+    box = paper.admissible_box()
+    am = ActionMap(box, 0.01, 0.045, 0.03, EXACT_S, EXACT_DT)
+    policy = NestedPolynomialBaseline(am, levels=4, level_s=1.0)
+    for a, radius in enumerate([0.02, 0.03, 0.04, 0.045]):
+        centre, r = policy.spiral_circle(a + 0.25)
+        assert r == pytest.approx(radius, abs=1e-15)
+        assert centre == pytest.approx(
+            (0.0, box.lower[1] + a * (box.upper[1] - box.lower[1]) / 3, 0.0)
+        )
+
+
+def test_the_baseline_fits_the_arcs_it_measured_at_the_decision_rate(monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    """What the fit is handed: one row (x, z, y, N_EMG) per interval of the assessment,
+    at the midpoint of the interval's two observed tips, without the first two (the move
+    onto the spiral), degree 2, at the decision rate (8 Hz here); the held circle is the
+    minimum projected onto the region."""
+    from types import SimpleNamespace
+
+    from rehab_gym.agents import baseline as module
+
+    seen = {}
+
+    def spy(mc, degree, dims="xzy", *, rate_hz):  # type: ignore[no-untyped-def]
+        seen.update(mc=np.array(mc), degree=degree, dims=dims, rate_hz=rate_hz)
+        return SimpleNamespace(minimum_xyz=np.array([0.5, 0.01, -0.01]))
+
+    monkeypatch.setattr(module, "characterize_matrix", spy)
+    env = _ExactMap()
+    am = env.action_map
+    policy = module.NestedPolynomialBaseline(env, levels=2, level_s=1.0)  # 16 decisions
+    obs = [
+        _baseline_obs(len(OBS_FIELDS), k, (0.001 * k, 0.002 * k, -0.003 * k), 0.1 + 0.01 * k)
+        for k in range(20)
+    ]
+    actions = [policy.predict(o)[0] for o in obs]
+    tips = [o[0:3].astype(float) * 0.1 for o in obs]
+    rows = [(*(0.5 * (tips[k] + tips[k - 1]))[[0, 2, 1]], float(obs[k][-3])) for k in range(3, 17)]
+    np.testing.assert_allclose(seen["mc"], rows, rtol=1e-12)
+    assert (seen["degree"], seen["dims"], seen["rate_hz"]) == (2, "xzy", 8.0)
+    held = am.circle_to_action(am.project(np.array([0.5, 0.01, -0.01])))
+    for a in actions[16:]:
+        np.testing.assert_array_equal(a, held)
+    np.testing.assert_allclose(policy.last_episode.center, am.project([0.5, 0.01, -0.01]))
+
+
+def test_a_failed_characterisation_holds_the_prescription_at_the_origin(monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    from rehab_gym.agents import baseline as module
+
+    def fail(*args, **kwargs):  # type: ignore[no-untyped-def]
+        raise CharacterizationError("too few rows")
+
+    monkeypatch.setattr(module, "characterize_matrix", fail)
+    am = ActionMap(paper.admissible_box(), 0.01, 0.07, 0.04, EXACT_S, EXACT_DT)
+    policy = module.NestedPolynomialBaseline(am, levels=2, level_s=1.0)
+    for k in range(18):
+        action, _ = policy.predict(_baseline_obs(len(V0_FIELDS), k, (0.0, 0.0, 0.04), 0.2))
+    assert policy.notes == ["characterisation failed (too few rows); holding the prescription"]
+    np.testing.assert_array_equal(action, am.circle_to_action((0.0, 0.0, 0.0), 0.04))
+
+
+def test_on_v0_the_adapted_circle_fits_the_maps_own_box(monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    """Section 6's rules against the map's box (here smaller than the paper's): the held
+    circle is the one `adapt_circle` gives for that box, it lies in the box, and the
+    episode records its centre."""
+    from types import SimpleNamespace
+
+    from rehab_gym.adaptation import adapt_circle
+    from rehab_gym.agents import baseline as module
+    from rehab_gym.geometry import Box
+
+    minimum = np.array([0.03, 0.0, 0.0])
+    monkeypatch.setattr(
+        module, "characterize_matrix", lambda *a, **k: SimpleNamespace(minimum_xyz=minimum)
+    )
+    box = Box((-0.04, -0.05, -0.04), (0.04, 0.05, 0.04))
+    am = ActionMap(box, 0.01, 0.03, 0.02, EXACT_S, EXACT_DT)
+    policy = module.NestedPolynomialBaseline(am, levels=2, level_s=1.0)
+    for k in range(18):
+        action, _ = policy.predict(_baseline_obs(len(V0_FIELDS), k, (0.0, 0.0, 0.02), 0.2))
+    circle = adapt_circle(minimum, box)
+    assert circle.center[0] + circle.radius <= box.upper[0] + 1e-12
+    assert adapt_circle(minimum).center[0] + adapt_circle(minimum).radius > box.upper[0]
+    np.testing.assert_array_equal(action, am.circle_to_action(circle.center, circle.radius))
+    np.testing.assert_allclose(policy.last_episode.center, circle.center, atol=0)
+
+
+def test_the_centre_a_v0_observation_shows() -> None:
+    """v0's observed centre is box-normalised: -1 the box's lower corner, 1 its upper, 0
+    its middle; beyond +-1 it is clipped to the box."""
+    from rehab_gym.agents.episodes import observed_center
+    from rehab_gym.geometry import Box
+
+    box = Box((-0.04, -0.06, -0.02), (0.02, 0.08, 0.06))
+    am = ActionMap(box, 0.01, 0.03, 0.02, EXACT_S, EXACT_DT)
+    row = np.zeros(len(V0_FIELDS))
+    for shown, expected in [
+        ((-1.0, -1.0, -1.0), box.lo), ((1.0, 1.0, 1.0), box.hi),
+        ((0.0, 0.0, 0.0), (-0.01, 0.01, 0.02)), ((0.5, -0.5, 1.0), (0.005, -0.025, 0.06)),
+        ((-1.5, 2.0, -3.0), (-0.04, 0.08, -0.02)),
+    ]:  # fmt: skip
+        row[9:12] = shown
+        np.testing.assert_allclose(observed_center(am, row), expected, atol=1e-15)
