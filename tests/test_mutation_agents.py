@@ -793,3 +793,96 @@ def test_the_centre_a_v0_observation_shows() -> None:
     ]:  # fmt: skip
         row[9:12] = shown
         np.testing.assert_allclose(observed_center(am, row), expected, atol=1e-15)
+
+
+def test_the_dwelling_settings_and_their_messages() -> None:
+    default = _Scripted(_ExactMap(), [], np.zeros(3))
+    assert (default.settle_s, default.dwell_s) == (0.3, 1.3)
+    assert _Scripted(_ExactMap(), [], np.zeros(3), settle_s=0.0).settle_s == 0.0
+    for settle, dwell_s in [(-0.1, 1.0), (0.3, 0.0), (0.3, -1.0)]:
+        with pytest.raises(ValueError) as err:
+            _Scripted(_ExactMap(), [], np.zeros(3), settle_s=settle, dwell_s=dwell_s)
+        assert str(err.value) == f"need settle_s >= 0 and dwell_s > 0, got {settle}, {dwell_s}"
+
+
+def test_a_policy_refuses_what_is_not_an_env_naming_its_type() -> None:
+    from rehab_gym.agents.episodes import as_action_map
+
+    with pytest.raises(TypeError) as err:
+        as_action_map(["RehabCircle-v1"])
+    assert str(err.value).endswith(" or its action_map, got list")
+
+
+def test_episodes_begin_at_time_zero_when_time_goes_back_or_when_told() -> None:
+    """The documented rule: a new episode when the observation's time is 0, or earlier
+    than the last one seen, or when ``episode_start`` says so; the same time again (a
+    second ``predict`` on one observation) continues the episode."""
+    from rehab_gym.agents.episodes import EpisodeStates
+
+    states = EpisodeStates(dict, EXACT_S)
+
+    def at(t, start=None):  # type: ignore[no-untyped-def]
+        row = np.zeros(len(OBS_FIELDS))
+        row[-1] = t / EXACT_S
+        _, [(state, seen)], single = states.step(row, start)
+        assert single and seen == pytest.approx(t)
+        return state
+
+    first = at(0.0)
+    assert at(0.0) is not first  # a reset again: a new episode
+    again = at(0.0)
+    assert at(5.0) is again and at(5.0) is again  # the same time: the same episode
+    assert at(4.5) is not again  # back in time, not to 0: a new episode
+    later = at(4.75)
+    assert at(5.0, start=[True]) is not later  # told: a new one, though time grew
+    told = at(5.25, start=[False])
+    with pytest.raises(ValueError) as err:
+        states.step(np.zeros((1, len(OBS_FIELDS))), [True, False])
+    assert str(err.value) == "episode_start has 2 entries for 1 observations"
+    assert at(5.5) is told
+
+
+def test_predict_hands_episode_start_on() -> None:
+    policy = _Scripted(_ExactMap(), [], np.zeros(3))
+    row = np.zeros(len(OBS_FIELDS), np.float32)
+    row[-1] = 1.0 / EXACT_S
+    policy.predict(row)
+    first = policy.last_episode
+    policy.predict(row, episode_start=np.array([True]))
+    assert policy.last_episode is not first
+
+
+def test_the_spiral_holds_its_last_level_after_the_assessment() -> None:
+    from rehab_gym.agents.baseline import NestedPolynomialBaseline
+
+    policy = NestedPolynomialBaseline(_ExactMap(), levels=3, level_s=2.0)
+    assert policy.spiral_circle(5.5) == policy.spiral_circle(7.0) == policy.spiral_circle(15.0)
+
+
+def test_a_baseline_started_mid_session_records_from_its_first_observation(monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    """Handed a session already under way, the first row is the tip it first sees (there
+    is no earlier tip to average with)."""
+    from types import SimpleNamespace
+
+    from rehab_gym.agents import baseline as module
+
+    seen = {}
+
+    def spy(mc, degree, dims="xzy", *, rate_hz):  # type: ignore[no-untyped-def]
+        seen["mc"] = np.array(mc)
+        return SimpleNamespace(minimum_xyz=np.zeros(3))
+
+    monkeypatch.setattr(module, "characterize_matrix", spy)
+    policy = module.NestedPolynomialBaseline(_ExactMap(), levels=2, level_s=1.0)
+    obs = [
+        _baseline_obs(len(OBS_FIELDS), k, (0.001 * k, 0.002, 0.0), 0.1 * k) for k in range(5, 18)
+    ]
+    for o in obs:
+        policy.predict(o)
+    tips = [o[0:3].astype(float) * 0.1 for o in obs]
+    # rows from k = 5 (its own tip) on; the first two dropped: the fit starts at k = 7
+    expected = [
+        (*(0.5 * (tips[i] + tips[i - 1]))[[0, 2, 1]], float(obs[i][-3])) for i in range(2, 12)
+    ]
+    np.testing.assert_allclose(seen["mc"], expected, rtol=1e-12)
+    assert len(policy.last_episode.rows) == 12  # k = 5 .. 16; none once held
