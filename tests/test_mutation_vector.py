@@ -247,3 +247,96 @@ def test_the_autoreset_mode_may_be_gymnasiums_enum() -> None:
         assert vec.autoreset_mode == mode and vec.metadata["autoreset_mode"] == mode
     finally:
         vec.close()
+
+
+# -- the SB3 adapter (agents/vec_env.py) -------------------------------------------------
+
+
+def test_the_sb3_adapters_spaces_monitor_flag_and_message() -> None:
+    import gymnasium as gym
+    from stable_baselines3.common.monitor import Monitor
+
+    from rehab_gym.agents.vec_env import BatchedVecEnv
+
+    venv = BatchedVecEnv.make(RehabCircleV1Env, 2, threads=1, **KW)
+    assert venv.monitor is True and venv.env_is_wrapped(Monitor) == [True, True]
+    assert venv.action_space == venv.batch.single_action_space
+    assert venv.observation_space == venv.batch.single_observation_space
+    assert venv.env_is_wrapped(Monitor, indices=[1]) == [True]
+    # wrapped in nothing else (Monitor is a gym.Wrapper, so that one is True, as in SB3)
+    assert venv.env_is_wrapped(gym.wrappers.TimeLimit) == [False, False]
+    assert BatchedVecEnv(RehabCircleVectorEnv(1, env_class=RehabCircleV1Env, **KW)).monitor
+    bare = BatchedVecEnv.make(RehabCircleV1Env, 2, monitor=False, threads=1, **KW)
+    assert bare.monitor is False and bare.env_is_wrapped(Monitor) == [False, False]
+    with pytest.raises(TypeError) as err:
+        BatchedVecEnv(object())  # type: ignore[arg-type]
+    assert str(err.value).endswith(".unwrapped), got object")
+    venv.close()
+    bare.close()
+
+
+def test_the_sb3_adapter_needs_step_async_before_each_step_wait() -> None:
+    from rehab_gym.agents.vec_env import BatchedVecEnv
+
+    venv = BatchedVecEnv.make(RehabCircleV1Env, 2, threads=1, **KW)
+    venv.reset()
+    for _ in range(2):  # before the first step, and again after one
+        with pytest.raises(RuntimeError) as err:
+            venv.step_wait()
+        assert str(err.value) == "step_async() must come before step_wait()"
+        venv.step_async(np.zeros((2, 3), np.float32))
+        venv.step_wait()
+    venv.close()
+
+
+def test_the_sb3_adapters_options_reach_the_next_reset_only() -> None:
+    from rehab_gym.agents.vec_env import BatchedVecEnv
+
+    venv = BatchedVecEnv.make(RehabCircleV1Env, 2, threads=1, patients="test", session_s=1.0)
+    venv.seed(0)
+    venv.set_options({"patient": "test-003"})
+    venv.reset()
+    assert [info["patient"] for info in venv.reset_infos] == ["test-003", "test-003"]
+    venv.seed(0)
+    venv.reset()
+    assert [info["patient"] for info in venv.reset_infos] != ["test-003", "test-003"]
+    venv.close()
+
+
+def test_the_sb3_adapters_episode_time_is_monitors() -> None:
+    """``t``: seconds since the adapter was built, rounded to 6 digits, as SB3's Monitor
+    writes it."""
+    import time
+
+    from rehab_gym.agents.vec_env import BatchedVecEnv
+
+    before = time.time()
+    venv = BatchedVecEnv.make(RehabCircleV1Env, 1, threads=1, patients="default", session_s=0.3)
+    venv.reset()
+    for _ in range(3):
+        venv.step_async(np.zeros((1, 3), np.float32))
+        *_, infos = venv.step_wait()
+    elapsed = time.time() - before
+    t = infos[0]["episode"]["t"]
+    assert isinstance(t, float) and 0.0 < t <= elapsed
+    assert abs(t * 1e6 - round(t * 1e6)) < 1e-3  # 6 digits
+    venv.close()
+
+
+def test_the_sb3_adapters_attributes_and_methods_reach_the_indices_asked() -> None:
+    from rehab_gym.agents.vec_env import BatchedVecEnv
+
+    venv = BatchedVecEnv.make(RehabCircleV1Env, 3, threads=1, **KW)
+    venv.set_attr("label", "b", indices=[1])
+    venv.set_attr("label", "a", indices=[0, 2])
+    assert venv.get_attr("label", indices=[1]) == ["b"]
+    assert venv.get_attr("label") == ["a", "b", "a"]
+    (obs, _), *rest = venv.env_method("reset", indices=[2], seed=3)
+    assert rest == []
+    fresh_env = RehabCircleV1Env(**KW)
+    fresh, _ = fresh_env.reset(seed=3)
+    np.testing.assert_array_equal(obs, fresh)
+    # the keyword reached the env: its generator is the one seed 3 gives
+    state = venv.get_attr("np_random", indices=[2])[0].bit_generator.state
+    assert state == fresh_env.np_random.bit_generator.state
+    venv.close()
