@@ -12,14 +12,20 @@ import json
 import math
 import re
 from fractions import Fraction
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
 from rehab_gym import paper
+from rehab_gym.adaptation import adapt_circle
+from rehab_gym.agents import baseline as baseline_module
 from rehab_gym.agents import dwell
+from rehab_gym.agents.baseline import NestedPolynomialBaseline
+from rehab_gym.agents.bo import BayesianOptimization
 from rehab_gym.agents.dwell import DwellDesignFit, nearest_neighbour_tour
 from rehab_gym.agents.dwelling import Dwell, DwellEpisode, DwellingPolicy
+from rehab_gym.agents.episodes import EpisodeStates, as_action_map, observed_center
 from rehab_gym.agents.esc import ExtremumSeeking
 from rehab_gym.agents.policies import (
     ConstantCircle,
@@ -31,6 +37,7 @@ from rehab_gym.agents.policies import (
 from rehab_gym.characterization import CharacterizationError
 from rehab_gym.envs.rehab_circle_v0 import OBS_FIELDS as V0_FIELDS
 from rehab_gym.envs.rehab_circle_v1 import OBS_FIELDS
+from rehab_gym.geometry import Box
 from rehab_gym.task.action_map import ActionMap, CenterActionMap
 
 SESSION_S, DT = 60.0, 0.1
@@ -533,8 +540,6 @@ def test_a_dwelling_policy_on_v0_asks_for_the_prescribed_radius() -> None:
 
 
 def test_bayesian_optimizations_settings() -> None:
-    from rehab_gym.agents.bo import BayesianOptimization
-
     default = BayesianOptimization(_ExactMap())
     assert (default.budget, default.initial, default.seed) == (8, 2, 0)
     assert (default.settle_s, default.dwell_s) == (0.3, 1.3)
@@ -568,8 +573,6 @@ def test_each_bo_choice_maximises_expected_improvement_per_second(initial) -> No
     from botorch.models.transforms.outcome import Standardize
     from scipy.stats import norm
 
-    from rehab_gym.agents.bo import BayesianOptimization
-
     env = _ExactMap()
     am = env.action_map
     policy = BayesianOptimization(env, budget=5, initial=initial)
@@ -602,8 +605,6 @@ def test_each_bo_choice_maximises_expected_improvement_per_second(initial) -> No
 def test_the_gp_is_fitted_and_a_failed_fit_is_noted(monkeypatch) -> None:  # type: ignore[no-untyped-def]
     import botorch.fit
 
-    from rehab_gym.agents.bo import BayesianOptimization
-
     env = _ExactMap()
     policy = BayesianOptimization(env, budget=4)
     _drive(policy, _bowl, 80, env.action_map)
@@ -622,8 +623,6 @@ def test_the_gp_is_fitted_and_a_failed_fit_is_noted(monkeypatch) -> None:  # typ
 
 
 def test_bo_on_a_region_flat_on_one_axis_visits_only_its_one_value() -> None:
-    from rehab_gym.agents.bo import BayesianOptimization
-
     env = _ExactMap(radius=0.0675)
     am = env.action_map
     assert am.region.lo[2] == am.region.hi[2]
@@ -646,9 +645,20 @@ def _baseline_obs(n_fields: int, k: int, tip, n_emg: float) -> np.ndarray:  # ty
     return obs
 
 
-def test_the_baselines_arguments_are_checked_with_messages() -> None:
-    from rehab_gym.agents.baseline import NestedPolynomialBaseline
+def _spy_on_the_fit(monkeypatch, minimum) -> dict:  # type: ignore[no-untyped-def]
+    """Replace the baseline's fit by one that records what it is handed and returns a
+    characterisation whose minimum is ``minimum``; the record."""
+    seen: dict = {}
 
+    def spy(mc, degree, dims="xzy", *, rate_hz):  # type: ignore[no-untyped-def]
+        seen.update(mc=np.array(mc), degree=degree, dims=dims, rate_hz=rate_hz)
+        return SimpleNamespace(minimum_xyz=np.asarray(minimum, dtype=float))
+
+    monkeypatch.setattr(baseline_module, "characterize_matrix", spy)
+    return seen
+
+
+def test_the_baselines_arguments_are_checked_with_messages() -> None:
     env = _ExactMap()  # a 16 s session
     assert NestedPolynomialBaseline(env, levels=2, level_s=7.9).levels == 2
     short = "the assessment needs at least 2 levels of positive length"
@@ -669,8 +679,6 @@ def test_the_spiral_on_v1_alternates_half_way_offsets_through_the_regions_height
     """The prescribed radius at every level; heights evenly from the region's lowest y
     to its highest; x and z half-way from the region's middle to its corners (default
     offset fraction 0.5: a quarter of the span), on alternate sides."""
-    from rehab_gym.agents.baseline import NestedPolynomialBaseline
-
     env = _ExactMap()
     region = env.action_map.region
     policy = NestedPolynomialBaseline(env, levels=5, level_s=2.0)
@@ -689,8 +697,6 @@ def test_the_spiral_on_v1_alternates_half_way_offsets_through_the_regions_height
 def test_the_spiral_on_v0_grows_its_radius_through_the_boxs_heights() -> None:
     """The paper's spiral: radius 0.02 + 0.01 a capped at the largest radius, centred in x
     and z, at heights evenly through the box's y range."""
-    from rehab_gym.agents.baseline import NestedPolynomialBaseline
-
     box = paper.admissible_box()
     am = ActionMap(box, 0.01, 0.045, 0.03, EXACT_S, EXACT_DT)
     policy = NestedPolynomialBaseline(am, levels=4, level_s=1.0)
@@ -707,20 +713,10 @@ def test_the_baseline_fits_the_arcs_it_measured_at_the_decision_rate(monkeypatch
     at the midpoint of the interval's two observed tips, without the first two (the move
     onto the spiral), degree 2, at the decision rate (8 Hz here); the held circle is the
     minimum projected onto the region."""
-    from types import SimpleNamespace
-
-    from rehab_gym.agents import baseline as module
-
-    seen = {}
-
-    def spy(mc, degree, dims="xzy", *, rate_hz):  # type: ignore[no-untyped-def]
-        seen.update(mc=np.array(mc), degree=degree, dims=dims, rate_hz=rate_hz)
-        return SimpleNamespace(minimum_xyz=np.array([0.5, 0.01, -0.01]))
-
-    monkeypatch.setattr(module, "characterize_matrix", spy)
+    seen = _spy_on_the_fit(monkeypatch, [0.5, 0.01, -0.01])
     env = _ExactMap()
     am = env.action_map
-    policy = module.NestedPolynomialBaseline(env, levels=2, level_s=1.0)  # 16 decisions
+    policy = baseline_module.NestedPolynomialBaseline(env, levels=2, level_s=1.0)  # 16 decisions
     obs = [
         _baseline_obs(len(OBS_FIELDS), k, (0.001 * k, 0.002 * k, -0.003 * k), 0.1 + 0.01 * k)
         for k in range(20)
@@ -737,14 +733,12 @@ def test_the_baseline_fits_the_arcs_it_measured_at_the_decision_rate(monkeypatch
 
 
 def test_a_failed_characterisation_holds_the_prescription_at_the_origin(monkeypatch) -> None:  # type: ignore[no-untyped-def]
-    from rehab_gym.agents import baseline as module
-
     def fail(*args, **kwargs):  # type: ignore[no-untyped-def]
         raise CharacterizationError("too few rows")
 
-    monkeypatch.setattr(module, "characterize_matrix", fail)
+    monkeypatch.setattr(baseline_module, "characterize_matrix", fail)
     am = ActionMap(paper.admissible_box(), 0.01, 0.07, 0.04, EXACT_S, EXACT_DT)
-    policy = module.NestedPolynomialBaseline(am, levels=2, level_s=1.0)
+    policy = baseline_module.NestedPolynomialBaseline(am, levels=2, level_s=1.0)
     for k in range(18):
         action, _ = policy.predict(_baseline_obs(len(V0_FIELDS), k, (0.0, 0.0, 0.04), 0.2))
     assert policy.notes == ["characterisation failed (too few rows); holding the prescription"]
@@ -755,19 +749,13 @@ def test_on_v0_the_adapted_circle_fits_the_maps_own_box(monkeypatch) -> None:  #
     """Section 6's rules against the map's box (here smaller than the paper's): the held
     circle is the one `adapt_circle` gives for that box, it lies in the box, and the
     episode records its centre."""
-    from types import SimpleNamespace
-
-    from rehab_gym.adaptation import adapt_circle
-    from rehab_gym.agents import baseline as module
-    from rehab_gym.geometry import Box
-
     minimum = np.array([0.03, 0.0, 0.0])
     monkeypatch.setattr(
-        module, "characterize_matrix", lambda *a, **k: SimpleNamespace(minimum_xyz=minimum)
+        baseline_module, "characterize_matrix", lambda *a, **k: SimpleNamespace(minimum_xyz=minimum)
     )
     box = Box((-0.04, -0.05, -0.04), (0.04, 0.05, 0.04))
     am = ActionMap(box, 0.01, 0.03, 0.02, EXACT_S, EXACT_DT)
-    policy = module.NestedPolynomialBaseline(am, levels=2, level_s=1.0)
+    policy = baseline_module.NestedPolynomialBaseline(am, levels=2, level_s=1.0)
     for k in range(18):
         action, _ = policy.predict(_baseline_obs(len(V0_FIELDS), k, (0.0, 0.0, 0.02), 0.2))
     circle = adapt_circle(minimum, box)
@@ -780,9 +768,6 @@ def test_on_v0_the_adapted_circle_fits_the_maps_own_box(monkeypatch) -> None:  #
 def test_the_centre_a_v0_observation_shows() -> None:
     """v0's observed centre is box-normalised: -1 the box's lower corner, 1 its upper, 0
     its middle; beyond +-1 it is clipped to the box."""
-    from rehab_gym.agents.episodes import observed_center
-    from rehab_gym.geometry import Box
-
     box = Box((-0.04, -0.06, -0.02), (0.02, 0.08, 0.06))
     am = ActionMap(box, 0.01, 0.03, 0.02, EXACT_S, EXACT_DT)
     row = np.zeros(len(V0_FIELDS))
@@ -806,8 +791,6 @@ def test_the_dwelling_settings_and_their_messages() -> None:
 
 
 def test_a_policy_refuses_what_is_not_an_env_naming_its_type() -> None:
-    from rehab_gym.agents.episodes import as_action_map
-
     with pytest.raises(TypeError) as err:
         as_action_map(["RehabCircle-v1"])
     assert str(err.value).endswith(" or its action_map, got list")
@@ -817,8 +800,6 @@ def test_episodes_begin_at_time_zero_when_time_goes_back_or_when_told() -> None:
     """The documented rule: a new episode when the observation's time is 0, or earlier
     than the last one seen, or when ``episode_start`` says so; the same time again (a
     second ``predict`` on one observation) continues the episode."""
-    from rehab_gym.agents.episodes import EpisodeStates
-
     states = EpisodeStates(dict, EXACT_S)
 
     def at(t, start=None):  # type: ignore[no-untyped-def]
@@ -853,8 +834,6 @@ def test_predict_hands_episode_start_on() -> None:
 
 
 def test_the_spiral_holds_its_last_level_after_the_assessment() -> None:
-    from rehab_gym.agents.baseline import NestedPolynomialBaseline
-
     policy = NestedPolynomialBaseline(_ExactMap(), levels=3, level_s=2.0)
     assert policy.spiral_circle(5.5) == policy.spiral_circle(7.0) == policy.spiral_circle(15.0)
 
@@ -862,18 +841,8 @@ def test_the_spiral_holds_its_last_level_after_the_assessment() -> None:
 def test_a_baseline_started_mid_session_records_from_its_first_observation(monkeypatch) -> None:  # type: ignore[no-untyped-def]
     """Handed a session already under way, the first row is the tip it first sees (there
     is no earlier tip to average with)."""
-    from types import SimpleNamespace
-
-    from rehab_gym.agents import baseline as module
-
-    seen = {}
-
-    def spy(mc, degree, dims="xzy", *, rate_hz):  # type: ignore[no-untyped-def]
-        seen["mc"] = np.array(mc)
-        return SimpleNamespace(minimum_xyz=np.zeros(3))
-
-    monkeypatch.setattr(module, "characterize_matrix", spy)
-    policy = module.NestedPolynomialBaseline(_ExactMap(), levels=2, level_s=1.0)
+    seen = _spy_on_the_fit(monkeypatch, [0.0, 0.0, 0.0])
+    policy = baseline_module.NestedPolynomialBaseline(_ExactMap(), levels=2, level_s=1.0)
     obs = [
         _baseline_obs(len(OBS_FIELDS), k, (0.001 * k, 0.002, 0.0), 0.1 * k) for k in range(5, 18)
     ]

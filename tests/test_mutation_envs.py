@@ -18,6 +18,7 @@ from rehab_gym.envs.session_env import (
     reach_problem,
 )
 from rehab_gym.geometry import Box
+from rehab_gym.session import UnstableSimulation
 
 #: a unit cube's far corner is sqrt(3) from a shoulder at its near corner
 CUBE = Box((0.0, 0.0, 0.0), (1.0, 1.0, 1.0))
@@ -212,6 +213,15 @@ def test_the_faults_argument_reaches_the_session(version) -> None:
     assert faulty.obs_fields[-12:-3] == MASK_FIELDS
 
 
+def _raise_in_every_interval(env) -> None:  # type: ignore[no-untyped-def]
+    """The session's interval raises as a diverging simulation does (it runs no tick)."""
+
+    def fail(*args, **kwargs):  # type: ignore[no-untyped-def]
+        raise UnstableSimulation.near(env.session.time)
+
+    env.session.run_interval = fail
+
+
 def _quiet_failure(env, kind: str):  # type: ignore[no-untyped-def]
     """The session's own interval, but reporting a failure without raising: a state left
     non-finite, or one of MuJoCo's instability warnings counted (the real session raises
@@ -353,17 +363,13 @@ def test_after_a_failed_interval_the_observed_velocity_is_the_devices() -> None:
     """A failed interval has no summary of its own (it ran no step): the velocity then
     comes from the device, not from the empty summary's zeros."""
     from rehab_gym.envs.rehab_circle_v1 import RehabCircleV1Env
-    from rehab_gym.session import UnstableSimulation
 
     env = RehabCircleV1Env(patients="default", session_s=1.0)
     env.reset(seed=0)
     for _ in range(3):
         env.step(np.array([0.5, 0.2, -0.3], np.float32))
 
-    def fail(*args, **kwargs):  # type: ignore[no-untyped-def]
-        raise UnstableSimulation.near(env.session.time)
-
-    env.session.run_interval = fail
+    _raise_in_every_interval(env)
     obs, _, _, truncated, info = env.step(np.zeros(3, np.float32))
     assert truncated and info["failed"]
     velocity = env.session.device.tip_velocity
@@ -377,7 +383,6 @@ def test_with_faults_on_a_failed_interval_lost_nothing_and_steps_past_the_plan_w
     interval ran no tick, so none was, whatever the plan had for it. Past the plan's end
     (stepping on after the session's end) nothing fails either."""
     from rehab_gym.envs.rehab_circle_v1 import RehabCircleV1Env
-    from rehab_gym.session import UnstableSimulation
 
     env = RehabCircleV1Env(patients="default", session_s=1.0, faults="severe")
     env.reset(seed=1)
@@ -395,10 +400,7 @@ def test_with_faults_on_a_failed_interval_lost_nothing_and_steps_past_the_plan_w
     for _ in range(faulty[0]):
         env.step(np.zeros(3, np.float32))
 
-    def fail(*args, **kwargs):  # type: ignore[no-untyped-def]
-        raise UnstableSimulation.near(env.session.time)
-
-    env.session.run_interval = fail  # the faulty interval fails: its mask still says valid
+    _raise_in_every_interval(env)  # the faulty interval fails: its mask still says valid
     obs, *_, info = env.step(np.zeros(3, np.float32))
     assert info["failed"]
     np.testing.assert_array_equal(obs[-12:-4], np.ones(8, np.float32))
@@ -560,17 +562,13 @@ def test_a_failure_before_any_step_is_charged_the_floor_steps_cost(monkeypatch) 
     """With no step completed there is no worst step: each step cut short costs what a
     step at FAILURE_TERM_FLOOR's values would (computed here by reward_terms itself),
     also when the weights make that less than 1."""
-    from rehab_gym.session import UnstableSimulation
     from rehab_gym.task.reward import FAILURE_TERM_FLOOR, RewardWeights, reward_terms
 
     weights = RewardWeights(n_emg_mvc=0.01, tracking=0.001)
     env = RehabCircleV1Env(patients="default", session_s=1.0, reward_weights=weights)
     env.reset(seed=0)
 
-    def fail(*args, **kwargs):  # type: ignore[no-untyped-def]
-        raise UnstableSimulation.near(env.session.time)
-
-    env.session.run_interval = fail
+    _raise_in_every_interval(env)
     _, r, *_ = env.step(np.zeros(3, np.float32))
     floor, _ = reward_terms(
         weights, n_emg_mvc=FAILURE_TERM_FLOOR["n_emg_mvc"],
