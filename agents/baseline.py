@@ -99,7 +99,7 @@ class NestedPolynomialBaseline(EpisodicPolicy[_EpisodeState]):
         mid, half = region.center, 0.5 * (region.hi - region.lo) * float(offset_fraction)
         self._offsets = (mid - half, mid + half)  # opposite x-z offsets (v1)
         self._episodes: EpisodeStates[_EpisodeState] = EpisodeStates(
-            _EpisodeState, self.action_map.session_s
+            _EpisodeState, self.action_map.session_s, self.action_map.decision_s
         )
         self.notes: list[str] = []
 

@@ -83,7 +83,7 @@ class DwellingPolicy(EpisodicPolicy[DwellEpisode]):
         self.dwell_s = max(float(dwell_s), dt)
         self.region = self.action_map.region
         self._episodes: EpisodeStates[DwellEpisode] = EpisodeStates(
-            DwellEpisode, self.action_map.session_s
+            DwellEpisode, self.action_map.session_s, self.action_map.decision_s
         )
 
     # -- what a method supplies -----------------------------------------------------

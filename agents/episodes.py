@@ -11,6 +11,11 @@ episodes' boundaries: from ``episode_start`` when the caller passes it (SB3's
 ``evaluate_policy`` does), and otherwise from the observation's session time, which is
 0 at every reset and grows by one decision per step. A plain ``predict(obs)`` loop
 therefore works, and a policy never carries one episode's measurements into the next.
+
+The observation holds the time as a float32 fraction of the session, a few microseconds
+off the decision grid (about half the decision times of a 60 s session fall below it).
+Given the decision length, :class:`EpisodeStates` snaps the time back onto the grid, so
+a policy's "hold 0.3 s" is three decisions, never four.
 """
 
 from __future__ import annotations
@@ -53,11 +58,18 @@ class EpisodeStates(Generic[S]):
     Args:
         factory: makes a fresh state for a new episode.
         session_s: the session length, to turn the observation's time fraction into s.
+        decision_s: the decision length; given, each time is snapped to the nearest
+            whole number of decisions (the float32 observation is microseconds off).
     """
 
-    def __init__(self, factory: Callable[[], S], session_s: float) -> None:
+    def __init__(
+        self, factory: Callable[[], S], session_s: float, decision_s: float | None = None
+    ) -> None:
+        if decision_s is not None and not decision_s > 0:
+            raise ValueError(f"decision_s must be > 0, got {decision_s}")
         self.factory = factory
         self.session_s = float(session_s)
+        self.decision_s = None if decision_s is None else float(decision_s)
         self.states: list[S] = []
         self._last_time: list[float] = []
 
@@ -79,6 +91,8 @@ class EpisodeStates(Generic[S]):
         out = []
         for i in range(n):
             t = float(rows[i, TIME]) * self.session_s
+            if self.decision_s is not None:
+                t = round(t / self.decision_s) * self.decision_s
             new = t <= 1e-9 or t < self._last_time[i] - 1e-9
             if starts is not None and bool(starts[i]):
                 new = True

@@ -100,7 +100,7 @@ class ExtremumSeeking(EpisodicPolicy[_EscState]):
                 f"rate limit {self.action_map.max_center_speed * 1e3:.1f} mm/s"
             )
         self._episodes: EpisodeStates[_EscState] = EpisodeStates(
-            _EscState, self.action_map.session_s
+            _EscState, self.action_map.session_s, self.action_map.decision_s
         )
 
     def dither(self, t: float) -> NDArray[np.float64]:

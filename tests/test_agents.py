@@ -156,7 +156,8 @@ def test_the_seeds_of_one_configuration_keep_their_own_names(tmp_path) -> None:
 
 
 def test_short_comparison_passes_its_check(tmp_path, capsys, report) -> None:
-    """CI's short comparison: baseline below the fixed circle, oracle at least as good."""
+    """CI's short comparison: the oracle's effort at most the fixed circle's (the same
+    radius) and its return at least the fixed circle's and the baseline's."""
     out = tmp_path / "cmp.json"
     code = main(
         [
@@ -186,6 +187,34 @@ def test_short_comparison_passes_its_check(tmp_path, capsys, report) -> None:
     assert code == 0, result["check"]
     assert result["provenance"]["package_version"]
     assert json.loads(out.read_text()) == result
+
+
+def test_the_v0_check_holds_the_oracle_to_the_fixed_circle_and_leaves_the_baseline_free() -> None:
+    """The v0 check's claims: the oracle's effort at most the fixed circle's and its
+    return at least the fixed circle's and the baseline's; the baseline's effort against
+    the fixed circle is measured, not checked (it may be above it)."""
+    from rehab_gym.cli.compare import _check
+
+    def table(fixed, base, orc):  # type: ignore[no-untyped-def]
+        names = ("FixedCircle", "NestedPolynomialBaseline", "OracleCircle")
+        return [
+            {"policy": n, "effort_truth_mean": e, "episode_return_mean": r}
+            for n, (e, r) in zip(names, (fixed, base, orc), strict=True)
+        ]
+
+    assert _check(table((0.02, -700.0), (0.05, -900.0), (0.015, -650.0))) == []
+    assert _check(table((0.02, -700.0), (0.01, -900.0), (0.021, -650.0))) == [
+        "the oracle's effort is above the fixed circle's at the same radius"
+    ]
+    assert _check(table((0.02, -700.0), (0.05, -640.0), (0.015, -650.0))) == [
+        "the oracle's return -650.0 is below -640.0"
+    ]
+    assert _check(table((0.02, -600.0), (0.05, -900.0), (0.015, -650.0))) == [
+        "the oracle's return -650.0 is below -600.0"
+    ]
+    assert _check(table((0.02, -700.0), (0.05, -900.0), (0.015, -650.0))[:2]) == [
+        "--check needs the fixed, baseline and oracle policies"
+    ]
 
 
 def test_trained_model_round_trips_exactly(tmp_path) -> None:

@@ -91,8 +91,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--check",
         action="store_true",
-        help="exit 1 unless the claims true by construction hold: v0: baseline effort < "
-        "fixed, oracle effort <= fixed and its return the best; v1: the oracle's effort "
+        help="exit 1 unless the claims true by construction hold: v0: oracle effort <= "
+        "fixed and its return the best; v1: the oracle's effort "
         "at most every policy's on every patient (1e-3), population below fixed on train "
         "patients, every radius the prescription",
     )
@@ -362,12 +362,11 @@ def _check(table) -> list[str]:  # type: ignore[no-untyped-def]
     if not all(n in by for n in need):
         return ["--check needs the fixed, baseline and oracle policies"]
     fixed, base, orc = (by[n] for n in need)
+    # Whether the paper's baseline beats the fixed circle is what the comparison
+    # measures, not a claim it checks: over the 24 test patients the paired difference's
+    # interval holds zero, and on test-000 the fit's box-constrained minimum lands on an
+    # unexplored corner (README, "The v0 comparison").
     failures = []
-    if not base["effort_truth_mean"] < fixed["effort_truth_mean"]:
-        failures.append(
-            f"baseline effort {base['effort_truth_mean']:.4f} is not below the fixed "
-            f"circle's {fixed['effort_truth_mean']:.4f}"
-        )
     if not orc["effort_truth_mean"] <= fixed["effort_truth_mean"]:
         failures.append("the oracle's effort is above the fixed circle's at the same radius")
     best_other = max(fixed["episode_return_mean"], base["episode_return_mean"])
