@@ -154,3 +154,13 @@ def test_a_paired_difference_needs_two_pairs_for_an_interval_and_skips_missing_v
     half = 12.7062047 * math.sqrt(2.0) / math.sqrt(2.0)
     assert two.n == 2 and two.mean == 1.0
     assert (two.ci_low, two.ci_high) == pytest.approx((1.0 - half, 1.0 + half), rel=1e-7)
+
+
+def test_no_numpy_warning_when_too_few_pairs_for_an_interval() -> None:
+    import warnings
+
+    ref = [{"patient": "a", "seed": 0, "x": 1.0}]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        paired_differences([{"patient": "a", "seed": 0, "x": 3.0}], ref, "x")  # one pair
+        paired_differences([{"patient": "b", "seed": 0, "x": 3.0}], ref, "x")  # none

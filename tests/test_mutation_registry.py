@@ -285,3 +285,74 @@ def test_policy_lists_are_checked_with_messages(tmp_path) -> None:
         "them in separate runs, or keep each model in its own seed_<s> folder"
     )
     assert registry.parse_policies(f"ppo:{model},tqc:{twin}") == [f"ppo:{model}", f"tqc:{twin}"]
+
+
+def test_a_model_path_may_hold_a_colon(tmp_path) -> None:
+    """Only the first colon separates the algorithm from the path (a folder named
+    ``run:2`` is a valid path here)."""
+    folder = tmp_path / "run:2"
+    folder.mkdir()
+    best = Path(__file__).resolve().parents[1] / "models" / "ppo_rehab_circle" / "best"
+    for name in ("best_model.zip", "best_model_vecnormalize.pkl"):
+        (folder / name).write_bytes((best / name).read_bytes())
+    spec = f"ppo:{folder / 'best_model.zip'}"
+    assert registry.parse_policies(f"fixed,{spec}") == ["fixed", spec]
+    policy = registry.make_policy(spec, None)
+    assert policy.name == "PPO(best_model)" and policy.normalization is not None
+    other = tmp_path / "best_model.zip"  # a second model that would print alike
+    other.write_bytes(b"")
+    with pytest.raises(ValueError, match=r"would both be reported as PPO\(best_model\)"):
+        registry.parse_policies(f"{spec},ppo:{other}")
+
+
+def test_every_name_of_a_list_is_checked_whatever_comes_before_it(tmp_path) -> None:
+    model, twin = tmp_path / "m.zip", tmp_path / "a" / "m.zip"
+    twin.parent.mkdir()
+    model.write_bytes(b"")
+    twin.write_bytes(b"")
+    with pytest.raises(ValueError, match="unknown policy 'random'"):
+        registry.parse_policies(f"ppo:{model},random")  # after a model
+    with pytest.raises(ValueError, match="would both be reported as PPO"):
+        registry.parse_policies(f"fixed,ppo:{model},ppo:{twin}")  # after a built-in
+
+
+def test_the_table_is_written_with_sorted_keys(tmp_path) -> None:
+    """Sorted keys keep the committed table's diffs small: an entry added last, whose
+    name sorts first, is written first, and its fields in order too."""
+    path = tmp_path / "gt.json"
+    store = registry.GroundTruthCache(path)
+    store.put("effort_map", "b", {"z": 1, "a": 2})
+    store.put("effort_map", "a", {"y": 3})
+    store.save()
+    text = path.read_text("utf-8")
+    assert text.index('"a": {') < text.index('"b": {')
+    entry_b = text[text.index('"b": {') :]
+    assert entry_b.index('"a": 2') < entry_b.index('"kind"') < entry_b.index('"z": 1')
+
+
+def test_a_seed_for_each_patient_or_a_clear_error(tmp_path, fakes) -> None:
+    with pytest.raises(ValueError, match="zip"):
+        registry.session_oracle_table(PATIENTS[:2], [0], tmp_path / "gt.json")
+    assert fakes["oracles"] == []  # nothing computed for a truncated list
+
+
+def test_the_committed_table_holds_every_map_the_comparisons_need(monkeypatch) -> None:
+    """The committed table answers v0's oracle for the test patients, and v1's oracles
+    with their starting maps for the test and validation patients, without a search:
+    keys and settings as the comparisons make them."""
+    from rehab_gym.physiology.patient import resolve_patients
+
+    def no_search(*args, **kwargs):  # type: ignore[no-untyped-def]
+        raise AssertionError("a committed map was computed again")
+
+    monkeypatch.setattr(oracle_module, "effort_maps", no_search)
+    monkeypatch.setattr(oracle_module, "session_oracles", no_search)
+    cache = registry.DEFAULT_ORACLE_CACHE
+    for group in ("test", "validation"):
+        patients = resolve_patients(group)
+        v1 = registry.session_oracle_table(
+            patients, list(range(len(patients))), cache, env_kwargs={"session_s": 60.0}
+        )
+        assert set(v1) == {p.patient_id for p in patients}
+    v0 = registry.oracle_centers(resolve_patients("test"), cache)
+    assert len(v0) == 24
