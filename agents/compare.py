@@ -53,7 +53,7 @@ def gap_closed(fixed: float, oracle: float, policy: float) -> float | None:
     """(fixed - policy) / (fixed - oracle), or ``None`` when the oracle saves less than
     :data:`MIN_GAP_FRACTION` of the fixed circle's effort."""
     gap = fixed - oracle
-    return (fixed - policy) / gap if gap > MIN_GAP_FRACTION * abs(fixed) else None
+    return (fixed - policy) / gap if gap >= MIN_GAP_FRACTION * abs(fixed) else None
 
 
 #: metrics shown in the table: (key, label, format)

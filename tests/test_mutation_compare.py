@@ -222,3 +222,145 @@ def test_json_gets_none_for_every_non_finite_number() -> None:
             "e": "text", "f": 4}  # fmt: skip
     assert jsonable(data) == {"a": None, "b": [1.0, None, [None, 2]], "c": {"d": 3.5},
                               "e": "text", "f": 4}  # fmt: skip
+
+
+def test_an_oracle_saving_exactly_the_threshold_is_reported() -> None:
+    """The docstring's rule: no ratio when the oracle saves *less than* 1 % of the fixed
+    circle's effort, so exactly 1 % (100 -> 99, exact in floating point) is reported."""
+    from rehab_gym.agents.compare import gap_closed
+
+    assert gap_closed(100.0, 99.0, 99.5) == 0.5
+    assert gap_closed(100.0, 99.0 + 2**-40, 99.5) is None
+
+
+def test_the_cache_and_the_bar_reach_their_users(fakes, tmp_path, monkeypatch) -> None:
+    bars: list = []
+
+    class Bar:
+        def advance(self, r):  # type: ignore[no-untyped-def]
+            bars[-1]["advanced"] += 1
+            return r
+
+    class Progress:
+        def __init__(self, total, description, unit="patient"):  # type: ignore[no-untyped-def]
+            bars.append({"total": total, "description": description, "unit": unit, "advanced": 0})
+
+        def __enter__(self):  # type: ignore[no-untyped-def]
+            return Bar()
+
+        def __exit__(self, *exc):  # type: ignore[no-untyped-def]
+            return False
+
+    monkeypatch.setattr(compare_module, "progress", Progress)
+    cache = tmp_path / "oracles.json"
+    compare_module.compare(PATIENTS, ["bo"], env_id="RehabCircle-v1", oracle_cache=cache)
+    compare_module.compare(PATIENTS[:1], ["bo"], oracle_cache=cache)
+    assert fakes["v1"][0][1] == ([0, 1], cache) and fakes["v0"][0][1] == (cache,)
+    assert bars == [
+        {"total": 6, "description": "RehabCircle-v1: 1 policies", "unit": "session", "advanced": 6},
+        {"total": 3, "description": "RehabCircle-v0: 1 policies", "unit": "session", "advanced": 3},
+    ]
+
+
+def test_jobs_run_the_cells_in_a_process_pool_in_order(fakes, monkeypatch) -> None:
+    pools: list = []
+
+    class Pool:
+        def __init__(self, max_workers):  # type: ignore[no-untyped-def]
+            pools.append(max_workers)
+
+        def __enter__(self):  # type: ignore[no-untyped-def]
+            return self
+
+        def __exit__(self, *exc):  # type: ignore[no-untyped-def]
+            return False
+
+        def map(self, fn, cells):  # type: ignore[no-untyped-def]
+            return [fn(c) for c in reversed(list(cells))][::-1]  # run out of order, keep order
+
+    monkeypatch.setattr(compare_module, "ProcessPoolExecutor", Pool)
+    alone = compare_module.compare(PATIENTS, ["bo", "esc"], env_id="RehabCircle-v1", jobs=1)
+    assert pools == []  # one job: in this process
+    pooled = compare_module.compare(PATIENTS, ["bo", "esc"], env_id="RehabCircle-v1", jobs=2)
+    assert pools == [2]
+    assert pooled.episodes == alone.episodes
+    compare_module.compare(PATIENTS[:0], ["bo"], env_id="RehabCircle-v1", jobs=2)
+    assert pools == [2]  # no cells: no pool
+
+
+def test_the_ray_backend_gets_every_cell_and_hands_back_in_order(fakes, monkeypatch) -> None:
+    import rehab_gym.distributed as distributed
+
+    seen: dict = {}
+
+    def ray_map(fn, cells, *, address=None, num_cpus=1, on_result=None):  # type: ignore[no-untyped-def]
+        seen.update(fn=fn, cells=list(cells), address=address, num_cpus=num_cpus)
+        out = [fn(c) for c in cells]
+        for r in out:
+            on_result(r)
+        return out
+
+    monkeypatch.setattr(distributed, "ray_map", ray_map)
+    local = compare_module.compare(PATIENTS, ["bo"], env_id="RehabCircle-v1")
+    n_local = len(fakes["cells"])
+    remote = compare_module.compare(
+        PATIENTS, ["bo"], env_id="RehabCircle-v1", backend="ray", address="ray://head:10001", jobs=3
+    )
+    assert seen["fn"] is compare_module._one_session and seen["cells"] == fakes["cells"][n_local:]
+    assert (seen["address"], seen["num_cpus"]) == ("ray://head:10001", 3)
+    assert remote.episodes == local.episodes
+
+
+def test_the_default_reference_is_the_papers_baseline(fakes) -> None:
+    CLASS["baseline"] = "NestedPolynomialBaseline"
+    for p in ("validation-000", "validation-001"):
+        EFFORT[(p, "baseline")] = 0.09
+    try:
+        comp = compare_module.compare(PATIENTS, ["bo", "baseline"], env_id="RehabCircle-v1")
+    finally:
+        del CLASS["baseline"], EFFORT[("validation-000", "baseline")]
+        del EFFORT[("validation-001", "baseline")]
+    table = {e["policy"]: e for e in summary(comp)}
+    assert table["BO"]["paired_vs_NestedPolynomialBaseline"]["effort_truth"]["n"] == 2
+    assert "paired_vs_NestedPolynomialBaseline" not in table["NestedPolynomialBaseline"]
+
+
+def test_a_metric_with_no_values_gives_nan_without_a_numpy_warning() -> None:
+    import warnings
+
+    row = {
+        "policy": "P", "patient": "a", "seed": 0, "effort_truth": 0.08, "n_emg_mvc": None,
+        "fixed_effort_truth": 0.10, "oracle_effort_truth": 0.06, "gap_closed": 0.5,
+        "final_radius_m": 0.05, "failed": False,
+        **{k: 1.0 for k in ("effort_truth_regret", "final_center_error_mm",
+                            "tracking_rmse_mm", "radius_m", "time_outside_box_s",
+                            "peak_force_n", "saturation_s", "episode_return")},
+    }  # fmt: skip
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        [entry] = summary(Comparison("RehabCircle-v1", [row], ["P"], ["a"], {}))
+    assert math.isnan(entry["n_emg_mvc_mean"])
+
+
+def test_one_cell_is_the_policys_session_in_a_fresh_env() -> None:
+    """A cell's result equals the same session played by hand, and the policy's
+    exploration time comes with it (None for a policy that never explores)."""
+    from rehab_gym.agents.evaluate import run_episode
+    from rehab_gym.agents.policies import OracleCircle
+
+    patient, centre = PATIENTS[1], [0.01, -0.02, 0.0]
+    kwargs = {"session_s": 2.0}
+    m, series, explored = compare_module._one_session(
+        ("RehabCircle-v1", patient, "oracle", centre, 5, kwargs)
+    )
+    env = make_env("RehabCircle-v1", patient, kwargs)
+    expected, expected_series = run_episode(env, OracleCircle(env, centre), 5, series=True)
+    env.close()
+    assert m == expected and explored is None
+    assert set(series) == set(expected_series)
+    np.testing.assert_array_equal(series["effort_truth"], expected_series["effort_truth"])
+    m, _, explored = compare_module._one_session(
+        ("RehabCircle-v1", patient, "baseline", None, 5, {"session_s": 21.5})
+    )
+    assert explored == 21.0 and m.policy == "NestedPolynomialBaseline"
+    assert m.session_s == pytest.approx(21.5)
