@@ -286,6 +286,8 @@ def test_jobs_run_the_cells_in_a_process_pool_in_order(fakes, monkeypatch) -> No
     assert pooled.episodes == alone.episodes
     compare_module.compare(PATIENTS[:0], ["bo"], env_id="RehabCircle-v1", jobs=2)
     assert pools == [2]  # no cells: no pool
+    compare_module.compare(PATIENTS[:1], ["fixed", "oracle"], env_id="RehabCircle-v1", jobs=2)
+    assert pools == [2, 2]  # the fewest cells a comparison has, two, go to the pool
 
 
 def test_the_ray_backend_gets_every_cell_and_hands_back_in_order(fakes, monkeypatch) -> None:
