@@ -859,54 +859,50 @@ def test_a_baseline_started_mid_session_records_from_its_first_observation(monke
 
 
 # -- the session time a policy reads: float32 in the observation, snapped to the grid --
-CONTEST_S, CONTEST_DT = 60.0, 0.1  # RehabCircle-v1's session and decision lengths
+# (SESSION_S and DT are RehabCircle-v1's 60 s session and 0.1 s decisions)
 
 
 def _float32_time(k: int) -> float:
     """The observation's time entry at decision ``k``, as the env writes it (float32)."""
-    return float(np.float32(k * CONTEST_DT / CONTEST_S))
+    return float(np.float32(k * DT / SESSION_S))
 
 
 def test_episode_times_are_whole_decisions_though_the_observation_is_float32() -> None:
     """Read back from float32, about half of a 60 s session's 601 decision times fall
     microseconds below k * 0.1 s; with the decision length, every one is k decisions."""
     ks = range(601)
-    below = [k for k in ks if _float32_time(k) * CONTEST_S < k * CONTEST_DT - 1e-9]
+    below = [k for k in ks if _float32_time(k) * SESSION_S < k * DT - 1e-9]
     assert len(below) > 200  # the input really is off the grid
-    states = EpisodeStates(dict, CONTEST_S, CONTEST_DT)
+    states = EpisodeStates(dict, SESSION_S, DT)
     for k in ks:
         row = np.zeros(len(OBS_FIELDS), np.float32)
         row[-1] = _float32_time(k)
         _, [(_, t)], _ = states.step(row)
-        assert abs(t - k * CONTEST_DT) < 1e-12, k
+        assert abs(t - k * DT) < 1e-12, k
     with pytest.raises(ValueError) as err:
-        EpisodeStates(dict, CONTEST_S, 0.0)
+        EpisodeStates(dict, SESSION_S, 0.0)
     assert str(err.value) == "decision_s must be > 0, got 0.0"
 
 
 def test_the_default_settle_and_dwell_are_3_and_13_decisions_at_the_contest_rate() -> None:
     """settle 0.3 s and dwell 1.3 s at 0.1 s decisions, read from float32 times: every
     dwell measures 13 intervals and starts 3 decisions after its centre arrived."""
-    am = CenterActionMap(paper.admissible_box(), 0.05, CONTEST_S, CONTEST_DT, 0.02)
-    env = SimpleNamespace(action_map=am)
-    env.unwrapped = env
+    env = _Map()
+    am = env.action_map
     origin = am.project(np.zeros(3))  # where the session starts, inside the region
     a = origin + np.array([0.0, 0.0, 0.004])  # 4 mm away: arrives in 2 decisions
     centres = [a, origin] * 10
     policy = _Scripted(env, centres, origin)
     centre = np.zeros(3)
     for k in range(400):
-        obs = np.zeros(len(OBS_FIELDS), np.float32)
-        obs[9:12] = am.circle_to_action(centre)
-        obs[-3], obs[-1] = 0.1, _float32_time(k)
-        action, _ = policy.predict(obs)
+        action, _ = policy.predict(_obs(am, k * DT, 0.1, centre))
         target = am.to_circle(action)[0]
         step = target - centre  # the centre moves at most 2 mm per decision
         centre = centre + step * min(1.0, 0.002 / max(np.linalg.norm(step), 1e-300))
     dwells = policy.last_episode.dwells
     assert len(dwells) >= 15
     assert all(d.samples == 13 for d in dwells)
-    starts = [round(d.started_s / CONTEST_DT) for d in dwells]
+    starts = [round(d.started_s / DT) for d in dwells]
     # origin (already there): settles 0..3, dwells from decision 3 to 16; then 2
     # decisions of travel (4 mm) + 3 of settle + 13 of dwell = 18 decisions per centre
     assert starts[:4] == [3, 3 + 18, 3 + 36, 3 + 54]
@@ -917,18 +913,18 @@ def test_the_baselines_assessment_is_its_21_s_at_the_contest_rate(monkeypatch) -
     is commanded for 30 decisions, the circle is adapted at decision 210 (21 s), and the
     fit gets the 210 intervals' rows less the first two."""
     seen = _spy_on_the_fit(monkeypatch, [0.0, 0.01, 0.0])
-    am = CenterActionMap(paper.admissible_box(), 0.05, CONTEST_S, CONTEST_DT, 0.02)
+    am = _Map().action_map
     policy = baseline_module.NestedPolynomialBaseline(am)
-    levels = []
+    levels, held_at = [], None
     for k in range(230):
-        obs = np.zeros(len(OBS_FIELDS), np.float32)
-        obs[0:3], obs[-3], obs[-1] = 0.01 * k, 0.2, _float32_time(k)
+        obs = _obs(am, k * DT, 0.2)
+        obs[0:3] = 0.01 * k  # the tip
         action, _ = policy.predict(obs)
         if policy.last_episode.held is None:
             levels.append(float(am.to_circle(action)[0][1]))  # the level's height
-        elif "held_at" not in seen:
-            seen["held_at"] = k
-    assert seen["held_at"] == 210 and len(levels) == 210
+        elif held_at is None:
+            held_at = k
+    assert held_at == 210 and len(levels) == 210
     heights = np.linspace(am.region.lo[1], am.region.hi[1], 7)
     np.testing.assert_allclose(levels, np.repeat(heights, 30), atol=1e-9)
     assert len(seen["mc"]) == 208

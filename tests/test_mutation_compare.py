@@ -9,6 +9,7 @@ from them are checked against numbers worked out by hand (and scipy's t interval
 from __future__ import annotations
 
 import math
+import warnings
 
 import numpy as np
 import pytest
@@ -186,7 +187,7 @@ def test_the_summary_is_the_rows_means_sds_intervals_and_pairs(fakes) -> None:
     assert all("paired_vs_NestedPolynomialBaseline" not in e for e in summary(comp))
 
 
-def test_a_policy_seen_on_one_patient_has_no_spread_and_no_interval() -> None:
+def test_a_policy_seen_on_one_patient_has_no_spread_no_interval_and_no_warning() -> None:
     row = {
         "policy": "P", "patient": "a", "seed": 0, "effort_truth": 0.08,
         "fixed_effort_truth": 0.10, "oracle_effort_truth": 0.10, "gap_closed": None,
@@ -195,7 +196,9 @@ def test_a_policy_seen_on_one_patient_has_no_spread_and_no_interval() -> None:
                             "tracking_rmse_mm", "radius_m", "time_outside_box_s",
                             "peak_force_n", "saturation_s", "episode_return")},
     }  # fmt: skip
-    [entry] = summary(Comparison("RehabCircle-v1", [row], ["P"], ["a"], {}))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no numpy warning for the metric with no values
+        [entry] = summary(Comparison("RehabCircle-v1", [row], ["P"], ["a"], {}))
     assert entry["effort_truth_mean"] == 0.08 and entry["effort_truth_sd"] == 0.0
     assert math.isnan(entry["n_emg_mvc_mean"]) and entry["n_emg_mvc_sd"] == 0.0  # no values
     assert math.isnan(entry["gap_closed_mean"]) and entry["gap_closed_n"] == 0
@@ -325,23 +328,6 @@ def test_the_default_reference_is_the_papers_baseline(fakes) -> None:
     table = {e["policy"]: e for e in summary(comp)}
     assert table["BO"]["paired_vs_NestedPolynomialBaseline"]["effort_truth"]["n"] == 2
     assert "paired_vs_NestedPolynomialBaseline" not in table["NestedPolynomialBaseline"]
-
-
-def test_a_metric_with_no_values_gives_nan_without_a_numpy_warning() -> None:
-    import warnings
-
-    row = {
-        "policy": "P", "patient": "a", "seed": 0, "effort_truth": 0.08, "n_emg_mvc": None,
-        "fixed_effort_truth": 0.10, "oracle_effort_truth": 0.06, "gap_closed": 0.5,
-        "final_radius_m": 0.05, "failed": False,
-        **{k: 1.0 for k in ("effort_truth_regret", "final_center_error_mm",
-                            "tracking_rmse_mm", "radius_m", "time_outside_box_s",
-                            "peak_force_n", "saturation_s", "episode_return")},
-    }  # fmt: skip
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        [entry] = summary(Comparison("RehabCircle-v1", [row], ["P"], ["a"], {}))
-    assert math.isnan(entry["n_emg_mvc_mean"])
 
 
 def test_one_cell_is_the_policys_session_in_a_fresh_env() -> None:
