@@ -9,6 +9,7 @@ from typing import Any
 import yaml
 
 from rehab_gym.agents.registry import ALGORITHMS
+from rehab_gym.envs.visit_summary import CELLS, check_cells
 from rehab_gym.physiology.patient import PATIENT_SETS
 
 #: the environments a config may train on, and their classes
@@ -60,6 +61,10 @@ class TrainConfig:
     #: the policy sees the last ``frame_stack`` observations side by side (SB3's
     #: ``VecFrameStack`` over the normalised ones): an explicit short history
     frame_stack: int = 1
+    #: append the session's visit summary to each observation
+    #: (:mod:`rehab_gym.envs.visit_summary`): ``false``, ``true`` (the default grid of
+    #: 3 x 3 x 3 cells) or the grid as ``[cells_x, cells_y, cells_z]``
+    visit_summary: bool | list[int] = False
     env: dict[str, Any] = field(default_factory=dict)
     hyperparameters: dict[str, Any] = field(default_factory=dict)
     policy_kwargs: dict[str, Any] = field(default_factory=dict)
@@ -92,6 +97,14 @@ class TrainConfig:
                 )
         if self.train_patients == "test" or self.eval_patients == "test":
             raise ValueError("the test set is held out: train and evaluate on train / validation")
+        if not isinstance(self.visit_summary, bool):
+            try:
+                check_cells(self.visit_summary)
+            except ValueError:
+                raise ValueError(
+                    f"config key 'visit_summary' must be true, false or three positive "
+                    f"integers [cells_x, cells_y, cells_z], got {self.visit_summary!r}"
+                ) from None
         if isinstance(self.hyperparameters.get("train_freq"), list):
             # YAML has no tuples; SB3 takes (n, "step" | "episode"), as RL Zoo converts it
             self.hyperparameters["train_freq"] = tuple(self.hyperparameters["train_freq"])
@@ -102,6 +115,13 @@ class TrainConfig:
                 )
             if not isinstance(value, ENV_KEYS[key]) or isinstance(value, bool) or value <= 0:
                 raise ValueError(f"config key 'env.{key}' must be a positive number, got {value!r}")
+
+    @property
+    def visit_cells(self) -> tuple[int, int, int] | None:
+        """The visit summary's grid, or ``None`` without a summary."""
+        if self.visit_summary is False:
+            return None
+        return CELLS if self.visit_summary is True else check_cells(self.visit_summary)
 
     @classmethod
     def load(cls, path: Path) -> TrainConfig:

@@ -79,10 +79,15 @@ def normalize_outside_stack(cfg: TrainConfig) -> bool:
 
 
 def _wrap(cfg: TrainConfig, venv: Any, training: bool) -> Any:
-    """``VecNormalize`` (with ``normalize``) and ``VecFrameStack`` (``frame_stack`` > 1),
-    in the order :func:`normalize_outside_stack` says."""
+    """The visit summary (with ``visit_summary``: inside the rest, so it is normalised
+    too), ``VecNormalize`` (with ``normalize``) and ``VecFrameStack`` (``frame_stack`` >
+    1), the last two in the order :func:`normalize_outside_stack` says."""
     from stable_baselines3.common.vec_env import VecFrameStack, VecNormalize
 
+    from rehab_gym.agents.vec_env import VecVisitSummary
+
+    if cfg.visit_cells is not None:
+        venv = VecVisitSummary(venv, cfg.visit_cells)
     outside = normalize_outside_stack(cfg)
     if cfg.frame_stack > 1 and outside:
         venv = VecFrameStack(venv, cfg.frame_stack)
@@ -202,6 +207,9 @@ def train(
             policy_kwargs=cfg.policy_kwargs or None,
             **cfg.hyperparameters,
         )
+        # saved with the model (SB3 keeps its attributes), so a loaded agent rebuilds
+        # the summary from plain observations (rehab_gym.agents.trained)
+        model.visit_summary_cells = None if cfg.visit_cells is None else list(cfg.visit_cells)
     every = max(1, cfg.checkpoint_freq // cfg.n_envs)
     on_best = (
         _save_normalization(out / "best" / "best_model_vecnormalize.pkl") if cfg.normalize else None

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import pickle
 import re
 from pathlib import Path
@@ -10,7 +11,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from rehab_gym.agents.episodes import EpisodeStates
+from rehab_gym.agents.episodes import CENTER, N_EMG, TIME, EpisodeStates
+from rehab_gym.envs.visit_summary import VisitMemory, check_cells
 
 
 def algorithm_class(algo: str) -> Any:
@@ -59,9 +61,17 @@ class TrainedPolicy:
         #: the last observations of each environment's episode, when the model was
         #: trained on a frame stack (``VecFrameStack``): oldest first, as SB3 stacks them
         self._frames: EpisodeStates[NDArray[np.float32]] | None = None
+        #: the grid of the visit summary the model was trained with (``visit_summary``
+        #: in its config, saved with the model), or ``None``
+        cells = getattr(model, "visit_summary_cells", None)
+        self.visit_cells = None if cells is None else check_cells(cells)
+        self._visits: EpisodeStates[VisitMemory] | None = None
 
     def frame_stack(self, obs_dim: int) -> int:
-        """How many observations of ``obs_dim`` entries the model takes side by side."""
+        """How many observations of ``obs_dim`` entries (the environment's, before any
+        visit summary) the model takes side by side."""
+        if self.visit_cells is not None:
+            obs_dim += 2 * math.prod(self.visit_cells) + 4
         dim = int(self.model.observation_space.shape[0])
         if dim % obs_dim:
             raise ValueError(
@@ -95,8 +105,12 @@ class TrainedPolicy:
         deterministic: bool = True,
     ) -> tuple[np.ndarray, Any]:
         raw = np.asarray(observation)
-        obs = raw.astype(np.float32)
-        k = self.frame_stack(obs.shape[-1])
+        k = self.frame_stack(raw.shape[-1])
+        obs = (
+            raw.astype(np.float32)
+            if self.visit_cells is None
+            else self._with_visits(raw, episode_start)
+        )
         rms = self.obs_rms
         # statistics of the stacked observations: VecNormalize(VecFrameStack(env)), as
         # off-policy training orders them; otherwise VecFrameStack(VecNormalize(env))
@@ -108,6 +122,25 @@ class TrainedPolicy:
             if stacked_stats:
                 obs = self.normalization.normalize_obs(obs)
         return self.model.predict(obs, state, episode_start, deterministic)
+
+    def _with_visits(self, raw: NDArray[Any], episode_start: Any) -> NDArray[np.float32]:
+        """The observations with each episode's visit summary appended, as
+        ``VecVisitSummary`` gave them in training. The memory reads the entries both
+        versions share (:mod:`rehab_gym.agents.episodes`): the commanded centre, the
+        interval's N_EMG and the session time."""
+        dim = raw.shape[-1]
+        if self._visits is None:
+            fields = [(f"entry_{i}", 1.0) for i in range(dim)]
+            for axis, i in zip("xyz", range(dim)[CENTER], strict=True):
+                fields[i] = (f"center_{axis}", 1.0)
+            fields[dim + N_EMG], fields[dim + TIME] = ("n_emg", 1.0), ("time", 1.0)
+            cells = self.visit_cells
+            self._visits = EpisodeStates(lambda: VisitMemory(fields, 1, cells), 1.0)
+        rows, episodes, single = self._visits.step(raw, episode_start)
+        out = np.stack(
+            [memory.observe(row[None])[0] for row, (memory, _) in zip(rows, episodes, strict=True)]
+        )
+        return out[0] if single else out
 
     def _stacked(
         self, raw: NDArray[Any], obs: NDArray[np.float32], k: int, episode_start: Any

@@ -27,9 +27,11 @@ from stable_baselines3.common.vec_env.base_vec_env import (
     VecEnvIndices,
     VecEnvObs,
     VecEnvStepReturn,
+    VecEnvWrapper,
 )
 
 from rehab_gym.envs.vector import RehabCircleVectorEnv
+from rehab_gym.envs.visit_summary import CELLS, MIN_VISITS, VisitMemory, summary_space
 
 
 class BatchedVecEnv(VecEnv):  # type: ignore[misc]
@@ -137,3 +139,44 @@ class BatchedVecEnv(VecEnv):  # type: ignore[misc]
 
         wrapped = self.monitor and issubclass(Monitor, wrapper_class)
         return [wrapped for _ in self._get_indices(indices)]
+
+
+class VecVisitSummary(VecEnvWrapper):  # type: ignore[misc]
+    """SB3's view of :class:`rehab_gym.envs.visit_summary.VisitSummaryObservation`: every
+    observation of every environment with its session's visit summary appended.
+
+    A finished episode's last observation (``info["terminal_observation"]``) gets the
+    summary of the episode it ends, and the next episode's first observation starts a
+    fresh one. Wrap it in ``VecNormalize`` and ``VecFrameStack`` as usual (inside them:
+    the summary is then normalised like the rest).
+
+    Args:
+        venv: a vector env of ``RehabCircle-v0`` or ``-v1`` environments.
+        cells: the grid over the centre region (x, y, z).
+        min_visits: decisions a cell needs before it can be the best one.
+    """
+
+    def __init__(
+        self, venv: VecEnv, cells: Sequence[int] = CELLS, min_visits: int = MIN_VISITS
+    ) -> None:
+        fields = venv.get_attr("obs_fields", indices=[0])[0]
+        self.memory = VisitMemory(fields, venv.num_envs, cells, min_visits)
+        super().__init__(
+            venv, observation_space=summary_space(venv.observation_space, self.memory.size)
+        )
+
+    def reset(self) -> VecEnvObs:
+        obs = self.venv.reset()
+        self.memory.reset()
+        return self.memory.observe(obs)
+
+    def step_wait(self) -> VecEnvStepReturn:
+        obs, rewards, dones, infos = self.venv.step_wait()
+        rows = np.array(obs, dtype=np.float32)
+        for i in np.flatnonzero(dones):
+            last = infos[i].get("terminal_observation")
+            if last is None:
+                self.memory.reset(int(i))
+            else:  # the ending episode's last observation, with that episode's summary
+                infos[i]["terminal_observation"] = self.memory.finish(int(i), last)
+        return self.memory.observe(rows), rewards, dones, infos

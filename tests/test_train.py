@@ -87,6 +87,16 @@ def test_bad_configs_are_refused_before_anything_runs(tmp_path, change, needle) 
         ({"env": [1]}, "config key 'env' must be a mapping"),
         ({"hyperparameters": 3}, "config key 'hyperparameters' must be a mapping"),
         ({"policy_kwargs": "big"}, "config key 'policy_kwargs' must be a mapping"),
+        (
+            {"visit_summary": [3, 3]},
+            "config key 'visit_summary' must be true, false or three positive integers "
+            "[cells_x, cells_y, cells_z], got [3, 3]",
+        ),
+        (
+            {"visit_summary": "yes"},
+            "config key 'visit_summary' must be true, false or three positive integers "
+            "[cells_x, cells_y, cells_z], got 'yes'",
+        ),
     ],
 )
 def test_config_errors_name_the_key_the_value_and_the_choices(tmp_path, change, message) -> None:
@@ -371,6 +381,56 @@ def test_a_frame_stack_trains_and_plays_as_sb3s_own_wrappers_stack_it(tmp_path) 
     obs, _ = mine.reset(seed=4)
     first, _ = plain.predict(obs)
     assert np.array_equal(first, policy.predict(obs, None, np.array([True]))[0])
+
+
+def test_the_visit_summary_key_chooses_the_grid(tmp_path) -> None:
+    assert TrainConfig.load(write(tmp_path, TINY)).visit_cells is None
+    assert TrainConfig.load(write(tmp_path, {**TINY, "visit_summary": False})).visit_cells is None
+    assert TrainConfig.load(write(tmp_path, {**TINY, "visit_summary": True})).visit_cells == (
+        3,
+        3,
+        3,
+    )
+    assert TrainConfig.load(write(tmp_path, {**TINY, "visit_summary": [2, 4, 1]})).visit_cells == (
+        2,
+        4,
+        1,
+    )
+
+
+def test_a_visit_summary_trains_and_plays_as_the_gymnasium_wrapper_gives_it(tmp_path) -> None:
+    """``visit_summary: [2, 2, 2]`` trains (batched) on ``VecVisitSummary`` inside
+    ``VecNormalize``; the model keeps its grid, and the loaded policy on the bare env
+    acts exactly as the model on ``VecNormalize(DummyVecEnv(VisitSummaryObservation))``,
+    across an episode's end, and after a resume too."""
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    from rehab_gym.agents.trained import TrainedPolicy
+    from rehab_gym.envs.rehab_circle_v1 import RehabCircleV1Env
+    from rehab_gym.envs.visit_summary import VisitSummaryObservation
+
+    data = {**TINY, "env_id": "RehabCircle-v1", "total_timesteps": 64, "n_envs": 2,
+            "visit_summary": [2, 2, 2]}  # fmt: skip
+    cfg = TrainConfig.load(write(tmp_path, data))
+    train(cfg, tmp_path / "run", progress_bar=False)
+    cfg.total_timesteps = 128
+    assert train(cfg, tmp_path / "run", resume=True, progress_bar=False)["resumed_from"]
+    policy = TrainedPolicy.load("ppo", tmp_path / "run" / "model.zip")
+    assert policy.visit_cells == (2, 2, 2) and policy.model.num_timesteps == 128
+    assert policy.model.observation_space.shape == (23 + 2 * 8 + 4,)
+    assert policy.obs_rms.mean.shape == (23 + 2 * 8 + 4,) and policy.frame_stack(23) == 1
+
+    def make():  # type: ignore[no-untyped-def]
+        env = RehabCircleV1Env(patients="validation-001", session_s=1.0)
+        return VisitSummaryObservation(env, cells=(2, 2, 2))
+
+    theirs = VecNormalize.load(
+        str(tmp_path / "run" / "model_vecnormalize.pkl"), DummyVecEnv([make])
+    )
+    theirs.training, theirs.norm_reward = False, False
+    _acts_as_the_model_on(
+        policy, RehabCircleV1Env(patients="validation-001", session_s=1.0), theirs
+    )
 
 
 def test_an_off_policy_frame_stack_trains_and_plays_as_its_wrappers_in_their_order(

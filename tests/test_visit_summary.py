@@ -1,0 +1,286 @@
+"""The visit summary: a session's tally of the centres visited and their N_EMG.
+
+Known answers from hand-made observations, an independent tally of a real session, and
+the three ways the summary reaches a policy (the Gymnasium wrapper, SB3's vector
+wrapper over the batched env, a trained agent's own ``predict``) against each other.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from rehab_gym.envs.rehab_circle_v1 import OBS_FIELDS, RehabCircleV1Env
+from rehab_gym.envs.visit_summary import (
+    VisitMemory,
+    VisitSummaryObservation,
+    check_cells,
+    summary_fields,
+)
+
+NAMES = [name for name, _ in OBS_FIELDS]
+CX, CY, CZ = (NAMES.index(f"center_{a}") for a in "xyz")
+NE, T = NAMES.index("n_emg"), NAMES.index("time")
+DIM = len(NAMES)
+N_CELLS = 27
+
+
+def _row(center, n_emg, t):  # type: ignore[no-untyped-def]
+    row = np.zeros(DIM)
+    row[[CX, CY, CZ]] = center
+    row[NE], row[T] = n_emg, t
+    return row
+
+
+def _parts(summary):  # type: ignore[no-untyped-def]
+    return summary[:N_CELLS], summary[N_CELLS : 2 * N_CELLS], summary[2 * N_CELLS :]
+
+
+def test_a_session_of_two_cells_by_hand() -> None:
+    """Three decisions in cell (0, 0, 0) at N_EMG 0.1, 0.2, 0.3 and two in (2, 1, 1) at
+    0.5, 0.7: the session mean is 1.8 / 5 = 0.36, so the cells' relative means are
+    0.2 - 0.36 and 0.6 - 0.36, and their shares 3/5 and 2/5."""
+    memory = VisitMemory(OBS_FIELDS, 1, min_visits=3)
+    rows = [
+        _row([0.3, 0.3, 0.3], 5.0, 0.0),  # a reset's observation: adds nothing
+        _row([-0.9, -0.9, -0.9], 0.1, 0.01),
+        _row([-0.9, -0.8, -0.7], 0.2, 0.02),
+        _row([-0.4, -0.5, -0.6], 0.3, 0.03),
+        _row([0.95, 0.1, -0.2], 0.5, 0.04),
+        _row([0.7, 0.3, 0.3], 0.7, 0.05),
+    ]
+    for r in rows:
+        out = memory.observe(r[None])[0]
+    np.testing.assert_array_equal(out[:DIM], rows[-1].astype(np.float32))
+    share, rel, best = _parts(out[DIM:])
+    cell = 2 * 9 + 1 * 3 + 1
+    expected_share = np.zeros(N_CELLS)
+    expected_share[[0, cell]] = [0.6, 0.4]
+    expected_rel = np.zeros(N_CELLS)
+    expected_rel[[0, cell]] = [0.2 - 0.36, 0.6 - 0.36]
+    np.testing.assert_allclose(share, expected_share, rtol=1e-6)
+    np.testing.assert_allclose(rel, expected_rel, rtol=1e-6, atol=1e-7)
+    np.testing.assert_allclose(best, [-2 / 3, -2 / 3, -2 / 3, 0.2 - 0.36], rtol=1e-6)
+    # with a fourth decision needed, no cell qualifies yet
+    strict = VisitMemory(OBS_FIELDS, 1, min_visits=4)
+    for r in rows:
+        out = strict.observe(r[None])[0]
+    np.testing.assert_array_equal(_parts(out[DIM:])[2], np.zeros(4))
+    # the best cell is the lowest relative mean, though visited less
+    # one decision at a lower N_EMG than any (cell 26) is too few to make it the best
+    once = VisitMemory(OBS_FIELDS, 1, min_visits=3)
+    for r in [*rows, _row([0.9, 0.9, 0.9], 0.01, 0.06)]:
+        out = once.observe(r[None])[0]
+    assert _parts(out[DIM:])[1][26] < _parts(out[DIM:])[1][0]
+    np.testing.assert_allclose(_parts(out[DIM:])[2][:3], [-2 / 3, -2 / 3, -2 / 3])
+    for t in (0.06, 0.07, 0.08):  # cell (2, 0, 1) at N_EMG 0: session mean 1.8 / 8
+        memory.add(_row([0.9, -0.9, 0.0], 0.0, t)[None])
+    best = _parts(memory.summary()[0])[2]
+    np.testing.assert_allclose(best, [2 / 3, -2 / 3, 0.0, -1.8 / 8], rtol=1e-6)
+
+
+def test_cells_split_the_normalised_region_evenly_and_the_upper_cell_takes_a_boundary() -> None:
+    memory = VisitMemory(OBS_FIELDS, 1, cells=(4, 2, 1))
+    assert memory.n_cells == 8 and memory.size == 20
+    idx = memory.cell_of(
+        [
+            [-1.0, -1.0, -1.0],
+            [-0.5, 0.0, 0.0],
+            [0.5, -0.01, 1.0],
+            [1.0, 1.0, 0.3],
+            [-0.51, 0.2, -0.2],
+        ]
+    )
+    # C order over (4, 2, 1): flat = 2 * ix + iy
+    assert idx.tolist() == [0, 2 * 1 + 1, 2 * 3 + 0, 2 * 3 + 1, 2 * 0 + 1]
+    np.testing.assert_allclose(memory.cell_centers[[0, 7]], [[-0.75, -0.5, 0.0], [0.75, 0.5, 0.0]])
+
+
+def test_a_batch_keeps_one_tally_per_session_and_reset_forgets_one() -> None:
+    memory = VisitMemory(OBS_FIELDS, 2)
+    memory.add(np.stack([_row([-0.9] * 3, 0.2, 0.1), _row([0.9] * 3, 0.4, 0.1)]))
+    memory.add(np.stack([_row([-0.9] * 3, 0.4, 0.2), _row([0.9] * 3, 0.4, 0.0)]))
+    assert memory.counts[0, 0] == 2 and memory.counts[1, 26] == 1
+    assert memory.sums[0, 0] == pytest.approx(0.6) and memory.counts.sum() == 3
+    memory.reset(0)
+    assert memory.counts[0].sum() == 0 and memory.counts[1, 26] == 1
+    last = memory.finish(1, _row([0.9] * 3, 0.8, 0.3))
+    share, rel, _ = _parts(last[DIM:])
+    assert share[26] == 1.0 and rel[26] == 0.0  # one cell: its mean is the session's
+    assert memory.counts.sum() == 0  # finished: forgotten
+
+
+def test_names_sizes_and_refusals() -> None:
+    names = summary_fields()
+    assert len(names) == VisitMemory(OBS_FIELDS).size == 58
+    assert names[0] == "visits_000" and names[26] == "visits_222"
+    assert names[27] == "n_emg_rel_000" and names[-4:] == (
+        "best_x",
+        "best_y",
+        "best_z",
+        "best_n_emg_rel",
+    )
+    assert check_cells([2, 3, 4]) == (2, 3, 4)
+    for bad in ((3, 3), (3, 0, 3), (3, 3.0, 3), (True, 3, 3), "333", 3):
+        with pytest.raises(ValueError, match="three positive integers"):
+            check_cells(bad)
+    with pytest.raises(ValueError, match="lack center_x, center_y, center_z"):
+        VisitMemory([("a", 1.0), ("n_emg", 1.0), ("time", 1.0)])
+    with pytest.raises(ValueError, match="min_visits must be a positive integer"):
+        VisitMemory(OBS_FIELDS, min_visits=0)
+    with pytest.raises(ValueError, match="n_envs must be a positive integer"):
+        VisitMemory(OBS_FIELDS, n_envs=0)
+    with pytest.raises(ValueError, match=r"shape \(2, 23\), got \(1, 23\)"):
+        VisitMemory(OBS_FIELDS, 2).add(np.zeros((1, DIM)))
+
+
+def _independent_tally(rows):  # type: ignore[no-untyped-def]
+    """Counts and sums per cell (3 x 3 x 3) written out with plain loops."""
+    counts, sums = {}, {}
+    for r in rows:
+        if r[T] == 0:
+            continue
+        key = tuple(min(2, max(0, int((r[c] + 1.0) / 2.0 * 3))) for c in (CX, CY, CZ))
+        counts[key] = counts.get(key, 0) + 1
+        sums[key] = sums.get(key, 0.0) + float(r[NE])
+    return counts, sums
+
+
+def test_the_wrapper_on_a_session_holds_the_tally_of_its_own_observations() -> None:
+    """The wrapped env's observations equal the plain env's, and the summary equals a
+    tally of those observations made by hand; reset starts a new one."""
+    plain = RehabCircleV1Env(patients="validation-002", session_s=3.0)
+    wrapped = VisitSummaryObservation(RehabCircleV1Env(patients="validation-002", session_s=3.0))
+    assert wrapped.observation_space.shape == (DIM + 58,)
+    assert [n for n, _ in wrapped.obs_fields] == NAMES + list(summary_fields())
+    for episode, a in enumerate(np.array([[1, -1, 1], [-1, 1, -1]], np.float32)):
+        rows = [plain.reset(seed=7 + episode)[0]]
+        out, _ = wrapped.reset(seed=7 + episode)
+        assert np.array_equal(out[DIM:], np.zeros(58, np.float32))
+        for _ in range(30):  # toward a corner of the region, through several cells
+            rows.append(plain.step(a)[0])
+            out = wrapped.step(a)[0]
+            assert wrapped.observation_space.contains(out)
+            np.testing.assert_array_equal(out[:DIM], rows[-1])
+        counts, sums = _independent_tally(rows)
+        total, grand = sum(counts.values()), sum(sums.values())
+        assert total == 30 and len(counts) >= 3
+        share, rel, best = _parts(out[DIM:])
+        for i, j, k in np.ndindex(3, 3, 3):
+            flat = 9 * i + 3 * j + k
+            n = counts.get((i, j, k), 0)
+            assert share[flat] == pytest.approx(n / total, rel=1e-6)
+            want = sums[(i, j, k)] / n - grand / total if n else 0.0
+            assert rel[flat] == pytest.approx(want, rel=1e-5, abs=1e-7)
+        lowest = min(
+            (key for key in counts if counts[key] >= 5), key=lambda key: sums[key] / counts[key]
+        )
+        np.testing.assert_allclose(best[:3], [-2 / 3 + 2 / 3 * c for c in lowest], atol=1e-6)
+
+
+def test_sb3s_vector_wrapper_over_the_batched_env_gives_the_gymnasium_wrappers_observations() -> (
+    None
+):
+    """``VecVisitSummary(BatchedVecEnv)`` against ``DummyVecEnv`` of the Gymnasium
+    wrapper, over two episode ends: the same observations, the ending episode's summary
+    in ``terminal_observation``, and a fresh summary after it."""
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from rehab_gym.agents.vec_env import BatchedVecEnv, VecVisitSummary
+
+    kw = {"patients": "train", "session_s": 2.0}
+    batched = VecVisitSummary(BatchedVecEnv.make(RehabCircleV1Env, 2, **kw))
+    gym_wrapped = DummyVecEnv([lambda: VisitSummaryObservation(RehabCircleV1Env(**kw))] * 2)
+    assert batched.observation_space == gym_wrapped.observation_space
+    batched.seed(3)
+    gym_wrapped.seed(3)
+    np.testing.assert_array_equal(batched.reset(), gym_wrapped.reset())
+    rng = np.random.default_rng(0)
+    ends = 0
+    for _ in range(45):
+        a = rng.uniform(-1, 1, (2, 3)).astype(np.float32)
+        ob, rb, db, ib = batched.step(a)
+        og, rg, dg, ig = gym_wrapped.step(a)
+        np.testing.assert_array_equal(ob, og)
+        np.testing.assert_array_equal(db, dg)
+        np.testing.assert_array_equal(rb, rg)
+        for i in np.flatnonzero(db):
+            ends += 1
+            last = ib[i]["terminal_observation"]
+            np.testing.assert_array_equal(last, ig[i]["terminal_observation"])
+            assert last[DIM : DIM + N_CELLS].sum() == pytest.approx(1.0)  # 20 decisions
+            assert not ob[i, DIM:].any()  # the next episode starts with nothing
+    assert ends == 4
+
+
+def test_an_episode_ending_without_its_last_observation_still_starts_afresh() -> None:
+    """A vector env that reports an episode's end without ``terminal_observation``
+    (SB3's own always give it; another may not): the next episode's summary starts
+    from nothing all the same."""
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecEnvWrapper
+
+    from rehab_gym.agents.vec_env import VecVisitSummary
+
+    class DropLast(VecEnvWrapper):  # type: ignore[misc]
+        def reset(self):  # type: ignore[no-untyped-def]
+            return self.venv.reset()
+
+        def step_wait(self):  # type: ignore[no-untyped-def]
+            obs, rewards, dones, infos = self.venv.step_wait()
+            for info in infos:
+                info.pop("terminal_observation", None)
+            return obs, rewards, dones, infos
+
+    kw = {"patients": "validation-000", "session_s": 0.5}
+    vec = VecVisitSummary(DropLast(DummyVecEnv([lambda: RehabCircleV1Env(**kw)])))
+    vec.reset()
+    for step in range(5):
+        obs, _, dones, infos = vec.step(np.ones((1, 3), np.float32))
+        assert "terminal_observation" not in infos[0]
+        assert dones[0] == (step == 4) and (obs[0, DIM:].any() != dones[0])
+    obs, *_ = vec.step(np.ones((1, 3), np.float32))
+    assert obs[0, DIM : DIM + N_CELLS].sum() == pytest.approx(1.0)
+    assert vec.memory.counts.sum() == 1  # the new episode's first decision only
+
+
+def test_a_trained_agent_rebuilds_the_summary_the_model_was_trained_on() -> None:
+    """A model saved with ``visit_summary_cells`` is handed, by ``TrainedPolicy`` on
+    plain observations, exactly what ``VecVisitSummary`` gives over the same sessions,
+    across an episode's end (found from ``episode_start`` or from the time)."""
+    from gymnasium import spaces
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from rehab_gym.agents.trained import TrainedPolicy
+    from rehab_gym.agents.vec_env import VecVisitSummary
+
+    class Model:
+        visit_summary_cells = (3, 3, 3)  # as SB3 restores it: a list or a tuple
+        observation_space = spaces.Box(-10, 10, (DIM + 58,), np.float32)
+
+        def __init__(self) -> None:
+            self.seen: list = []
+
+        def predict(self, obs, state=None, episode_start=None, deterministic=True):  # type: ignore[no-untyped-def]
+            self.seen.append(np.array(obs))
+            return np.tanh(obs[..., [CX + 3, NE, T]] * 50.0 - 0.5).astype(np.float32), state
+
+    kw = {"patients": "validation-003", "session_s": 1.5}
+    for with_start in (True, False):
+        policy = TrainedPolicy(Model())
+        assert policy.visit_cells == (3, 3, 3) and policy.frame_stack(DIM) == 1
+        env = RehabCircleV1Env(**kw)
+        vec = VecVisitSummary(DummyVecEnv([lambda: RehabCircleV1Env(**kw)]))
+        vec.seed(5)
+        expected = vec.reset()
+        obs, _ = env.reset(seed=5)
+        start = True
+        for step in range(25):
+            action, _ = policy.predict(obs, None, np.array([start]) if with_start else None)
+            np.testing.assert_array_equal(policy.model.seen[-1], expected[0])
+            expected, *_ = vec.step(action[None])
+            obs, _, terminated, truncated, _ = env.step(action)
+            start = terminated or truncated
+            if start:
+                assert step == 14
+                obs, _ = env.reset()
+        assert policy.model.seen[-1][DIM : DIM + N_CELLS].sum() == pytest.approx(1.0)
