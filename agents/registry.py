@@ -109,7 +109,7 @@ def make_policy(name: str, env: Any, oracle_center: Any = None) -> Any:
         if oracle_center is None:
             raise ValueError("the oracle policy needs the patient's oracle centre")
         return OracleCircle(env, oracle_center)
-    return load_trained(name)
+    return load_trained(name).for_env(env)
 
 
 #: which sources decide each kind of result (see :func:`rehab_gym.sources.simulator_hash`)

@@ -210,6 +210,9 @@ def train(
         # saved with the model (SB3 keeps its attributes), so a loaded agent rebuilds
         # the summary from plain observations (rehab_gym.agents.trained)
         model.visit_summary_cells = None if cfg.visit_cells is None else list(cfg.visit_cells)
+        # and the decision length, so that it can be played at the contest's own
+        # (TrainedPolicy.for_env)
+        model.env_decision_s = float(venv.get_attr("decision_s", indices=[0])[0])
     every = max(1, cfg.checkpoint_freq // cfg.n_envs)
     on_best = (
         _save_normalization(out / "best" / "best_model_vecnormalize.pkl") if cfg.normalize else None

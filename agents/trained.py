@@ -66,6 +66,45 @@ class TrainedPolicy:
         cells = getattr(model, "visit_summary_cells", None)
         self.visit_cells = None if cells is None else check_cells(cells)
         self._visits: EpisodeStates[VisitMemory] | None = None
+        #: the decision length the model was trained at (saved with it), or ``None``
+        decision = getattr(model, "env_decision_s", None)
+        self.trained_decision_s = None if decision is None else float(decision)
+        #: set by :meth:`for_env`: the env's decisions per model decision, and the
+        #: observation entries averaged over them
+        self.hold = 1
+        self._averaged: NDArray[np.intp] = np.zeros(0, np.intp)
+        self._held: EpisodeStates[_Held] | None = None
+
+    def for_env(self, env: Any) -> TrainedPolicy:
+        """Set this policy to play in ``env`` (bare, wrapped or vectorised, either
+        version) and return it. A model trained at longer decisions than ``env``'s (its
+        config's ``env.decision_s``, saved with the model) then decides every ``hold`` of
+        the env's decisions and holds its action between them. Each of its decisions
+        sees the observation the trained env would have shown: the EMG channels and
+        N_EMG, interval means, averaged over the ``hold`` intervals (each a mean of as
+        many samples); every other entry as of the last. A model trained at the env's
+        own decisions plays as it does without this. ``ValueError`` if the model's
+        decision is shorter than the env's, or not a whole number of them."""
+        from rehab_gym.agents.episodes import as_action_map
+
+        ratio = 1.0
+        if self.trained_decision_s is not None:
+            ratio = self.trained_decision_s / as_action_map(env).decision_s
+        hold = round(ratio)
+        if hold < 1 or abs(ratio - hold) > 1e-6:
+            raise ValueError(
+                f"{self.name} was trained at decisions of {self.trained_decision_s} s, which is "
+                f"not a whole number of this environment's {as_action_map(env).decision_s} s"
+            )
+        self.hold = hold
+        if hold > 1:
+            fields = _obs_fields(env)
+            self._averaged = np.array(
+                [i for i, (name, _) in enumerate(fields) if name == "n_emg" or _is_channel(name)],
+                np.intp,
+            )
+        self._held = None
+        return self
 
     def frame_stack(self, obs_dim: int) -> int:
         """How many observations of ``obs_dim`` entries (the environment's, before any
@@ -105,6 +144,10 @@ class TrainedPolicy:
         deterministic: bool = True,
     ) -> tuple[np.ndarray, Any]:
         raw = np.asarray(observation)
+        if self.hold > 1:
+            decide, held, raw = self._coarse(raw, episode_start)
+            if not decide:
+                return held, state
         k = self.frame_stack(raw.shape[-1])
         obs = (
             raw.astype(np.float32)
@@ -121,7 +164,44 @@ class TrainedPolicy:
             obs = self._stacked(raw, obs, k, episode_start)
             if stacked_stats:
                 obs = self.normalization.normalize_obs(obs)
-        return self.model.predict(obs, state, episode_start, deterministic)
+        actions, state = self.model.predict(obs, state, episode_start, deterministic)
+        self._remember(actions)
+        return actions, state
+
+    def _coarse(
+        self, raw: NDArray[Any], episode_start: Any
+    ) -> tuple[bool, NDArray[np.float32], NDArray[Any]]:
+        """Whether the model decides now, the actions held otherwise, and the
+        observation its decision sees (:meth:`for_env`). The environments of a batch
+        must be in step (every vector env of equal sessions is)."""
+        if self._held is None:
+            self._held = EpisodeStates(_Held, 1.0)
+        rows, episodes, single = self._held.step(raw, episode_start)
+        phases = {held.steps % self.hold for held, _ in episodes}
+        if len(phases) > 1:
+            raise ValueError(
+                f"{self.name} decides every {self.hold} decisions of this environment, and the "
+                "environments of this batch are not in step; play them one by one"
+            )
+        for row, (held, _) in zip(rows, episodes, strict=True):
+            held.rows.append(row)
+            held.steps += 1
+        if phases != {0}:
+            actions = np.stack([held.action for held, _ in episodes])
+            return False, (actions[0] if single else actions), raw
+        seen = rows.copy()
+        for i, (held, _) in enumerate(episodes):
+            window = np.stack(held.rows[-self.hold :])  # a reset's observation alone at the start
+            seen[i, self._averaged] = window[:, self._averaged].mean(axis=0)
+            held.rows = []
+        return True, np.zeros(0, np.float32), (seen[0] if single else seen).astype(raw.dtype)
+
+    def _remember(self, actions: Any) -> None:
+        """The actions just decided, held until the next decision."""
+        if self._held is not None and self.hold > 1:
+            rows = np.atleast_2d(np.asarray(actions))
+            for row, held in zip(rows, self._held.states, strict=True):
+                held.action = row.copy()
 
     def _with_visits(self, raw: NDArray[Any], episode_start: Any) -> NDArray[np.float32]:
         """The observations with each episode's visit summary appended, as
@@ -159,3 +239,32 @@ class TrainedPolicy:
             frames[-1] = rows[i]
             out[i] = frames.ravel()
         return out[0] if single else out
+
+
+class _Held:
+    """One episode's decisions in coarse play (:meth:`TrainedPolicy.for_env`)."""
+
+    def __init__(self) -> None:
+        self.steps = 0
+        self.rows: list[NDArray[Any]] = []
+        self.action: NDArray[Any] = np.zeros(0, np.float32)
+
+
+def _is_channel(name: str) -> bool:
+    """An EMG channel's entry (``emg_0`` .. ``emg_7``), not a validity flag."""
+    return name.startswith("emg_") and name[4:].isdigit()
+
+
+def _obs_fields(env: Any) -> tuple[tuple[str, float], ...]:
+    """The observation layout of a RehabCircle env: bare, wrapped or vectorised (its
+    first environment's), before any observation wrapper."""
+    fields = getattr(getattr(env, "unwrapped", env), "obs_fields", None)
+    if fields is None and hasattr(env, "get_attr"):
+        fields = env.get_attr("obs_fields")
+        fields = fields[0] if isinstance(fields, list | tuple) else fields
+    if fields is None:
+        raise TypeError(
+            f"a model trained at longer decisions plays in a RehabCircle environment (bare, "
+            f"wrapped or vectorised), which names its observation entries; got {type(env).__name__}"
+        )
+    return tuple(fields)

@@ -433,6 +433,32 @@ def test_a_visit_summary_trains_and_plays_as_the_gymnasium_wrapper_gives_it(tmp_
     )
 
 
+def test_a_model_trained_at_longer_decisions_is_played_at_the_contests(tmp_path) -> None:
+    """``env.decision_s: 0.5`` trains at 0.5 s decisions; the model keeps that, and the
+    policy ``make_policy`` builds for a 0.1 s env (what ``compare`` plays) decides every
+    5th decision and holds its action between."""
+    import numpy as np
+
+    from rehab_gym.agents.registry import make_policy
+    from rehab_gym.envs.rehab_circle_v1 import RehabCircleV1Env
+
+    data = {**TINY, "env_id": "RehabCircle-v1", "total_timesteps": 32,
+            "env": {"session_s": 2.0, "decision_s": 0.5}}  # fmt: skip
+    train(TrainConfig.load(write(tmp_path, data)), tmp_path / "run", progress_bar=False)
+    env = RehabCircleV1Env(patients="validation-001", session_s=2.0)
+    policy = make_policy(f"ppo:{tmp_path / 'run' / 'model.zip'}", env)
+    assert policy.trained_decision_s == 0.5 and policy.hold == 5
+    obs, _ = env.reset(seed=1)
+    actions = []
+    for _ in range(20):
+        action, _ = policy.predict(obs)
+        actions.append(action)
+        obs, *_ = env.step(action)
+    for k in range(0, 20, 5):
+        assert all(np.array_equal(actions[k], a) for a in actions[k : k + 5])
+    assert not np.array_equal(actions[0], actions[5])  # gSDE-free PPO: a new observation
+
+
 def test_an_off_policy_frame_stack_trains_and_plays_as_its_wrappers_in_their_order(
     tmp_path,
 ) -> None:

@@ -284,3 +284,101 @@ def test_a_trained_agent_rebuilds_the_summary_the_model_was_trained_on() -> None
                 assert step == 14
                 obs, _ = env.reset()
         assert policy.model.seen[-1][DIM : DIM + N_CELLS].sum() == pytest.approx(1.0)
+
+
+class _Recorder:
+    """A model that records what it is handed and answers with a counter."""
+
+    def __init__(self, dim: int, decision_s: float | None, constant: bool = False) -> None:
+        from gymnasium import spaces
+
+        self.constant = constant
+        self.observation_space = spaces.Box(-10, 10, (dim,), np.float32)
+        self.env_decision_s = decision_s
+        self.seen: list = []
+
+    def predict(self, obs, state=None, episode_start=None, deterministic=True):  # type: ignore[no-untyped-def]
+        self.seen.append(np.array(obs))
+        value = 1.0 if self.constant else 0.1 * len(self.seen) - 0.5
+        return np.full((*np.shape(obs)[:-1], 3), value, np.float32), state
+
+
+def test_a_model_of_longer_decisions_decides_every_hold_and_sees_the_means_by_hand() -> None:
+    """At 1 s in an env of 0.1 s decisions: the model decides at the reset and every 10th
+    decision after, its action held between; it sees the EMG channels and N_EMG averaged
+    over the 10 intervals, every other entry as of the last."""
+    from rehab_gym.agents.trained import TrainedPolicy
+
+    env = RehabCircleV1Env(patients="validation-000", session_s=3.0)
+    policy = TrainedPolicy(_Recorder(DIM, 1.0)).for_env(env)
+    assert policy.hold == 10
+    averaged = [i for i, n in enumerate(NAMES) if n == "n_emg" or n[4:].isdigit()]
+    assert len(averaged) == 9
+    rng = np.random.default_rng(2)
+    rows = rng.uniform(0, 1, (21, DIM))
+    rows[:, T] = np.arange(21) / 30.0
+    actions = [policy.predict(r)[0] for r in rows]
+    model = policy.model
+    assert len(model.seen) == 3
+    np.testing.assert_array_equal(model.seen[0], rows[0].astype(np.float32))
+    for j, seen in enumerate(model.seen[1:], start=1):
+        window = rows[10 * j - 9 : 10 * j + 1]
+        want = window[-1].copy()
+        want[averaged] = window[:, averaged].mean(axis=0)
+        np.testing.assert_allclose(seen, want.astype(np.float32), rtol=1e-6)
+    held = [a[0] for a in actions]
+    assert held == pytest.approx([-0.4] * 10 + [-0.3] * 10 + [-0.2])
+    # a new episode (time 0) decides at once and starts its own count
+    again = policy.predict(rows[0])[0]
+    assert again[0] == pytest.approx(-0.1) and len(model.seen) == 4
+
+
+def test_coarse_play_sees_what_the_env_at_the_models_decisions_shows() -> None:
+    """The same session played at 0.1 s decisions through ``for_env`` and at 1 s
+    directly: the model is handed what the 1 s env observes. The target is the far
+    corner, which the rate-limited centre does not reach in the session, so both
+    move it at full speed along one path (a target reached within an interval is
+    approached at one rate over the interval at 1 s, at full speed then held at 0.1 s,
+    and the two paths differ by a few tenths of a millimetre). The centre and the time
+    agree exactly; the arm's state and its EMG within 1e-3 (a session cut into 0.1 s
+    intervals and one cut into 1 s intervals differ by that little: 0.3 mm/s of tip
+    velocity, 2e-4 MVC, measured), where N_EMG of a decision (about 0.1) less its
+    averaging would be off by several times that."""
+    from rehab_gym.agents.trained import TrainedPolicy
+
+    fine = RehabCircleV1Env(patients="validation-001", session_s=4.0)
+    coarse = RehabCircleV1Env(patients="validation-001", session_s=4.0, decision_s=1.0)
+    policy = TrainedPolicy(_Recorder(DIM, 1.0, constant=True)).for_env(fine)
+    obs, _ = fine.reset(seed=3)
+    decided = []
+    for _ in range(31):
+        n = len(policy.model.seen)
+        action, _ = policy.predict(obs)
+        if len(policy.model.seen) > n:
+            decided.append(action)
+        obs, *_ = fine.step(action)
+    expected = [coarse.reset(seed=3)[0], *(coarse.step(a)[0] for a in decided[:-1])]
+    assert len(policy.model.seen) == 4 == len(expected)
+    for seen, want in zip(policy.model.seen, expected, strict=True):
+        np.testing.assert_array_equal(seen[[CX, CY, CZ, T]], want[[CX, CY, CZ, T]])
+        np.testing.assert_allclose(seen, want, atol=1e-3)
+
+
+def test_coarse_play_refusals() -> None:
+    from rehab_gym.agents.trained import TrainedPolicy
+
+    env = RehabCircleV1Env(patients="validation-000", session_s=3.0)
+    for decision in (0.15, 0.05):
+        with pytest.raises(ValueError, match=f"decisions of {decision} s, which is not a whole"):
+            TrainedPolicy(_Recorder(DIM, decision), name="M").for_env(env)
+    # trained at the env's own decisions (or unknown): plays every decision
+    assert TrainedPolicy(_Recorder(DIM, 0.1)).for_env(env).hold == 1
+    assert TrainedPolicy(_Recorder(DIM, None)).for_env(env.action_map).hold == 1
+    with pytest.raises(TypeError, match="names its observation entries; got CenterActionMap"):
+        TrainedPolicy(_Recorder(DIM, 1.0)).for_env(env.action_map)
+    policy = TrainedPolicy(_Recorder(DIM, 0.2), name="M").for_env(env)
+    rows = np.zeros((2, DIM))
+    rows[1, T] = 0.5  # one session starting, one half-way: not in step
+    policy.predict(rows[:1].repeat(2, axis=0))
+    with pytest.raises(ValueError, match=r"decides every 2 decisions .* not in step"):
+        policy.predict(rows, None, np.array([True, False]))
