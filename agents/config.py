@@ -9,7 +9,7 @@ from typing import Any
 import yaml
 
 from rehab_gym.agents.registry import ALGORITHMS
-from rehab_gym.envs.visit_summary import CELLS, check_cells
+from rehab_gym.envs.visit_summary import CELLS, MIN_VISITS, check_cells
 from rehab_gym.physiology.patient import PATIENT_SETS
 
 #: the environments a config may train on, and their classes
@@ -63,8 +63,9 @@ class TrainConfig:
     frame_stack: int = 1
     #: append the session's visit summary to each observation
     #: (:mod:`rehab_gym.envs.visit_summary`): ``false``, ``true`` (the default grid of
-    #: 3 x 3 x 3 cells) or the grid as ``[cells_x, cells_y, cells_z]``
-    visit_summary: bool | list[int] = False
+    #: 3 x 3 x 3 cells), the grid as ``[cells_x, cells_y, cells_z]``, or a mapping
+    #: ``{cells: [...], min_visits: n}`` (decisions a cell needs to be the best one)
+    visit_summary: bool | list[int] | dict[str, Any] = False
     env: dict[str, Any] = field(default_factory=dict)
     hyperparameters: dict[str, Any] = field(default_factory=dict)
     policy_kwargs: dict[str, Any] = field(default_factory=dict)
@@ -98,12 +99,28 @@ class TrainConfig:
         if self.train_patients == "test" or self.eval_patients == "test":
             raise ValueError("the test set is held out: train and evaluate on train / validation")
         if not isinstance(self.visit_summary, bool):
+            spec = self.visit_summary
+            if isinstance(spec, dict):
+                unknown = set(spec) - {"cells", "min_visits"}
+                if unknown:
+                    raise ValueError(
+                        f"config key 'visit_summary.{sorted(unknown)[0]}' is unknown; "
+                        "allowed: cells, min_visits"
+                    )
+                spec = spec.get("cells", CELLS)
+                m = self.visit_summary.get("min_visits", MIN_VISITS)
+                if not isinstance(m, int) or isinstance(m, bool) or m < 1:
+                    raise ValueError(
+                        "config key 'visit_summary.min_visits' must be a positive integer, "
+                        f"got {m!r}"
+                    )
             try:
-                check_cells(self.visit_summary)
+                check_cells(spec)
             except ValueError:
                 raise ValueError(
-                    f"config key 'visit_summary' must be true, false or three positive "
-                    f"integers [cells_x, cells_y, cells_z], got {self.visit_summary!r}"
+                    f"config key 'visit_summary' must be true, false, three positive "
+                    f"integers [cells_x, cells_y, cells_z] or a mapping of cells and "
+                    f"min_visits, got {self.visit_summary!r}"
                 ) from None
         if isinstance(self.hyperparameters.get("train_freq"), list):
             # YAML has no tuples; SB3 takes (n, "step" | "episode"), as RL Zoo converts it
@@ -119,9 +136,19 @@ class TrainConfig:
     @property
     def visit_cells(self) -> tuple[int, int, int] | None:
         """The visit summary's grid, or ``None`` without a summary."""
-        if self.visit_summary is False:
+        spec = self.visit_summary
+        if spec is False:
             return None
-        return CELLS if self.visit_summary is True else check_cells(self.visit_summary)
+        if isinstance(spec, dict):
+            spec = spec.get("cells", CELLS)
+        return CELLS if spec is True else check_cells(spec)
+
+    @property
+    def visit_min_visits(self) -> int:
+        """Decisions a cell needs before it can be the summary's best one."""
+        if isinstance(self.visit_summary, dict):
+            return int(self.visit_summary.get("min_visits", MIN_VISITS))
+        return MIN_VISITS
 
     @classmethod
     def load(cls, path: Path) -> TrainConfig:

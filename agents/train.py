@@ -87,7 +87,7 @@ def _wrap(cfg: TrainConfig, venv: Any, training: bool) -> Any:
     from rehab_gym.agents.vec_env import VecVisitSummary
 
     if cfg.visit_cells is not None:
-        venv = VecVisitSummary(venv, cfg.visit_cells)
+        venv = VecVisitSummary(venv, cfg.visit_cells, cfg.visit_min_visits)
     outside = normalize_outside_stack(cfg)
     if cfg.frame_stack > 1 and outside:
         venv = VecFrameStack(venv, cfg.frame_stack)
@@ -210,6 +210,7 @@ def train(
         # saved with the model (SB3 keeps its attributes), so a loaded agent rebuilds
         # the summary from plain observations (rehab_gym.agents.trained)
         model.visit_summary_cells = None if cfg.visit_cells is None else list(cfg.visit_cells)
+        model.visit_summary_min_visits = cfg.visit_min_visits
         # and the decision length, so that it can be played at the contest's own
         # (TrainedPolicy.for_env)
         model.env_decision_s = float(venv.get_attr("decision_s", indices=[0])[0])

@@ -12,7 +12,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from rehab_gym.agents.episodes import CENTER, N_EMG, TIME, EpisodeStates
-from rehab_gym.envs.visit_summary import VisitMemory, check_cells
+from rehab_gym.envs.visit_summary import MIN_VISITS, VisitMemory, check_cells
 
 
 def algorithm_class(algo: str) -> Any:
@@ -65,6 +65,7 @@ class TrainedPolicy:
         #: in its config, saved with the model), or ``None``
         cells = getattr(model, "visit_summary_cells", None)
         self.visit_cells = None if cells is None else check_cells(cells)
+        self.visit_min_visits = int(getattr(model, "visit_summary_min_visits", MIN_VISITS))
         self._visits: EpisodeStates[VisitMemory] | None = None
         #: the decision length the model was trained at (saved with it), or ``None``
         decision = getattr(model, "env_decision_s", None)
@@ -214,8 +215,8 @@ class TrainedPolicy:
             for axis, i in zip("xyz", range(dim)[CENTER], strict=True):
                 fields[i] = (f"center_{axis}", 1.0)
             fields[dim + N_EMG], fields[dim + TIME] = ("n_emg", 1.0), ("time", 1.0)
-            cells = self.visit_cells
-            self._visits = EpisodeStates(lambda: VisitMemory(fields, 1, cells), 1.0)
+            cells, least = self.visit_cells, self.visit_min_visits
+            self._visits = EpisodeStates(lambda: VisitMemory(fields, 1, cells, least), 1.0)
         rows, episodes, single = self._visits.step(raw, episode_start)
         out = np.stack(
             [memory.observe(row[None])[0] for row, (memory, _) in zip(rows, episodes, strict=True)]

@@ -89,13 +89,21 @@ def test_bad_configs_are_refused_before_anything_runs(tmp_path, change, needle) 
         ({"policy_kwargs": "big"}, "config key 'policy_kwargs' must be a mapping"),
         (
             {"visit_summary": [3, 3]},
-            "config key 'visit_summary' must be true, false or three positive integers "
-            "[cells_x, cells_y, cells_z], got [3, 3]",
+            "config key 'visit_summary' must be true, false, three positive integers "
+            "[cells_x, cells_y, cells_z] or a mapping of cells and min_visits, got [3, 3]",
         ),
         (
             {"visit_summary": "yes"},
-            "config key 'visit_summary' must be true, false or three positive integers "
-            "[cells_x, cells_y, cells_z], got 'yes'",
+            "config key 'visit_summary' must be true, false, three positive integers "
+            "[cells_x, cells_y, cells_z] or a mapping of cells and min_visits, got 'yes'",
+        ),
+        (
+            {"visit_summary": {"cells": [3, 3, 3], "min_visit": 2}},
+            "config key 'visit_summary.min_visit' is unknown; allowed: cells, min_visits",
+        ),
+        (
+            {"visit_summary": {"min_visits": 0}},
+            "config key 'visit_summary.min_visits' must be a positive integer, got 0",
         ),
     ],
 )
@@ -410,19 +418,20 @@ def test_a_visit_summary_trains_and_plays_as_the_gymnasium_wrapper_gives_it(tmp_
     from rehab_gym.envs.visit_summary import VisitSummaryObservation
 
     data = {**TINY, "env_id": "RehabCircle-v1", "total_timesteps": 64, "n_envs": 2,
-            "visit_summary": [2, 2, 2]}  # fmt: skip
+            "visit_summary": {"cells": [2, 2, 2], "min_visits": 2}}  # fmt: skip
     cfg = TrainConfig.load(write(tmp_path, data))
     train(cfg, tmp_path / "run", progress_bar=False)
     cfg.total_timesteps = 128
     assert train(cfg, tmp_path / "run", resume=True, progress_bar=False)["resumed_from"]
     policy = TrainedPolicy.load("ppo", tmp_path / "run" / "model.zip")
     assert policy.visit_cells == (2, 2, 2) and policy.model.num_timesteps == 128
+    assert policy.visit_min_visits == 2
     assert policy.model.observation_space.shape == (23 + 2 * 8 + 4,)
     assert policy.obs_rms.mean.shape == (23 + 2 * 8 + 4,) and policy.frame_stack(23) == 1
 
     def make():  # type: ignore[no-untyped-def]
         env = RehabCircleV1Env(patients="validation-001", session_s=1.0)
-        return VisitSummaryObservation(env, cells=(2, 2, 2))
+        return VisitSummaryObservation(env, cells=(2, 2, 2), min_visits=2)
 
     theirs = VecNormalize.load(
         str(tmp_path / "run" / "model_vecnormalize.pkl"), DummyVecEnv([make])
