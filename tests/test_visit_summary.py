@@ -98,16 +98,46 @@ def test_cells_split_the_normalised_region_evenly_and_the_upper_cell_takes_a_bou
 
 def test_a_batch_keeps_one_tally_per_session_and_reset_forgets_one() -> None:
     memory = VisitMemory(OBS_FIELDS, 2)
+    assert not memory.summary().any()  # nothing visited: every entry 0
     memory.add(np.stack([_row([-0.9] * 3, 0.2, 0.1), _row([0.9] * 3, 0.4, 0.1)]))
     memory.add(np.stack([_row([-0.9] * 3, 0.4, 0.2), _row([0.9] * 3, 0.4, 0.0)]))
     assert memory.counts[0, 0] == 2 and memory.counts[1, 26] == 1
     assert memory.sums[0, 0] == pytest.approx(0.6) and memory.counts.sum() == 3
     memory.reset(0)
     assert memory.counts[0].sum() == 0 and memory.counts[1, 26] == 1
-    last = memory.finish(1, _row([0.9] * 3, 0.8, 0.3))
+    memory.add(np.stack([_row([0.0] * 3, 0.3, 0.3), _row([-0.9] * 3, 0.1, 0.2)]))
+    # session 1's last observation: 1 decision at 0.4 in cell 26, 1 at 0.1 in cell 0, and
+    # this one at 0.7 in cell 0 (time 1: the session's end)
+    last = memory.finish(1, _row([-0.9] * 3, 0.7, 1.0))
+    assert last.dtype == np.float32 and last.shape == (DIM + 58,)
     share, rel, _ = _parts(last[DIM:])
-    assert share[26] == 1.0 and rel[26] == 0.0  # one cell: its mean is the session's
-    assert memory.counts.sum() == 0  # finished: forgotten
+    assert share[0] == pytest.approx(2 / 3) and share[26] == pytest.approx(1 / 3)
+    assert rel[0] == pytest.approx(0.4 - 0.4) and rel[26] == pytest.approx(0.4 - 1.2 / 3)
+    assert rel[0] == pytest.approx(0.0, abs=1e-7)
+    assert memory.counts[1].sum() == 0  # finished: forgotten
+    assert memory.counts[0, 13] == 1 and memory.sums[0, 13] == pytest.approx(0.3)  # kept
+    # a reset's observation (time 0) finishes an episode without adding to it
+    memory.add(np.stack([_row([0.0] * 3, 0.3, 0.4), _row([0.9] * 3, 0.5, 0.1)]))
+    first = memory.finish(1, _row([-0.9] * 3, 0.7, 0.0))
+    assert _parts(first[DIM:])[0][26] == 1.0
+    # the best cell is chosen per session: one with a cell visited long enough, one not
+    memory = VisitMemory(OBS_FIELDS, 2, min_visits=2)
+    for t in (0.1, 0.2):
+        memory.add(np.stack([_row([0.0] * 3, 0.0, 0.0), _row([0.9] * 3, 0.5, t)]))
+    best = memory.summary()[:, 2 * N_CELLS :]
+    assert not best[0].any()
+    np.testing.assert_allclose(best[1], [2 / 3, 2 / 3, 2 / 3, 0.0], atol=1e-7)
+
+
+def test_centres_outside_the_region_or_exact_go_to_the_nearest_cell() -> None:
+    from fractions import Fraction
+
+    memory = VisitMemory(OBS_FIELDS)
+    assert memory.n_envs == 1 and memory.min_visits == 5  # the defaults
+    assert memory.cell_of([[-1.5, -3.0, -1.0], [1.5, 3.0, 1.0]]).tolist() == [0, 26]
+    third = Fraction(1, 3)
+    # exactly on the boundaries: the upper cell (1/3 of the way is 2 cells of 3 up)
+    assert int(memory.cell_of([third, -third, Fraction(0)])) == 9 * 2 + 3 * 1 + 1
 
 
 def test_names_sizes_and_refusals() -> None:
@@ -124,12 +154,20 @@ def test_names_sizes_and_refusals() -> None:
     for bad in ((3, 3), (3, 0, 3), (3, 3.0, 3), (True, 3, 3), "333", 3):
         with pytest.raises(ValueError, match="three positive integers"):
             check_cells(bad)
-    with pytest.raises(ValueError, match="lack center_x, center_y, center_z"):
+    with pytest.raises(ValueError) as err:
         VisitMemory([("a", 1.0), ("n_emg", 1.0), ("time", 1.0)])
-    with pytest.raises(ValueError, match="min_visits must be a positive integer"):
-        VisitMemory(OBS_FIELDS, min_visits=0)
-    with pytest.raises(ValueError, match="n_envs must be a positive integer"):
-        VisitMemory(OBS_FIELDS, n_envs=0)
+    assert str(err.value) == (
+        "the visit summary reads the observation entries center_x, center_y, center_z, "
+        "n_emg, time; these observations lack center_x, center_y, center_z"
+    )
+    for bad in (0, True, 2.0):
+        with pytest.raises(ValueError, match=f"min_visits must be a positive integer, got {bad}"):
+            VisitMemory(OBS_FIELDS, min_visits=bad)
+        with pytest.raises(ValueError, match=f"n_envs must be a positive integer, got {bad}"):
+            VisitMemory(OBS_FIELDS, n_envs=bad)
+    assert VisitMemory(OBS_FIELDS, 1, min_visits=1).min_visits == 1
+    with pytest.raises(ValueError, match=r"an observation of 23 entries, got \(22,\)"):
+        VisitMemory(OBS_FIELDS).finish(0, np.zeros(DIM - 1))
     with pytest.raises(ValueError, match=r"shape \(2, 23\), got \(1, 23\)"):
         VisitMemory(OBS_FIELDS, 2).add(np.zeros((1, DIM)))
 
@@ -153,6 +191,11 @@ def test_the_wrapper_on_a_session_holds_the_tally_of_its_own_observations() -> N
     wrapped = VisitSummaryObservation(RehabCircleV1Env(patients="validation-002", session_s=3.0))
     assert wrapped.observation_space.shape == (DIM + 58,)
     assert [n for n, _ in wrapped.obs_fields] == NAMES + list(summary_fields())
+    assert all(scale == 1.0 for _, scale in wrapped.obs_fields[DIM:])
+    space = wrapped.observation_space
+    assert space.dtype == np.float32
+    assert (space.low[DIM:] == -10).all() and (space.high[DIM:] == 10).all()
+    np.testing.assert_array_equal(space.low[:DIM], plain.observation_space.low)
     for episode, a in enumerate(np.array([[1, -1, 1], [-1, 1, -1]], np.float32)):
         rows = [plain.reset(seed=7 + episode)[0]]
         out, _ = wrapped.reset(seed=7 + episode)
@@ -178,6 +221,22 @@ def test_the_wrapper_on_a_session_holds_the_tally_of_its_own_observations() -> N
         np.testing.assert_allclose(best[:3], [-2 / 3 + 2 / 3 * c for c in lowest], atol=1e-6)
 
 
+def test_the_wrapper_reads_the_entries_by_name_with_sensor_faults_and_its_own_threshold() -> None:
+    """With faults on, a validity mask moves N_EMG and the time; the wrapper still reads
+    them by name (index 20, N_EMG's without faults, is then a mask entry), and its
+    ``min_visits`` reaches the memory."""
+    env = RehabCircleV1Env(patients="validation-002", session_s=1.0, faults="mild")
+    wrapped = VisitSummaryObservation(env, min_visits=7)
+    assert wrapped.memory.min_visits == 7
+    names = [n for n, _ in env.obs_fields]
+    assert len(names) == DIM + 9 and names.index("n_emg") != NE
+    wrapped.reset(seed=1)
+    outs = [wrapped.step(np.ones(3, np.float32))[0] for _ in range(4)]
+    assert wrapped.memory.counts.sum() == 4
+    n_emg = [out[names.index("n_emg")] for out in outs]
+    assert min(n_emg) > 0 and wrapped.memory.sums.sum() == pytest.approx(sum(n_emg), rel=1e-6)
+
+
 def test_sb3s_vector_wrapper_over_the_batched_env_gives_the_gymnasium_wrappers_observations() -> (
     None
 ):
@@ -195,10 +254,10 @@ def test_sb3s_vector_wrapper_over_the_batched_env_gives_the_gymnasium_wrappers_o
     batched.seed(3)
     gym_wrapped.seed(3)
     np.testing.assert_array_equal(batched.reset(), gym_wrapped.reset())
-    rng = np.random.default_rng(0)
     ends = 0
-    for _ in range(45):
-        a = rng.uniform(-1, 1, (2, 3)).astype(np.float32)
+    for step in range(45):  # toward opposite corners, turning at each session's end
+        sign = 1.0 if (step // 20) % 2 == 0 else -1.0
+        a = np.array([[sign, -sign, sign], [-sign, sign, -sign]], np.float32)
         ob, rb, db, ib = batched.step(a)
         og, rg, dg, ig = gym_wrapped.step(a)
         np.testing.assert_array_equal(ob, og)
@@ -208,7 +267,8 @@ def test_sb3s_vector_wrapper_over_the_batched_env_gives_the_gymnasium_wrappers_o
             ends += 1
             last = ib[i]["terminal_observation"]
             np.testing.assert_array_equal(last, ig[i]["terminal_observation"])
-            assert last[DIM : DIM + N_CELLS].sum() == pytest.approx(1.0)  # 20 decisions
+            share = last[DIM : DIM + N_CELLS]
+            assert share.sum() == pytest.approx(1.0) and (share > 0).sum() >= 2
             assert not ob[i, DIM:].any()  # the next episode starts with nothing
     assert ends == 4
 

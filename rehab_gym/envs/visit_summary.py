@@ -157,14 +157,14 @@ class VisitMemory:
     def _summary(
         self, counts: NDArray[np.float64], sums: NDArray[np.float64]
     ) -> NDArray[np.float32]:
+        # a sum is 0 wherever its count is, so a floor of 1 on each divisor makes an
+        # unvisited cell's mean, and every share of an empty session, 0
         total = counts.sum(axis=1, keepdims=True)
         seen = counts > 0
-        mean = np.divide(sums, counts, out=np.zeros_like(sums), where=seen)
-        session = np.divide(
-            sums.sum(axis=1, keepdims=True), total, out=np.zeros_like(total), where=total > 0
-        )
+        mean = sums / np.maximum(counts, 1.0)
+        session = sums.sum(axis=1, keepdims=True) / np.maximum(total, 1.0)
         rel = np.where(seen, mean - session, 0.0)
-        share = np.divide(counts, total, out=np.zeros_like(counts), where=total > 0)
+        share = counts / np.maximum(total, 1.0)
         best = np.zeros((counts.shape[0], 4))
         eligible = counts >= self.min_visits
         for i in np.flatnonzero(eligible.any(axis=1)):
