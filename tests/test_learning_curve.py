@@ -8,10 +8,11 @@ import pytest
 from rehab_gym.plots.learning_curve import plot_learning_curve
 
 
-def _evaluations(folder, steps, results) -> None:
+def _evaluations(folder, steps, results, lengths=None) -> None:
     (folder / "eval").mkdir(parents=True)
+    extra = {} if lengths is None else {"ep_lengths": np.full(np.shape(results), lengths)}
     np.savez(folder / "eval" / "evaluations.npz", timesteps=np.array(steps),
-             results=np.array(results, dtype=float))  # fmt: skip
+             results=np.array(results, dtype=float), **extra)  # fmt: skip
 
 
 def test_one_run_and_the_mean_over_seeds_at_the_evaluations_they_share(tmp_path) -> None:
@@ -33,3 +34,31 @@ def test_one_run_and_the_mean_over_seeds_at_the_evaluations_they_share(tmp_path)
     assert both["curves"]["seeds"]["mean_return"] == pytest.approx([-3.0, -2.0])
     with pytest.raises(ValueError, match="no evaluations in"):
         plot_learning_curve(tmp_path / "nothing", {}, tmp_path / "x.png")
+
+
+def test_runs_of_other_session_lengths_are_drawn_per_decision(tmp_path) -> None:
+    """A run evaluated on sessions of 60 decisions beside one of 600 and references of
+    600: every curve and line becomes the mean reward per decision; runs of the
+    references' own length stay returns."""
+    fine, coarse = tmp_path / "fine", tmp_path / "coarse"
+    _evaluations(fine, [10, 20], [[-600.0, -660.0], [-540.0, -540.0]], lengths=600)
+    _evaluations(coarse / "seed_0", [5, 10], [[-66.0], [-54.0]], lengths=60)
+    _evaluations(coarse / "seed_1", [5, 10], [[-60.0], [-48.0]], lengths=60)
+    same = plot_learning_curve(fine, {"fixed": -600.0}, tmp_path / "a.png", reference_decisions=600)
+    assert same["per_decision"] is False and same["mean_return"] == [-630.0, -540.0]
+    both = plot_learning_curve(
+        [fine, coarse], {"fixed": -600.0}, tmp_path / "b.png", reference_decisions=600
+    )
+    assert both["per_decision"] is True
+    assert both["curves"]["coarse"]["runs"]["seed_0"]["decisions"] == 60.0
+    assert both["curves"]["fine"]["mean_return"] == [-630.0, -540.0]  # the record, unscaled
+    assert (tmp_path / "b.png").stat().st_size > 10_000
+    from rehab_gym.plots.learning_curve import _per_decision, learning_curves
+
+    scaled = _per_decision(learning_curves(coarse))
+    assert scaled["mean_return"] == pytest.approx([-1.05, -0.85])
+    assert scaled["runs"]["seed_1"]["mean_return"] == pytest.approx([-1.0, -0.8])
+    old = tmp_path / "old"
+    _evaluations(old, [10], [[-5.0]])  # no ep_lengths recorded
+    with pytest.raises(ValueError, match="do not record their sessions' decisions"):
+        plot_learning_curve([old, coarse], {}, tmp_path / "c.png", reference_decisions=600)

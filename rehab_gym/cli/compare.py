@@ -231,8 +231,9 @@ def run(args: argparse.Namespace) -> int:
 
             refs = {e["policy"]: e["episode_return_mean"] for e in table}
             curve = plot_learning_curve(
-                args.learning_curve, refs, args.plots / "learning_curve.png", args.patients
-            )
+                args.learning_curve, refs, args.plots / "learning_curve.png", args.patients,
+                reference_decisions=_decisions(args.env, args.session),
+            )  # fmt: skip
             result["learning_curve"] = curve
             result["plots"].append(curve["plot"])
     if args.out is not None:
@@ -258,6 +259,18 @@ def run(args: argparse.Namespace) -> int:
     for f in check_failures:
         warn(f"check failed: {f}")
     return 1 if check_failures else 0
+
+
+def _decisions(env_id: str, session_s: float) -> int:
+    """Decisions in a session of ``session_s`` at the environment's default decision
+    length (the compare's sessions), as the environment counts them."""
+    import inspect
+    import math
+
+    from rehab_gym.agents.train import env_class
+
+    decision_s = inspect.signature(env_class(env_id)).parameters["decision_s"].default
+    return math.ceil(session_s / decision_s - 1e-9)
 
 
 def _robustness(clean, faulty, comp) -> list[dict]:  # type: ignore[no-untyped-def]

@@ -41,6 +41,10 @@ def learning_curves(run_dir: Path) -> dict[str, Any]:
             "mean_return": data["results"].mean(axis=1).tolist(),
             "sd_return": data["results"].std(axis=1).tolist(),
             "sessions": int(data["results"].shape[1]),
+            # decisions in an evaluation session (SB3 records each episode's length)
+            "decisions": (
+                float(np.mean(data["ep_lengths"])) if "ep_lengths" in data.files else None
+            ),
         }
     common = sorted(set.intersection(*(set(c["timesteps"]) for c in curves.values())))
     mean = np.mean(
@@ -55,19 +59,36 @@ def plot_learning_curve(
     references: dict[str, float],
     path: Path,
     patients: str = "validation",
+    reference_decisions: float | None = None,
 ) -> dict[str, Any]:
     """Plot the periodic evaluations of each of ``run_dirs`` with horizontal lines for
     ``references``. A folder of seeds (``seed_<s>/eval/evaluations.npz``) is drawn seed
     by seed, faint, with the mean over its seeds bold; one run with its spread over the
     evaluation's sessions. Returns the curves (:func:`learning_curves`) by folder name,
-    and for a single folder its curve's keys at the top level too."""
+    and for a single folder its curve's keys at the top level too.
+
+    ``reference_decisions`` is the references' decisions a session. Where a run's
+    evaluation sessions had another number (a model trained at longer decisions), a
+    session's return is no longer on the references' scale, so every curve and line is
+    drawn as the mean reward per decision instead (``per_decision`` in the result)."""
     dirs = [Path(run_dirs)] if isinstance(run_dirs, str | Path) else [Path(d) for d in run_dirs]
     fig, ax = plt.subplots(figsize=(8, 4.5), layout="constrained")
     out: dict[str, Any] = {"curves": {}, "plot": str(path)}
+    found = {run_dir.name: learning_curves(run_dir) for run_dir in dirs}
+    lengths = {r["decisions"] for c in found.values() for r in c["runs"].values()}
+    per_decision = reference_decisions is not None and lengths != {float(reference_decisions)}
+    if per_decision and None in lengths:
+        raise ValueError(
+            "the runs' evaluations do not record their sessions' decisions (ep_lengths), "
+            "so returns of sessions of different lengths cannot be put on one scale"
+        )
+    out["per_decision"] = per_decision
     for k, run_dir in enumerate(dirs):
         color = f"C{k}"
-        c = learning_curves(run_dir)
+        c = found[run_dir.name]
         out["curves"][run_dir.name] = c
+        if per_decision:
+            c = _per_decision(c)
         runs = c["runs"]
         if len(runs) == 1:
             r = next(iter(runs.values()))
@@ -85,10 +106,35 @@ def plot_learning_curve(
     if len(dirs) == 1:
         out.update(out["curves"][dirs[0].name])
     for i, (name, value) in enumerate(references.items()):
-        ax.axhline(value, color=f"C{len(dirs) + i}", ls="--", lw=1, label=f"{name} ({value:.0f})")
-    ax.set_xlabel("environment decisions (0.1 s each)")
-    ax.set_ylabel(f"episode return, mean over {patients} sessions")
+        if per_decision:
+            value = value / float(reference_decisions)  # type: ignore[arg-type]
+        text = f"{value:.3f}" if per_decision else f"{value:.0f}"
+        ax.axhline(value, color=f"C{len(dirs) + i}", ls="--", lw=1, label=f"{name} ({text})")
+    if per_decision:
+        ax.set_xlabel("training decisions (each run's own length)")
+        ax.set_ylabel(f"mean reward per decision, mean over {patients} sessions")
+    else:
+        ax.set_xlabel("environment decisions (0.1 s each)")
+        ax.set_ylabel(f"episode return, mean over {patients} sessions")
     ax.set_title("learning curves: periodic evaluation during training")
     ax.legend(fontsize=7)
     save_figure(fig, path)
     return out
+
+
+def _per_decision(curves: dict[str, Any]) -> dict[str, Any]:
+    """:func:`learning_curves`' returns divided by each run's decisions a session."""
+    runs = {}
+    for name, r in curves["runs"].items():
+        n = r["decisions"]
+        runs[name] = {
+            **r,
+            "mean_return": [v / n for v in r["mean_return"]],
+            "sd_return": [v / n for v in r["sd_return"]],
+        }
+    common = curves["timesteps"]
+    mean = np.mean(
+        [[dict(zip(r["timesteps"], r["mean_return"], strict=True))[t] for t in common]
+         for r in runs.values()], axis=0,
+    )  # fmt: skip
+    return {"runs": runs, "timesteps": common, "mean_return": mean.tolist()}
