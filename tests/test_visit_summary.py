@@ -105,6 +105,9 @@ def test_a_batch_keeps_one_tally_per_session_and_reset_forgets_one() -> None:
     assert memory.sums[0, 0] == pytest.approx(0.6) and memory.counts.sum() == 3
     memory.reset(0)
     assert memory.counts[0].sum() == 0 and memory.counts[1, 26] == 1
+    # a session of one decision: its one cell holds the session's mean, and all its time
+    share, rel, _ = _parts(memory.summary()[1])
+    assert share[26] == 1.0 and rel[26] == 0.0 and not rel[:26].any()
     memory.add(np.stack([_row([0.0] * 3, 0.3, 0.3), _row([-0.9] * 3, 0.1, 0.2)]))
     # session 1's last observation: 1 decision at 0.4 in cell 26, 1 at 0.1 in cell 0, and
     # this one at 0.7 in cell 0 (time 1: the session's end)
