@@ -9,8 +9,8 @@ from typing import Any
 import yaml
 
 from rehab_gym.agents.registry import ALGORITHMS
-from rehab_gym.envs.visit_summary import CELLS, MIN_VISITS, check_cells
 from rehab_gym.physiology.patient import PATIENT_SETS
+from rehab_gym.wrappers.visit_summary import CELLS, MIN_VISITS, check_cells
 
 #: the environments a config may train on, and their classes
 ENV_CLASSES = {
@@ -62,7 +62,7 @@ class TrainConfig:
     #: ``VecFrameStack`` over the normalised ones): an explicit short history
     frame_stack: int = 1
     #: append the session's visit summary to each observation
-    #: (:mod:`rehab_gym.envs.visit_summary`): ``false``, ``true`` (the default grid of
+    #: (:mod:`rehab_gym.wrappers.visit_summary`): ``false``, ``true`` (the default grid of
     #: 3 x 3 x 3 cells), the grid as ``[cells_x, cells_y, cells_z]``, or a mapping
     #: ``{cells: [...], min_visits: n}`` (decisions a cell needs to be the best one)
     visit_summary: bool | list[int] | dict[str, Any] = False

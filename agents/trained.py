@@ -12,7 +12,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from rehab_gym.agents.episodes import CENTER, N_EMG, TIME, EpisodeStates
-from rehab_gym.envs.visit_summary import MIN_VISITS, VisitMemory, check_cells
+from rehab_gym.wrappers.visit_summary import MIN_VISITS, VisitMemory, check_cells
 
 
 def algorithm_class(algo: str) -> Any:

@@ -31,7 +31,7 @@ from stable_baselines3.common.vec_env.base_vec_env import (
 )
 
 from rehab_gym.envs.vector import RehabCircleVectorEnv
-from rehab_gym.envs.visit_summary import CELLS, MIN_VISITS, VisitMemory, summary_space
+from rehab_gym.wrappers.visit_summary import CELLS, MIN_VISITS, VisitMemory, summary_space
 
 
 class BatchedVecEnv(VecEnv):  # type: ignore[misc]
@@ -142,7 +142,7 @@ class BatchedVecEnv(VecEnv):  # type: ignore[misc]
 
 
 class VecVisitSummary(VecEnvWrapper):  # type: ignore[misc]
-    """SB3's view of :class:`rehab_gym.envs.visit_summary.VisitSummaryObservation`: every
+    """SB3's view of :class:`rehab_gym.wrappers.visit_summary.VisitSummaryObservation`: every
     observation of every environment with its session's visit summary appended.
 
     A finished episode's last observation (``info["terminal_observation"]``) gets the

@@ -1,5 +1,5 @@
 # PPO on RehabCircle-v1 deciding once a second, with the session's visit summary
-# (rehab_gym/envs/visit_summary.py). A session is then 60 decisions instead of 600, so
+# (rehab_gym/wrappers/visit_summary.py). A session is then 60 decisions instead of 600, so
 # what a move brings is credited over tens of steps, not hundreds, and each
 # observation's N_EMG is a mean over 1 s. The trained model is played at the contest's
 # 0.1 s decisions by holding its action for 10 of them (TrainedPolicy.for_env), which

@@ -1,4 +1,4 @@
-# PPO on RehabCircle-v1 with the session's visit summary (rehab_gym/envs/visit_summary.py):
+# PPO on RehabCircle-v1 with the session's visit summary (rehab_gym/wrappers/visit_summary.py):
 # the MLP policy sees, beside the observation, the share of the session spent in each of
 # 3 x 3 x 3 cells of the centre region, each cell's mean N_EMG/MVC against the session's
 # mean, and the best cell visited for at least 0.5 s. Where the frame stack shows the last

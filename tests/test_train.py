@@ -415,7 +415,7 @@ def test_a_visit_summary_trains_and_plays_as_the_gymnasium_wrapper_gives_it(tmp_
 
     from rehab_gym.agents.trained import TrainedPolicy
     from rehab_gym.envs.rehab_circle_v1 import RehabCircleV1Env
-    from rehab_gym.envs.visit_summary import VisitSummaryObservation
+    from rehab_gym.wrappers.visit_summary import VisitSummaryObservation
 
     data = {**TINY, "env_id": "RehabCircle-v1", "total_timesteps": 64, "n_envs": 2,
             "visit_summary": {"cells": [2, 2, 2], "min_visits": 2}}  # fmt: skip

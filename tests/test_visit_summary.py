@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from rehab_gym.envs.rehab_circle_v1 import OBS_FIELDS, RehabCircleV1Env
-from rehab_gym.envs.visit_summary import (
+from rehab_gym.wrappers.visit_summary import (
     VisitMemory,
     VisitSummaryObservation,
     check_cells,
