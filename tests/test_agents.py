@@ -227,7 +227,9 @@ def test_trained_model_round_trips_exactly(tmp_path) -> None:
 
 
 @pytest.mark.parametrize("algo, run", [("ppo", "ppo_stack_rehab_circle_v1"),
-                                        ("tqc", "tqc_rehab_circle_v1")])  # fmt: skip
+                                        ("tqc", "tqc_rehab_circle_v1"),
+                                        ("ppo", "ppo_visits_rehab_circle_v1"),
+                                        ("ppo", "ppo_visits_coarse_rehab_circle_v1")])  # fmt: skip
 def test_the_committed_v1_agents_load_and_round_trip_exactly(tmp_path, algo, run) -> None:
     """Every seed's best v1 model (what the README's comparison plays): it loads with
     its statistics, takes the 23-entry observation and acts alike after a save."""
@@ -253,6 +255,13 @@ def _round_trip(model_path, tmp_path, algo="ppo", obs_dim=24, action_dim=4) -> N
     (tmp_path / "copy_vecnormalize.pkl").write_bytes(
         model_path.with_name(f"{model_path.stem}_vecnormalize.pkl").read_bytes()
     )
-    again, _ = TrainedPolicy.load(algo, copy).predict(obs)
+    loaded = TrainedPolicy.load(algo, copy)
+    again, _ = loaded.predict(obs)
     assert actions.shape == (16, action_dim) and np.array_equal(actions, again)
+    # what the model was trained on comes with it
+    assert (loaded.visit_cells, loaded.visit_min_visits, loaded.trained_decision_s) == (
+        policy.visit_cells,
+        policy.visit_min_visits,
+        policy.trained_decision_s,
+    )
     assert policy.obs_rms is not None  # the normalisation statistics came with it
