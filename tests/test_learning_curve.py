@@ -58,6 +58,12 @@ def test_runs_of_other_session_lengths_are_drawn_per_decision(tmp_path) -> None:
     scaled = _per_decision(learning_curves(coarse))
     assert scaled["mean_return"] == pytest.approx([-1.05, -0.85])
     assert scaled["runs"]["seed_1"]["mean_return"] == pytest.approx([-1.0, -0.8])
+    assert scaled["timesteps"] == pytest.approx([5 / 60, 10 / 60])  # training sessions
+    mixed = tmp_path / "mixed"
+    _evaluations(mixed / "seed_0", [5], [[-60.0]], lengths=60)
+    _evaluations(mixed / "seed_1", [5], [[-600.0]], lengths=600)
+    with pytest.raises(ValueError, match=r"one run evaluated sessions of \[60.0, 600.0\]"):
+        _per_decision(learning_curves(mixed))
     old = tmp_path / "old"
     _evaluations(old, [10], [[-5.0]])  # no ep_lengths recorded
     with pytest.raises(ValueError, match="do not record their sessions' decisions"):

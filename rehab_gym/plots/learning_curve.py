@@ -72,7 +72,7 @@ def plot_learning_curve(
     session's return is no longer on the references' scale, so every curve and line is
     drawn as the mean reward per decision instead (``per_decision`` in the result)."""
     dirs = [Path(run_dirs)] if isinstance(run_dirs, str | Path) else [Path(d) for d in run_dirs]
-    fig, ax = plt.subplots(figsize=(8, 4.5), layout="constrained")
+    fig, ax = plt.subplots(figsize=(10, 4.5), layout="constrained")
     out: dict[str, Any] = {"curves": {}, "plot": str(path)}
     found = {run_dir.name: learning_curves(run_dir) for run_dir in dirs}
     lengths = {r["decisions"] for c in found.values() for r in c["runs"].values()}
@@ -111,30 +111,36 @@ def plot_learning_curve(
         text = f"{value:.3f}" if per_decision else f"{value:.0f}"
         ax.axhline(value, color=f"C{len(dirs) + i}", ls="--", lw=1, label=f"{name} ({text})")
     if per_decision:
-        ax.set_xlabel("training decisions (each run's own length)")
+        ax.set_xlabel("training sessions (a run's decisions / its decisions a session)")
         ax.set_ylabel(f"mean reward per decision, mean over {patients} sessions")
     else:
         ax.set_xlabel("environment decisions (0.1 s each)")
         ax.set_ylabel(f"episode return, mean over {patients} sessions")
     ax.set_title("learning curves: periodic evaluation during training")
-    ax.legend(fontsize=7)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     save_figure(fig, path)
     return out
 
 
 def _per_decision(curves: dict[str, Any]) -> dict[str, Any]:
-    """:func:`learning_curves`' returns divided by each run's decisions a session."""
-    runs = {}
-    for name, r in curves["runs"].items():
-        n = r["decisions"]
-        runs[name] = {
+    """:func:`learning_curves`' returns divided by the run's decisions a session, and its
+    evaluation steps turned into training sessions the same way (for the plot). The
+    seeds of one run are sessions of one configuration, of one length."""
+    lengths = {r["decisions"] for r in curves["runs"].values()}
+    if len(lengths) != 1:
+        raise ValueError(f"the seeds of one run evaluated sessions of {sorted(lengths)} decisions")
+    n = lengths.pop()
+    runs = {
+        name: {
             **r,
+            "timesteps": [t / n for t in r["timesteps"]],
             "mean_return": [v / n for v in r["mean_return"]],
             "sd_return": [v / n for v in r["sd_return"]],
         }
-    common = curves["timesteps"]
-    mean = np.mean(
-        [[dict(zip(r["timesteps"], r["mean_return"], strict=True))[t] for t in common]
-         for r in runs.values()], axis=0,
-    )  # fmt: skip
-    return {"runs": runs, "timesteps": common, "mean_return": mean.tolist()}
+        for name, r in curves["runs"].items()
+    }
+    return {
+        "runs": runs,
+        "timesteps": [t / n for t in curves["timesteps"]],
+        "mean_return": [v / n for v in curves["mean_return"]],
+    }
