@@ -318,6 +318,7 @@ def test_a_trained_agent_rebuilds_the_summary_the_model_was_trained_on() -> None
 
     class Model:
         visit_summary_cells = (3, 3, 3)  # as SB3 restores it: a list or a tuple
+        visit_summary_min_visits = 2
         observation_space = spaces.Box(-10, 10, (DIM + 58,), np.float32)
 
         def __init__(self) -> None:
@@ -331,8 +332,9 @@ def test_a_trained_agent_rebuilds_the_summary_the_model_was_trained_on() -> None
     for with_start in (True, False):
         policy = TrainedPolicy(Model())
         assert policy.visit_cells == (3, 3, 3) and policy.frame_stack(DIM) == 1
+        assert policy.visit_min_visits == 2
         env = RehabCircleV1Env(**kw)
-        vec = VecVisitSummary(DummyVecEnv([lambda: RehabCircleV1Env(**kw)]))
+        vec = VecVisitSummary(DummyVecEnv([lambda: RehabCircleV1Env(**kw)]), min_visits=2)
         vec.seed(5)
         expected = vec.reset()
         obs, _ = env.reset(seed=5)
@@ -347,6 +349,9 @@ def test_a_trained_agent_rebuilds_the_summary_the_model_was_trained_on() -> None
                 assert step == 14
                 obs, _ = env.reset()
         assert policy.model.seen[-1][DIM : DIM + N_CELLS].sum() == pytest.approx(1.0)
+        # an episode start at any time starts a fresh tally, holding that observation only
+        policy.predict(obs, None, np.array([True]))
+        assert policy._visits.states[0].counts.sum() == 1
 
 
 class _Recorder:
@@ -443,5 +448,59 @@ def test_coarse_play_refusals() -> None:
     rows = np.zeros((2, DIM))
     rows[1, T] = 0.5  # one session starting, one half-way: not in step
     policy.predict(rows[:1].repeat(2, axis=0))
-    with pytest.raises(ValueError, match=r"decides every 2 decisions .* not in step"):
+    with pytest.raises(ValueError) as err:
         policy.predict(rows, None, np.array([True, False]))
+    assert str(err.value) == (
+        "M decides every 2 decisions of this environment, and the environments of this "
+        "batch are not in step; play them one by one"
+    )
+
+
+def test_coarse_play_in_pairs_over_a_batch_and_from_episode_start() -> None:
+    """A model of 0.2 s in an env of 0.1 s (hold 2): a batch of two sessions in step
+    gets both held actions; ``episode_start`` starts an episode at any time (a new
+    decision at once, from that observation alone)."""
+    from rehab_gym.agents.trained import TrainedPolicy
+
+    env = RehabCircleV1Env(patients="validation-000", session_s=3.0)
+    policy = TrainedPolicy(_Recorder(DIM, 0.2)).for_env(env)
+    assert policy.hold == 2
+    rows = np.random.default_rng(4).uniform(0, 1, (5, 2, DIM))
+    rows[:, :, T] = (np.arange(5) / 30.0)[:, None]
+    actions = [policy.predict(r)[0] for r in rows]
+    assert all(a.shape == (2, 3) for a in actions)
+    assert [a[0, 0] for a in actions] == pytest.approx([-0.4, -0.4, -0.3, -0.3, -0.2])
+    model = policy.model
+    averaged = [i for i, n in enumerate(NAMES) if n == "n_emg" or n[4:].isdigit()]
+    want = rows[2].copy()
+    want[:, averaged] = rows[1:3, :, averaged].mean(axis=0)
+    np.testing.assert_allclose(model.seen[1], want.astype(np.float32), rtol=1e-6)
+    # an episode start mid-session (not at time 0): decided at once, on that row alone
+    row = rows[3].copy()
+    row[:, T] = 5 / 30.0  # later than the last: only episode_start can mark the start
+    policy.predict(row, None, np.array([True, True]))
+    assert len(model.seen) == 4
+    np.testing.assert_array_equal(model.seen[-1], row.astype(np.float32))
+
+
+def test_coarse_play_averages_the_channels_by_name_in_any_wrapping() -> None:
+    """The entries averaged are the 8 EMG channels and N_EMG, found by name: with
+    sensor faults too (not the validity flags ``emg_valid_*``), through Gymnasium's
+    wrappers and through a vector env."""
+    import gymnasium as gym
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from rehab_gym.agents.trained import TrainedPolicy
+
+    faulty = RehabCircleV1Env(patients="validation-000", session_s=3.0, faults="mild")
+    names = [n for n, _ in faulty.obs_fields]
+    want = [names.index(f"emg_{c}") for c in range(8)] + [names.index("n_emg")]
+    assert names.index("emg_valid_0") not in want
+    model = _Recorder(len(names), 1.0)
+    assert TrainedPolicy(model).for_env(faulty)._averaged.tolist() == want
+    plain = [NAMES.index(f"emg_{c}") for c in range(8)] + [NE]
+    made = gym.make("RehabCircle-v1", session_s=3.0)
+    vec = DummyVecEnv([lambda: RehabCircleV1Env(session_s=3.0)])
+    for env in (made, vec):
+        policy = TrainedPolicy(_Recorder(DIM, 1.0)).for_env(env)
+        assert policy.hold == 10 and policy._averaged.tolist() == plain
