@@ -498,6 +498,8 @@ def test_coarse_play_averages_the_channels_by_name_in_any_wrapping() -> None:
     assert names.index("emg_valid_0") not in want
     model = _Recorder(len(names), 1.0)
     assert TrainedPolicy(model).for_env(faulty)._averaged.tolist() == want
+    faulty_vec = DummyVecEnv([lambda: RehabCircleV1Env(session_s=3.0, faults="mild")])
+    assert TrainedPolicy(model).for_env(faulty_vec)._averaged.tolist() == want
     plain = [NAMES.index(f"emg_{c}") for c in range(8)] + [NE]
     made = gym.make("RehabCircle-v1", session_s=3.0)
     vec = DummyVecEnv([lambda: RehabCircleV1Env(session_s=3.0)])
