@@ -12,7 +12,8 @@ OLDEST_GYMNASIUM := 1.2.3
 OLDEST := .venv-oldest
 OLDEST_STAMP := $(OLDEST)/.installed
 ENV_TESTS := tests/test_env.py tests/test_env_v1.py tests/test_env_properties.py \
-	tests/test_failures.py tests/test_copy.py tests/test_action_map.py tests/test_vector_env.py
+	tests/test_failures.py tests/test_copy.py tests/test_action_map.py tests/test_vector_env.py \
+	tests/test_visit_summary.py
 LINT_PATHS := rehab_gym agents tests
 # the agent compared: the checkpoint with the best validation return (training keeps it)
 MODEL := models/ppo_rehab_circle/best/best_model.zip
