@@ -11,7 +11,7 @@ those decisions. :meth:`VisitMemory.summary` hands that back as observation entr
 * ``visits_<i><j><k>``: the cell's share of the session's decisions so far (0 to 1);
 * ``n_emg_rel_<i><j><k>``: the cell's mean N_EMG/MVC less the session's mean over all
   its decisions so far (0 for a cell not visited): negative where this patient's
-  effort was below its own average;
+  N_EMG was below its own session mean;
 * ``best_x``, ``best_y``, ``best_z``, ``best_n_emg_rel``: the centre of the cell of
   lowest mean N_EMG among those visited for at least ``min_visits`` decisions, in the
   observation's normalised coordinates, and that cell's ``n_emg_rel`` (all 0 until a
