@@ -144,11 +144,16 @@ class VisitMemory:
     def add(self, observations: Any) -> None:
         """Add each session's observation (rows, as many as sessions) to its tally; an
         observation at session time 0 adds nothing."""
-        rows = self._rows(observations)
+        self._tally(self.counts, self.sums, self._rows(observations))
+
+    def _tally(
+        self, counts: NDArray[np.float64], sums: NDArray[np.float64], rows: NDArray[np.float64]
+    ) -> None:
+        """Add each row to its session's row of ``counts`` and ``sums``, in place."""
         cells = self.cell_of(rows[:, self._center])
         for i in np.flatnonzero(rows[:, self._time] > 0.0):
-            self.counts[i, cells[i]] += 1.0
-            self.sums[i, cells[i]] += rows[i, self._n_emg]
+            counts[i, cells[i]] += 1.0
+            sums[i, cells[i]] += rows[i, self._n_emg]
 
     def summary(self) -> NDArray[np.float32]:
         """The entries of :func:`summary_fields`, one row per session (float32)."""
@@ -180,10 +185,7 @@ class VisitMemory:
         if row.shape != (self.obs_dim,):
             raise ValueError(f"expected an observation of {self.obs_dim} entries, got {row.shape}")
         counts, sums = self.counts[index : index + 1].copy(), self.sums[index : index + 1].copy()
-        if row[self._time] > 0.0:
-            j = int(self.cell_of(row[self._center]))
-            counts[0, j] += 1.0
-            sums[0, j] += row[self._n_emg]
+        self._tally(counts, sums, row[None])
         self.reset(index)
         return np.concatenate([row.astype(np.float32), self._summary(counts, sums)[0]])
 
