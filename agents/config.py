@@ -10,6 +10,7 @@ import yaml
 
 from rehab_gym.agents.registry import ALGORITHMS
 from rehab_gym.physiology.patient import PATIENT_SETS
+from rehab_gym.wrappers.residual_action import DEFAULT_SCALE
 from rehab_gym.wrappers.visit_summary import CELLS, MIN_VISITS, check_cells
 
 #: the environments a config may train on, and their classes
@@ -56,6 +57,9 @@ class TrainConfig:
     #: every evaluation runs this many sessions of each ``eval_patients`` patient, the
     #: same sessions (seeds) every time, so evaluations differ only by the policy
     eval_sessions_per_patient: int = 1
+    #: also evaluate the policy before training (a candidate for the best model): for a
+    #: residual policy, whose untrained actions are already its reference circle
+    eval_at_start: bool = False
     checkpoint_freq: int = 20_000
     normalize: bool = True
     #: the policy sees the last ``frame_stack`` observations side by side (SB3's
@@ -66,6 +70,13 @@ class TrainConfig:
     #: 3 x 3 x 3 cells), the grid as ``[cells_x, cells_y, cells_z]``, or a mapping
     #: ``{cells: [...], min_visits: n}`` (decisions a cell needs to be the best one)
     visit_summary: bool | list[int] | dict[str, Any] = False
+    #: the policy's action is an offset from this circle's centre
+    #: (:mod:`rehab_gym.wrappers.residual_action`): ``population`` (the ``train``
+    #: population's least-effort centre, ``rehab_gym/data/population.json``), a centre
+    #: ``[x, y, z]`` in m, or ``null`` (no residual: the action is the centre itself)
+    residual_center: str | list[float] | None = None
+    #: how far an action of 1 moves from ``residual_center``, in normalised action units
+    residual_scale: float = DEFAULT_SCALE
     env: dict[str, Any] = field(default_factory=dict)
     hyperparameters: dict[str, Any] = field(default_factory=dict)
     policy_kwargs: dict[str, Any] = field(default_factory=dict)
@@ -90,6 +101,8 @@ class TrainConfig:
             value = getattr(self, key)
             if not isinstance(value, int) or isinstance(value, bool) or value < 1:
                 raise ValueError(f"config key {key!r} must be a positive integer, got {value!r}")
+        if not isinstance(self.eval_at_start, bool):
+            raise ValueError(f"config key 'eval_at_start' must be true or false, got {self.eval_at_start!r}")
         for key in ("train_patients", "eval_patients"):
             if getattr(self, key) not in PATIENT_SETS:
                 raise ValueError(
@@ -122,6 +135,18 @@ class TrainConfig:
                     f"integers [cells_x, cells_y, cells_z] or a mapping of cells and "
                     f"min_visits, got {self.visit_summary!r}"
                 ) from None
+        rc = self.residual_center
+        if rc is not None and rc != "population":
+            ok = isinstance(rc, list) and len(rc) == 3
+            ok = ok and all(isinstance(v, int | float) and not isinstance(v, bool) for v in rc)
+            if not ok:
+                raise ValueError(
+                    "config key 'residual_center' must be 'population', a centre [x, y, z] "
+                    f"in m, or null, got {rc!r}"
+                )
+        rs = self.residual_scale
+        if isinstance(rs, bool) or not isinstance(rs, int | float) or not 0 < rs < float("inf"):
+            raise ValueError(f"config key 'residual_scale' must be a positive number, got {rs!r}")
         if isinstance(self.hyperparameters.get("train_freq"), list):
             # YAML has no tuples; SB3 takes (n, "step" | "episode"), as RL Zoo converts it
             self.hyperparameters["train_freq"] = tuple(self.hyperparameters["train_freq"])
@@ -142,6 +167,17 @@ class TrainConfig:
         if isinstance(spec, dict):
             spec = spec.get("cells", CELLS)
         return CELLS if spec is True else check_cells(spec)
+
+    def residual_center_m(self) -> list[float] | None:
+        """The residual's reference centre in m (``population`` read from its file), or
+        ``None`` without a residual."""
+        if self.residual_center is None:
+            return None
+        if self.residual_center == "population":
+            from rehab_gym.agents.policies import load_population
+
+            return [float(v) for v in load_population()["center_m"]]
+        return [float(v) for v in self.residual_center]
 
     @property
     def visit_min_visits(self) -> int:

@@ -79,13 +79,17 @@ def normalize_outside_stack(cfg: TrainConfig) -> bool:
 
 
 def _wrap(cfg: TrainConfig, venv: Any, training: bool) -> Any:
-    """The visit summary (with ``visit_summary``: inside the rest, so it is normalised
-    too), ``VecNormalize`` (with ``normalize``) and ``VecFrameStack`` (``frame_stack`` >
+    """The residual action (with ``residual_center``), the visit summary (with
+    ``visit_summary``: inside the rest, so it is normalised too), ``VecNormalize`` (with ``normalize``) and ``VecFrameStack`` (``frame_stack`` >
     1), the last two in the order :func:`normalize_outside_stack` says."""
     from stable_baselines3.common.vec_env import VecFrameStack, VecNormalize
 
-    from rehab_gym.agents.vec_env import VecVisitSummary
+    from rehab_gym.agents.vec_env import VecResidualAction, VecVisitSummary
+    from rehab_gym.wrappers.residual_action import ResidualMap
 
+    center = cfg.residual_center_m()
+    if center is not None:
+        venv = VecResidualAction(venv, ResidualMap.of_circle(venv, center, cfg.residual_scale))
     if cfg.visit_cells is not None:
         venv = VecVisitSummary(venv, cfg.visit_cells, cfg.visit_min_visits)
     outside = normalize_outside_stack(cfg)
@@ -98,6 +102,18 @@ def _wrap(cfg: TrainConfig, venv: Any, training: bool) -> Any:
     if cfg.frame_stack > 1 and not outside:
         venv = VecFrameStack(venv, cfg.frame_stack)
     return venv
+
+
+def _residual_of(venv: Any) -> Any:
+    """The :class:`~rehab_gym.wrappers.residual_action.ResidualMap` of the
+    ``VecResidualAction`` inside ``venv``'s wrappers, or ``None``."""
+    from rehab_gym.agents.vec_env import VecResidualAction
+
+    while venv is not None:
+        if isinstance(venv, VecResidualAction):
+            return venv.residual
+        venv = getattr(venv, "venv", None)
+    return None
 
 
 def eval_env(cfg: TrainConfig):  # type: ignore[no-untyped-def]
@@ -122,11 +138,18 @@ def eval_seed(cfg: TrainConfig) -> int:
     return cfg.seed + 10_000
 
 
-def _same_sessions_evaluation(seed: int, **kwargs: Any):  # type: ignore[no-untyped-def]
-    """SB3's ``EvalCallback``, re-seeding its sessions before every evaluation."""
+def _same_sessions_evaluation(seed: int, at_start: bool = False, **kwargs: Any):  # type: ignore[no-untyped-def]
+    """SB3's ``EvalCallback``, re-seeding its sessions before every evaluation; with
+    ``at_start``, the policy is also evaluated before its first update (a candidate for
+    the best model like any other)."""
     from stable_baselines3.common.callbacks import EvalCallback
 
     class SameSessionsEvalCallback(EvalCallback):  # type: ignore[misc]
+        def _on_training_start(self) -> None:
+            super()._on_training_start()
+            if at_start and self.eval_freq > 0:
+                self._on_step()  # n_calls is 0 here, a multiple of any eval_freq
+
         def _init_callback(self) -> None:
             # the sessions run on a DummyVecEnv (one env per patient) while training may
             # run batched: the same transitions (tests/test_vector_env.py), so SB3's
@@ -214,13 +237,17 @@ def train(
         # and the decision length, so that it can be played at the contest's own
         # (TrainedPolicy.for_env)
         model.env_decision_s = float(venv.get_attr("decision_s", indices=[0])[0])
+        # and the residual's map, applied to every action the loaded model decides
+        residual = _residual_of(venv)
+        model.residual_reference = None if residual is None else residual.reference.tolist()
+        model.residual_scale = None if residual is None else residual.scale
     every = max(1, cfg.checkpoint_freq // cfg.n_envs)
     on_best = (
         _save_normalization(out / "best" / "best_model_vecnormalize.pkl") if cfg.normalize else None
     )
     validation_sessions = cfg.eval_sessions_per_patient * evaluation_env.num_envs
     evaluation = _same_sessions_evaluation(
-        eval_seed(cfg), eval_env=evaluation_env, n_eval_episodes=validation_sessions,
+        eval_seed(cfg), cfg.eval_at_start and ckpt is None, eval_env=evaluation_env, n_eval_episodes=validation_sessions,
         eval_freq=max(1, cfg.eval_freq // cfg.n_envs), best_model_save_path=str(out / "best"),
         log_path=str(out / "eval"), deterministic=True, callback_on_new_best=on_best,
         verbose=verbose,

@@ -12,6 +12,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from rehab_gym.agents.episodes import CENTER, N_EMG, TIME, EpisodeStates
+from rehab_gym.wrappers.residual_action import DEFAULT_SCALE, ResidualMap
 from rehab_gym.wrappers.visit_summary import MIN_VISITS, VisitMemory, check_cells
 
 
@@ -75,6 +76,14 @@ class TrainedPolicy:
         self.hold = 1
         self._averaged: NDArray[np.intp] = np.zeros(0, np.intp)
         self._held: EpisodeStates[_Held] | None = None
+        #: the residual map the model was trained with (``residual_center`` in its
+        #: config, saved with the model): applied to every action it decides
+        reference = getattr(model, "residual_reference", None)
+        self.residual = (
+            None
+            if reference is None
+            else ResidualMap(reference, float(getattr(model, "residual_scale", DEFAULT_SCALE)))
+        )
 
     def for_env(self, env: Any) -> TrainedPolicy:
         """Set this policy to play in ``env`` (bare, wrapped or vectorised, either
@@ -166,6 +175,8 @@ class TrainedPolicy:
             if stacked_stats:
                 obs = self.normalization.normalize_obs(obs)
         actions, state = self.model.predict(obs, state, episode_start, deterministic)
+        if self.residual is not None:
+            actions = self.residual(actions)
         self._remember(actions)
         return actions, state
 

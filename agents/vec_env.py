@@ -31,6 +31,7 @@ from stable_baselines3.common.vec_env.base_vec_env import (
 )
 
 from rehab_gym.envs.vector import RehabCircleVectorEnv
+from rehab_gym.wrappers.residual_action import ResidualMap
 from rehab_gym.wrappers.visit_summary import CELLS, MIN_VISITS, VisitMemory, summary_space
 
 
@@ -180,3 +181,32 @@ class VecVisitSummary(VecEnvWrapper):  # type: ignore[misc]
             else:  # the ending episode's last observation, with that episode's summary
                 infos[i]["terminal_observation"] = self.memory.finish(int(i), last)
         return self.memory.observe(rows), rewards, dones, infos
+
+
+class VecResidualAction(VecEnvWrapper):  # type: ignore[misc]
+    """SB3's view of :class:`rehab_gym.wrappers.residual_action.ResidualAction`: every
+    environment's action is ``residual`` applied to the policy's (an offset from the
+    reference circle). Observations, rewards and episodes pass through unchanged.
+
+    Args:
+        venv: a vector env of ``RehabCircle-v0`` or ``-v1`` environments.
+        residual: the map (:class:`~rehab_gym.wrappers.residual_action.ResidualMap`).
+    """
+
+    def __init__(self, venv: VecEnv, residual: ResidualMap) -> None:
+        if residual.reference.shape != venv.action_space.shape:
+            raise ValueError(
+                f"the residual's reference has {residual.reference.size} entries; this "
+                f"vector env's actions have shape {venv.action_space.shape}"
+            )
+        self.residual = residual
+        super().__init__(venv)
+
+    def reset(self) -> VecEnvObs:
+        return self.venv.reset()
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self.venv.step_async(self.residual(actions))
+
+    def step_wait(self) -> VecEnvStepReturn:
+        return self.venv.step_wait()
