@@ -171,9 +171,19 @@ def adaptation(
 ) -> dict[str, dict[str, Any]]:
     """Per method (:func:`method_of`): the mean final-centre error (mm), the share of
     runs x patients whose ``effort_truth`` is below ``reference``'s on the same patient
-    (``None`` without the reference), and, against every other method, the mean paired
+    (``None`` without the reference), how far it moved toward this patient's oracle
+    from the reference's centre, and, against every other method, the mean paired
     difference of ``gap_closed`` over patients with its 95 % t-interval (the method's
-    seeds averaged per patient first; patients without ``gap_closed`` left out)."""
+    seeds averaged per patient first; patients without ``gap_closed`` left out).
+
+    Moving toward the oracle, per run and patient, with ``c`` the method's final
+    centre, ``p`` the reference's and ``o`` the oracle's: ``toward_oracle_mm`` is the
+    mean of ``(c - p) . (o - p) / |o - p|`` (mm; patients whose oracle is the
+    reference's centre left out), and ``closer_than_reference`` the share of runs x
+    patients with ``|c - o| < |p - o|``. Read them against a constant circle's (the
+    fixed circle's): a shift common to every patient moves toward some oracles and
+    away from others, and scores only as far as the oracles lie to one side of the
+    reference. Both are ``None`` without the reference or the centres."""
     from rehab_gym.agents.compare import mean_ci95
 
     cells: dict[str, dict[str, list[Mapping[str, Any]]]] = {}
@@ -187,6 +197,11 @@ def adaptation(
         {p: float(rows[0]["effort_truth"]) for p, rows in cells[ref].items()}
         if ref is not None
         else None
+    )
+    ref_center = (
+        {p: rows[0].get("final_center_m") for p, rows in cells[ref].items()}
+        if ref is not None
+        else {}
     )
     gaps = {
         m: {
@@ -209,6 +224,9 @@ def adaptation(
             wins = [float(r["effort_truth"]) < ref_effort[p] for p, rs in by_patient.items()
                     if p in ref_effort for r in rs]  # fmt: skip
             entry["beats_reference"] = float(np.mean(wins))
+        entry.update(_toward_oracle(by_patient, ref_center) if method != ref else {})
+        entry.setdefault("toward_oracle_mm", None)
+        entry.setdefault("closer_than_reference", None)
         for other in cells:
             if other == method:
                 continue
@@ -219,3 +237,30 @@ def adaptation(
             entry["paired_gap_closed"][other] = {"mean": mean, "ci95": list(ci), "n": len(common)}
         out[method] = entry
     return out
+
+
+def _toward_oracle(
+    by_patient: Mapping[str, Sequence[Mapping[str, Any]]], ref_center: Mapping[str, Any]
+) -> dict[str, float]:
+    """:func:`adaptation`'s ``toward_oracle_mm`` and ``closer_than_reference`` of one
+    method's sessions; empty where no session has the three centres."""
+    moves, closer = [], []
+    for p, rows in by_patient.items():
+        if ref_center.get(p) is None:
+            continue
+        ref = np.asarray(ref_center[p], dtype=float)
+        for r in rows:
+            if r.get("final_center_m") is None or r.get("oracle_center_m") is None:
+                continue
+            c = np.asarray(r["final_center_m"], dtype=float)
+            o = np.asarray(r["oracle_center_m"], dtype=float)
+            closer.append(float(np.linalg.norm(c - o) < np.linalg.norm(ref - o)))
+            u = o - ref
+            if np.linalg.norm(u) > 0:
+                moves.append(1e3 * float(np.dot(c - ref, u / np.linalg.norm(u))))
+    if not closer:
+        return {}
+    return {
+        "toward_oracle_mm": float(np.mean(moves)) if moves else None,  # type: ignore[dict-item]
+        "closer_than_reference": float(np.mean(closer)),
+    }

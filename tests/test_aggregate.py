@@ -226,3 +226,42 @@ def test_adaptation_counts_wins_over_the_population_and_pairs_patients() -> None
     # without the population centre in the comparison there is nothing to beat
     alone = adaptation([r for r in rows if r["policy"] != "PopulationCircle"])
     assert alone["ppo:m/seed_*/b.zip"]["beats_reference"] is None
+
+
+def test_the_move_toward_each_patients_oracle_is_measured_from_the_population_centre() -> None:
+    """Two patients whose oracles lie on opposite sides of the population centre (at
+    the origin): an agent that follows each one's moves toward both, a constant shift
+    toward one and away from the other (numbers by hand, in mm)."""
+    oracle = {"p0": [0.0, 0.04, 0.0], "p1": [0.0, -0.02, 0.0]}
+    rows = [
+        {"policy": "PopulationCircle", "policy_spec": "population", "patient": p,
+         "effort_truth": 1.0, "gap_closed": 0.0, "final_center_error_mm": 0.0,
+         "final_center_m": [0.0, 0.0, 0.0], "oracle_center_m": o}
+        for p, o in oracle.items()
+    ]  # fmt: skip
+    follows = {"p0": [0.003, 0.01, 0.0], "p1": [0.0, -0.03, 0.0]}  # 10 mm and 30 mm toward
+    shifted = {"p0": [0.0, 0.01, 0.0], "p1": [0.0, 0.01, 0.0]}  # +10 mm, then -10 mm
+    for name, centers in (("follows", follows), ("shifted", shifted)):
+        rows += [
+            {"policy": name, "policy_spec": name, "patient": p, "effort_truth": 1.0,
+             "gap_closed": 0.0, "final_center_error_mm": 0.0, "final_center_m": c,
+             "oracle_center_m": oracle[p]}
+            for p, c in centers.items()
+        ]  # fmt: skip
+    out = adaptation(rows)
+    assert out["follows"]["toward_oracle_mm"] == pytest.approx((10.0 + 30.0) / 2)
+    assert out["shifted"]["toward_oracle_mm"] == pytest.approx((10.0 - 10.0) / 2)
+    # |c - o|: p0 30.1 mm < 40 mm, p1 10 mm < 20 mm; shifted: p0 30 < 40, p1 30 > 20
+    assert out["follows"]["closer_than_reference"] == 1.0
+    assert out["shifted"]["closer_than_reference"] == 0.5
+    assert out["population"]["toward_oracle_mm"] is None
+    assert out["population"]["closer_than_reference"] is None
+    # an oracle at the population centre has no direction: left out of the mean move
+    rows.append({**rows[-1], "patient": "p2", "oracle_center_m": [0.0, 0.0, 0.0]})
+    rows.append({**rows[0], "patient": "p2", "oracle_center_m": [0.0, 0.0, 0.0]})
+    again = adaptation(rows)["shifted"]
+    assert again["toward_oracle_mm"] == pytest.approx(0.0)
+    assert again["closer_than_reference"] == pytest.approx(1 / 3)
+    # sessions without centres (an older comparison's JSON) give None, not an error
+    bare = [{k: v for k, v in r.items() if k != "final_center_m"} for r in rows]
+    assert adaptation(bare)["follows"]["toward_oracle_mm"] is None

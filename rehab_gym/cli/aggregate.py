@@ -7,7 +7,9 @@ interquartile mean (IQM) and the mean of gap_closed over runs x patients with 95
 stratified-bootstrap intervals (patients resampled too) and each seed's own mean;
 --plot writes rliable's performance profiles. Then, per method, the evidence of
 adaptation: the final centre's distance from the oracle's, the share of runs x patients
-on which it beat the population centre, and its paired gap_closed differences.
+on which it beat the population centre, how far it moved from the population centre
+toward each patient's oracle (and how often it ended closer to it), and its paired
+gap_closed differences.
 """
 
 from __future__ import annotations
@@ -85,11 +87,16 @@ def run(args: argparse.Namespace) -> int:
         )
     print(
         "adaptation: final centre's distance from the oracle's (mm), share of runs x "
-        "patients below the population centre's effort_truth"
+        "patients below the population centre's effort_truth, mean move from the "
+        "population centre toward the patient's oracle (mm) and share ending closer to it"
     )
     for method, a in result["adaptation"].items():
         share = a["beats_reference"]
         beats = "" if share is None else f"  beats population {share:.0%}"
+        if a.get("toward_oracle_mm") is not None:
+            beats += f"  toward oracle {a['toward_oracle_mm']:+5.1f} mm"
+        if a.get("closer_than_reference") is not None:
+            beats += f"  closer {a['closer_than_reference']:.0%}"
         print(f"  {method:<{width}}  centre err {a['final_center_error_mm']:5.1f} mm{beats}")
     learned = [m for m, r in result["methods"].items() if r["runs"] > 1]
     for method in learned:
