@@ -102,7 +102,9 @@ class TrainConfig:
             if not isinstance(value, int) or isinstance(value, bool) or value < 1:
                 raise ValueError(f"config key {key!r} must be a positive integer, got {value!r}")
         if not isinstance(self.eval_at_start, bool):
-            raise ValueError(f"config key 'eval_at_start' must be true or false, got {self.eval_at_start!r}")
+            raise ValueError(
+                f"config key 'eval_at_start' must be true or false, got {self.eval_at_start!r}"
+            )
         for key in ("train_patients", "eval_patients"):
             if getattr(self, key) not in PATIENT_SETS:
                 raise ValueError(

@@ -80,8 +80,9 @@ def normalize_outside_stack(cfg: TrainConfig) -> bool:
 
 def _wrap(cfg: TrainConfig, venv: Any, training: bool) -> Any:
     """The residual action (with ``residual_center``), the visit summary (with
-    ``visit_summary``: inside the rest, so it is normalised too), ``VecNormalize`` (with ``normalize``) and ``VecFrameStack`` (``frame_stack`` >
-    1), the last two in the order :func:`normalize_outside_stack` says."""
+    ``visit_summary``: inside the rest, so it is normalised too), ``VecNormalize``
+    (with ``normalize``) and ``VecFrameStack`` (``frame_stack`` > 1), the last two in the
+    order :func:`normalize_outside_stack` says."""
     from stable_baselines3.common.vec_env import VecFrameStack, VecNormalize
 
     from rehab_gym.agents.vec_env import VecResidualAction, VecVisitSummary
@@ -247,10 +248,10 @@ def train(
     )
     validation_sessions = cfg.eval_sessions_per_patient * evaluation_env.num_envs
     evaluation = _same_sessions_evaluation(
-        eval_seed(cfg), cfg.eval_at_start and ckpt is None, eval_env=evaluation_env, n_eval_episodes=validation_sessions,
-        eval_freq=max(1, cfg.eval_freq // cfg.n_envs), best_model_save_path=str(out / "best"),
-        log_path=str(out / "eval"), deterministic=True, callback_on_new_best=on_best,
-        verbose=verbose,
+        eval_seed(cfg), cfg.eval_at_start and ckpt is None, eval_env=evaluation_env,
+        n_eval_episodes=validation_sessions, eval_freq=max(1, cfg.eval_freq // cfg.n_envs),
+        best_model_save_path=str(out / "best"), log_path=str(out / "eval"), deterministic=True,
+        callback_on_new_best=on_best, verbose=verbose,
     )  # fmt: skip
     callbacks = CallbackList([
         CheckpointCallback(every, str(out / "checkpoints"), name_prefix="model",

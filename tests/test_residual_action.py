@@ -154,7 +154,9 @@ def test_a_residual_agent_trains_and_plays_as_it_was_trained(tmp_path) -> None:
         inner = RehabCircleV1Env(patients="validation-001", session_s=1.0)
         return ResidualAction(inner, load_population()["center_m"], 1.5)
 
-    theirs = VecNormalize.load(str(tmp_path / "run" / "model_vecnormalize.pkl"), DummyVecEnv([make]))
+    theirs = VecNormalize.load(
+        str(tmp_path / "run" / "model_vecnormalize.pkl"), DummyVecEnv([make])
+    )
     theirs.training, theirs.norm_reward = False, False
     theirs.seed(4)
     seen = theirs.reset()

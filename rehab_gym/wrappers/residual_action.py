@@ -69,7 +69,9 @@ class ResidualMap:
         amap = action_map_of(env)
         c = np.asarray(center, dtype=np.float64)
         if c.shape != (3,) or not np.all(np.isfinite(c)):
-            raise ValueError(f"the reference centre must be three finite numbers (m), got {center!r}")
+            raise ValueError(
+                f"the reference centre must be three finite numbers (m), got {center!r}"
+            )
         region = amap.region
         if np.any(c < region.lo - 1e-12) or np.any(c > region.hi + 1e-12):
             raise ValueError(
