@@ -226,10 +226,17 @@ def test_trained_model_round_trips_exactly(tmp_path) -> None:
         _round_trip(model_path, tmp_path)
 
 
-@pytest.mark.parametrize("algo, run", [("ppo", "ppo_stack_rehab_circle_v1"),
-                                        ("tqc", "tqc_rehab_circle_v1"),
-                                        ("ppo", "ppo_visits_rehab_circle_v1"),
-                                        ("ppo", "ppo_visits_coarse_rehab_circle_v1")])  # fmt: skip
+V1_RUNS = [
+    ("ppo", "ppo_stack_rehab_circle_v1"),
+    ("tqc", "tqc_rehab_circle_v1"),
+    ("ppo", "ppo_visits_rehab_circle_v1"),
+    ("ppo", "ppo_visits_coarse_rehab_circle_v1"),
+    ("ppo", "ppo_residual_rehab_circle_v1"),
+    ("ppo", "ppo_residual_visits_rehab_circle_v1"),
+]
+
+
+@pytest.mark.parametrize("algo, run", V1_RUNS)
 def test_the_committed_v1_agents_load_and_round_trip_exactly(tmp_path, algo, run) -> None:
     """Every seed's best v1 model (what the README's comparison plays): it loads with
     its statistics, takes the 23-entry observation and acts alike after a save."""
@@ -240,6 +247,29 @@ def test_the_committed_v1_agents_load_and_round_trip_exactly(tmp_path, algo, run
     assert len(seeds) >= 3, f"{folder}: fewer than 3 seeds"
     for model_path in seeds:
         _round_trip(model_path, tmp_path, algo, obs_dim=23, action_dim=3)
+
+
+@pytest.mark.parametrize(
+    "run", ["ppo_residual_rehab_circle_v1", "ppo_residual_visits_rehab_circle_v1"]
+)
+def test_the_committed_residual_agents_play_about_the_population_centre(run) -> None:
+    """Each seed's model keeps its residual map, whose reference is the committed
+    population centre (read back through v1's own inverse map), at scale 2."""
+    from pathlib import Path
+
+    from rehab_gym.agents.policies import load_population
+    from rehab_gym.agents.trained import TrainedPolicy
+    from rehab_gym.envs.rehab_circle_v1 import RehabCircleV1Env
+
+    amap = RehabCircleV1Env(patients="validation-000", session_s=1.0).action_map
+    folder = Path(__file__).resolve().parents[1] / "models" / run
+    seeds = sorted(folder.glob("seed_*/best/best_model.zip"))
+    assert len(seeds) >= 3, f"{folder}: fewer than 3 seeds"
+    for model_path in seeds:
+        policy = TrainedPolicy.load("ppo", model_path)
+        center, _ = amap.to_circle(policy.residual.reference)
+        assert np.allclose(center, load_population()["center_m"], atol=1e-7)
+        assert policy.residual.scale == 2.0
 
 
 def _round_trip(model_path, tmp_path, algo="ppo", obs_dim=24, action_dim=4) -> None:
