@@ -179,8 +179,8 @@ def adaptation(
     Moving toward the oracle, per run and patient, with ``c`` the method's final
     centre, ``p`` the reference's and ``o`` the oracle's: ``toward_oracle_mm`` is the
     mean of ``(c - p) . (o - p) / |o - p|`` (mm; patients whose oracle is the
-    reference's centre left out), and ``closer_than_reference`` the share of runs x
-    patients with ``|c - o| < |p - o|``. Read them against a constant circle's (the
+    reference's centre left out; ``toward_oracle_mm_runs`` the same per seed), and
+    ``closer_than_reference`` the share of runs x patients with ``|c - o| < |p - o|``. Read them against a constant circle's (the
     fixed circle's): a shift common to every patient moves toward some oracles and
     away from others, and scores only as far as the oracles lie to one side of the
     reference. Both are ``None`` without the reference or the centres."""
@@ -226,6 +226,7 @@ def adaptation(
             entry["beats_reference"] = float(np.mean(wins))
         entry.update(_toward_oracle(by_patient, ref_center) if method != ref else {})
         entry.setdefault("toward_oracle_mm", None)
+        entry.setdefault("toward_oracle_mm_runs", None)
         entry.setdefault("closer_than_reference", None)
         for other in cells:
             if other == method:
@@ -245,6 +246,7 @@ def _toward_oracle(
     """:func:`adaptation`'s ``toward_oracle_mm`` and ``closer_than_reference`` of one
     method's sessions; empty where no session has the three centres."""
     moves, closer = [], []
+    by_run: dict[int | None, list[float]] = {}
     for p, rows in by_patient.items():
         if ref_center.get(p) is None:
             continue
@@ -258,9 +260,15 @@ def _toward_oracle(
             u = o - ref
             if np.linalg.norm(u) > 0:
                 moves.append(1e3 * float(np.dot(c - ref, u / np.linalg.norm(u))))
+                _, seed = method_of(str(r.get("policy_spec", r["policy"])))
+                by_run.setdefault(seed, []).append(moves[-1])
     if not closer:
         return {}
     return {
         "toward_oracle_mm": float(np.mean(moves)) if moves else None,  # type: ignore[dict-item]
+        # each run's (seed's) own mean, in the order of the seeds
+        "toward_oracle_mm_runs": [  # type: ignore[dict-item]
+            float(np.mean(by_run[k])) for k in sorted(by_run, key=lambda k: (k is None, k or 0))
+        ],
         "closer_than_reference": float(np.mean(closer)),
     }

@@ -262,6 +262,16 @@ def test_the_move_toward_each_patients_oracle_is_measured_from_the_population_ce
     again = adaptation(rows)["shifted"]
     assert again["toward_oracle_mm"] == pytest.approx(0.0)
     assert again["closer_than_reference"] == pytest.approx(1 / 3)
+    # per seed: two seeds of one configuration, one following, one shifted
+    seeds = [
+        {**r, "policy": f"PPO(seed_{k}/b)", "policy_spec": f"ppo:m/seed_{k}/b.zip"}
+        for k, name in ((3, "shifted"), (1, "follows"))
+        for r in rows[:6]
+        if r["policy"] == name
+    ]
+    two = adaptation(rows[:2] + seeds)["ppo:m/seed_*/b.zip"]
+    assert two["toward_oracle_mm_runs"] == pytest.approx([20.0, 0.0])  # seed 1, then 3
+    assert two["toward_oracle_mm"] == pytest.approx(10.0)
     # sessions without centres (an older comparison's JSON) give None, not an error
     bare = [{k: v for k, v in r.items() if k != "final_center_m"} for r in rows]
     assert adaptation(bare)["follows"]["toward_oracle_mm"] is None

@@ -95,6 +95,9 @@ def run(args: argparse.Namespace) -> int:
         beats = "" if share is None else f"  beats population {share:.0%}"
         if a.get("toward_oracle_mm") is not None:
             beats += f"  toward oracle {a['toward_oracle_mm']:+5.1f} mm"
+            runs = a.get("toward_oracle_mm_runs") or []
+            if len(runs) > 1:
+                beats += " (runs " + " ".join(f"{v:+.1f}" for v in runs) + ")"
         if a.get("closer_than_reference") is not None:
             beats += f"  closer {a['closer_than_reference']:.0%}"
         print(f"  {method:<{width}}  centre err {a['final_center_error_mm']:5.1f} mm{beats}")
