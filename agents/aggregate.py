@@ -180,10 +180,11 @@ def adaptation(
     centre, ``p`` the reference's and ``o`` the oracle's: ``toward_oracle_mm`` is the
     mean of ``(c - p) . (o - p) / |o - p|`` (mm; patients whose oracle is the
     reference's centre left out; ``toward_oracle_mm_runs`` the same per seed), and
-    ``closer_than_reference`` the share of runs x patients with ``|c - o| < |p - o|``. Read them against a constant circle's (the
-    fixed circle's): a shift common to every patient moves toward some oracles and
-    away from others, and scores only as far as the oracles lie to one side of the
-    reference. Both are ``None`` without the reference or the centres."""
+    ``closer_than_reference`` the share of runs x patients with ``|c - o| < |p - o|``.
+    Read them against a constant circle's (the fixed circle's): a shift common to every
+    patient moves toward some oracles and away from others, and scores only as far as
+    the oracles lie to one side of the reference. They are ``None`` without the
+    reference or the centres."""
     from rehab_gym.agents.compare import mean_ci95
 
     cells: dict[str, dict[str, list[Mapping[str, Any]]]] = {}
