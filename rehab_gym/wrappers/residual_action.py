@@ -75,8 +75,9 @@ class ResidualMap:
         region = amap.region
         if np.any(c < region.lo - 1e-12) or np.any(c > region.hi + 1e-12):
             raise ValueError(
-                f"the reference centre {c.tolist()} m lies outside the region of commandable "
-                f"centres, {region.lo.tolist()} to {region.hi.tolist()} m"
+                f"the reference centre {np.round(c, 4).tolist()} m lies outside the region of "
+                f"commandable centres, {np.round(region.lo, 4).tolist()} to "
+                f"{np.round(region.hi, 4).tolist()} m"
             )
         return cls(amap.circle_to_action(c, amap.prescribed_radius), scale)
 
