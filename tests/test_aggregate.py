@@ -228,50 +228,121 @@ def test_adaptation_counts_wins_over_the_population_and_pairs_patients() -> None
     assert alone["ppo:m/seed_*/b.zip"]["beats_reference"] is None
 
 
+POP = np.array([0.01, 0.005, -0.002])  # the population centre, off the origin
+
+
+def _session(policy, patient, final, oracle, spec=True, **more):
+    row = {"policy": policy, "patient": patient, "effort_truth": 1.0, "gap_closed": 0.0,
+           "final_center_error_mm": 0.0, "final_center_m": None if final is None else
+           (POP + final).tolist(), "oracle_center_m": None if oracle is None else
+           (POP + oracle).tolist(), **more}  # fmt: skip
+    if spec:
+        row["policy_spec"] = "population" if policy == "PopulationCircle" else policy
+    return row
+
+
+def _toward_rows(methods):
+    """The population centre's sessions and ``methods`` ({name: {patient: offset}}) on
+    two patients whose oracles lie 40 mm above and 20 mm below the population centre
+    (offsets from it, in m)."""
+    oracle = {"p0": np.array([0.0, 0.04, 0.0]), "p1": np.array([0.0, -0.02, 0.0])}
+    rows = [_session("PopulationCircle", p, np.zeros(3), o) for p, o in oracle.items()]
+    for name, finals in methods.items():
+        rows += [_session(name, p, np.asarray(c), oracle[p]) for p, c in finals.items()]
+    return rows
+
+
+FOLLOWS = {"p0": [0.003, 0.01, 0.0], "p1": [0.0, -0.03, 0.0]}  # 10 mm and 30 mm toward
+SHIFTED = {"p0": [0.0, 0.01, 0.0], "p1": [0.0, 0.01, 0.0]}  # +10 mm, then -10 mm
+
+
 def test_the_move_toward_each_patients_oracle_is_measured_from_the_population_centre() -> None:
-    """Two patients whose oracles lie on opposite sides of the population centre (at
-    the origin): an agent that follows each one's moves toward both, a constant shift
-    toward one and away from the other (numbers by hand, in mm)."""
-    oracle = {"p0": [0.0, 0.04, 0.0], "p1": [0.0, -0.02, 0.0]}
-    rows = [
-        {"policy": "PopulationCircle", "policy_spec": "population", "patient": p,
-         "effort_truth": 1.0, "gap_closed": 0.0, "final_center_error_mm": 0.0,
-         "final_center_m": [0.0, 0.0, 0.0], "oracle_center_m": o}
-        for p, o in oracle.items()
-    ]  # fmt: skip
-    follows = {"p0": [0.003, 0.01, 0.0], "p1": [0.0, -0.03, 0.0]}  # 10 mm and 30 mm toward
-    shifted = {"p0": [0.0, 0.01, 0.0], "p1": [0.0, 0.01, 0.0]}  # +10 mm, then -10 mm
-    for name, centers in (("follows", follows), ("shifted", shifted)):
-        rows += [
-            {"policy": name, "policy_spec": name, "patient": p, "effort_truth": 1.0,
-             "gap_closed": 0.0, "final_center_error_mm": 0.0, "final_center_m": c,
-             "oracle_center_m": oracle[p]}
-            for p, c in centers.items()
-        ]  # fmt: skip
-    out = adaptation(rows)
+    """An agent that follows each patient's oracle moves toward both, a constant shift
+    toward one and away from the other (numbers by hand, in mm; the population centre
+    is off the origin, so a sum where a difference belongs shows)."""
+    out = adaptation(_toward_rows({"follows": FOLLOWS, "shifted": SHIFTED}))
     assert out["follows"]["toward_oracle_mm"] == pytest.approx((10.0 + 30.0) / 2)
-    assert out["shifted"]["toward_oracle_mm"] == pytest.approx((10.0 - 10.0) / 2)
-    # |c - o|: p0 30.1 mm < 40 mm, p1 10 mm < 20 mm; shifted: p0 30 < 40, p1 30 > 20
+    assert out["shifted"]["toward_oracle_mm"] == pytest.approx((10.0 - 10.0) / 2, abs=1e-9)
+    # |c - o|: follows p0 30.1 mm < 40 mm, p1 10 mm < 20 mm; shifted p0 30 < 40, p1 30 > 20
     assert out["follows"]["closer_than_reference"] == 1.0
     assert out["shifted"]["closer_than_reference"] == 0.5
-    assert out["population"]["toward_oracle_mm"] is None
-    assert out["population"]["closer_than_reference"] is None
-    # an oracle at the population centre has no direction: left out of the mean move
-    rows.append({**rows[-1], "patient": "p2", "oracle_center_m": [0.0, 0.0, 0.0]})
-    rows.append({**rows[0], "patient": "p2", "oracle_center_m": [0.0, 0.0, 0.0]})
+    for key in ("toward_oracle_mm", "toward_oracle_mm_runs", "closer_than_reference"):
+        assert out["population"][key] is None
+    assert out["follows"]["reference"] == "PopulationCircle"
+    # a session ending at the population centre is as far from the oracle: not closer
+    still = adaptation(_toward_rows({"still": {"p0": [0.0, 0.0, 0.0], "p1": [0.0, 0.0, 0.0]}}))
+    assert still["still"]["closer_than_reference"] == 0.0
+    assert still["still"]["toward_oracle_mm"] == 0.0
+
+
+def test_an_oracle_at_the_population_centre_has_no_direction() -> None:
+    rows = _toward_rows({"shifted": SHIFTED})
+    rows.append(_session("PopulationCircle", "p2", np.zeros(3), np.zeros(3)))
+    rows.append(_session("shifted", "p2", np.array([0.0, 0.01, 0.0]), np.zeros(3)))
     again = adaptation(rows)["shifted"]
-    assert again["toward_oracle_mm"] == pytest.approx(0.0)
-    assert again["closer_than_reference"] == pytest.approx(1 / 3)
-    # per seed: two seeds of one configuration, one following, one shifted
-    seeds = [
-        {**r, "policy": f"PPO(seed_{k}/b)", "policy_spec": f"ppo:m/seed_{k}/b.zip"}
-        for k, name in ((3, "shifted"), (1, "follows"))
-        for r in rows[:6]
-        if r["policy"] == name
+    assert again["toward_oracle_mm"] == pytest.approx(0.0, abs=1e-9)  # p2 left out
+    assert again["closer_than_reference"] == pytest.approx(1 / 3)  # p0 of p0, p1, p2
+    # where every oracle is the population centre there is no move to measure
+    only = [r for r in rows if r["patient"] == "p2"]
+    alone = adaptation(only)["shifted"]
+    assert alone["toward_oracle_mm"] is None and alone["closer_than_reference"] == 0.0
+
+
+def test_sessions_without_centres_are_left_out_not_an_error() -> None:
+    """A patient whose population session has no centre, listed first, and a session
+    without its oracle's centre: both left out, the rest measured as before."""
+    rows = _toward_rows({"follows": FOLLOWS})
+    first = [
+        _session("PopulationCircle", "q", None, np.zeros(3)),
+        _session("follows", "q", np.array([0.0, 0.01, 0.0]), np.zeros(3)),
+        _session("follows", "p0", np.array([0.0, 0.04, 0.0]), None),
     ]
-    two = adaptation(rows[:2] + seeds)["ppo:m/seed_*/b.zip"]
-    assert two["toward_oracle_mm_runs"] == pytest.approx([20.0, 0.0])  # seed 1, then 3
-    assert two["toward_oracle_mm"] == pytest.approx(10.0)
-    # sessions without centres (an older comparison's JSON) give None, not an error
+    out = adaptation(first + rows)["follows"]
+    assert out["toward_oracle_mm"] == pytest.approx(20.0)
+    assert out["closer_than_reference"] == 1.0
     bare = [{k: v for k, v in r.items() if k != "final_center_m"} for r in rows]
     assert adaptation(bare)["follows"]["toward_oracle_mm"] is None
+
+
+def test_each_seed_moves_on_its_own() -> None:
+    """Two seeds of one configuration, seed 1 listed first: each seed's mean move, in
+    the seeds' order; the rows' policy names stand in for a missing policy spec."""
+    seeds = {1: SHIFTED, 0: FOLLOWS}
+    for spec in (True, False):
+        rows = _toward_rows({})
+        if not spec:
+            rows = [{k: v for k, v in r.items() if k != "policy_spec"} for r in rows]
+        for k, finals in seeds.items():
+            rows += [
+                _session(f"ppo:m/seed_{k}/b.zip", p, np.asarray(c), np.asarray(o) - POP, spec)
+                for p, c, o in ((q, finals[q], r["oracle_center_m"]) for q, r in
+                                zip(("p0", "p1"), rows[:2], strict=True))
+            ]  # fmt: skip
+        out = adaptation(rows)["ppo:m/seed_*/b.zip"]
+        assert out["toward_oracle_mm_runs"] == pytest.approx([20.0, 0.0])  # seed 0, then 1
+        assert out["toward_oracle_mm"] == pytest.approx(10.0)
+
+
+def test_a_tie_with_the_population_is_not_a_win_and_two_patients_make_a_pair() -> None:
+    """``beats_reference`` counts only a lower effort; a paired difference needs two
+    common patients, found past another method with one."""
+    rows = [
+        {"policy": "PopulationCircle", "policy_spec": "population", "patient": p,
+         "effort_truth": 1.0, "gap_closed": g, "final_center_error_mm": 0.0}
+        for p, g in (("a", 0.1), ("b", 0.3))
+    ]  # fmt: skip
+    rows.append({**rows[0], "policy": "lonely", "policy_spec": "lonely", "gap_closed": 0.2})
+    rows += [
+        {**rows[i], "policy": "agent", "policy_spec": "agent", "effort_truth": e,
+         "gap_closed": g}
+        for i, e, g in ((0, 1.0, 0.5), (1, 0.5, 0.6))
+    ]  # fmt: skip
+    rows.insert(0, rows.pop(2))  # "lonely" first: the pairs go on past it
+    out = adaptation(rows)
+    assert out["agent"]["beats_reference"] == 0.5  # a tie on "a", a win on "b"
+    assert "lonely" not in out["agent"]["paired_gap_closed"]  # one common patient
+    pair = out["agent"]["paired_gap_closed"]["population"]
+    assert pair["n"] == 2 and pair["mean"] == pytest.approx(((0.5 - 0.1) + (0.6 - 0.3)) / 2)
+    # grouped by the policy's name where a row has no spec
+    bare = [{k: v for k, v in r.items() if k != "policy_spec"} for r in rows]
+    assert set(adaptation(bare)) == {"PopulationCircle", "lonely", "agent"}

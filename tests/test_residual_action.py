@@ -24,9 +24,25 @@ def test_the_map_by_hand() -> None:
     # a residual of scale 0.5 about 0.5 reaches only [0, 1]: its clip of the action first
     # keeps -3 at -1, which gives 0 (without it, -3 would give -1)
     assert m.__class__([0.5], 0.5)([-3.0]).tolist() == [0.0]
+    # and at the top: about -0.5 at scale 0.5, 3 acts as 1 and gives 0 (not 1, nor 0.5)
+    assert m.__class__([-0.5], 0.5)([3.0]).tolist() == [0.0]
     batch = m(np.array([[0.0, 0.0, 0.0], [-0.25, 0.1, 0.3]]))
     assert batch.shape == (2, 3) and batch.dtype == np.float32
     assert np.allclose(batch[1], [0.0, 0.2, -0.4])
+
+
+def test_the_map_is_computed_in_double_precision() -> None:
+    """Each entry is the float32 nearest the map's exact value, computed here in exact
+    rational arithmetic (float32 actions at a scale float32 cannot hold)."""
+    from fractions import Fraction
+
+    m = ResidualMap([0.1, -0.3, 0.7], 0.3)
+    actions = np.random.default_rng(0).uniform(-1, 1, (200, 3)).astype(np.float32)
+    got = m(actions)
+    for row, out in zip(actions, got, strict=True):
+        for r, a, y in zip(m.reference, row, out, strict=True):
+            exact = Fraction(float(r)) + Fraction(0.3) * Fraction(float(a))
+            assert y == np.float32(float(exact))
 
 
 @pytest.mark.parametrize(
@@ -69,7 +85,14 @@ def test_a_reference_outside_the_region_or_malformed_is_refused() -> None:
     hi = env.action_map.region.hi
     with pytest.raises(ValueError, match="outside the region of commandable centres"):
         ResidualMap.of_circle(env, [hi[0] + 0.001, 0.0, 0.0])
-    ResidualMap.of_circle(env, hi.tolist())  # its corner is commandable
+    lo = env.action_map.region.lo
+    with pytest.raises(ValueError, match="outside the region of commandable centres"):
+        ResidualMap.of_circle(env, [0.0, lo[1] - 0.001, 0.0])
+    # the corners are commandable, and so is a centre within 1e-12 m of one (rounding)
+    for corner in (hi, lo):
+        ResidualMap.of_circle(env, corner.tolist())
+    ResidualMap.of_circle(env, (hi + 1e-12).tolist())
+    ResidualMap.of_circle(env, (lo - 1e-12).tolist())
     with pytest.raises(ValueError, match="three finite numbers"):
         ResidualMap.of_circle(env, [0.0, 0.0])
     with pytest.raises(ValueError, match="three finite numbers"):
@@ -195,7 +218,47 @@ def test_bad_residual_keys_are_refused(tmp_path, change, message) -> None:
     path.write_text(yaml.safe_dump({"name": "t", "algo": "ppo", "total_timesteps": 8, **change}))
     with pytest.raises(ValueError) as err:
         TrainConfig.load(path)
-    assert message in str(err.value)
+    assert str(err.value).startswith(message)
+
+
+@pytest.mark.parametrize(
+    ("spec", "cells", "least"),
+    [
+        ({"min_visits": 3}, (3, 3, 3), 3),
+        ({"cells": [2, 2, 2]}, (2, 2, 2), 5),
+        ({"cells": [2, 1, 3], "min_visits": 1}, (2, 1, 3), 1),
+    ],
+)
+def test_a_visit_summary_mapping_may_leave_either_key_out(tmp_path, spec, cells, least) -> None:
+    from rehab_gym.agents.config import TrainConfig
+
+    path = tmp_path / "cfg.yaml"
+    path.write_text(
+        yaml.safe_dump({"name": "t", "algo": "ppo", "total_timesteps": 8, "visit_summary": spec})
+    )
+    cfg = TrainConfig.load(path)
+    assert cfg.visit_cells == cells and cfg.visit_min_visits == least
+
+
+@pytest.mark.parametrize(
+    ("spec", "needle"),
+    [
+        ({"cells": [0, 2, 2]}, "config key 'visit_summary' must be true, false, three"),
+        ({"min_visits": 2.5}, "config key 'visit_summary.min_visits' must be a positive integer"),
+        ({"min_visits": 0}, "config key 'visit_summary.min_visits' must be a positive integer"),
+        ({"min_visits": True}, "config key 'visit_summary.min_visits' must be a positive integer"),
+    ],
+)
+def test_a_bad_visit_summary_mapping_is_refused(tmp_path, spec, needle) -> None:
+    from rehab_gym.agents.config import TrainConfig
+
+    path = tmp_path / "cfg.yaml"
+    path.write_text(
+        yaml.safe_dump({"name": "t", "algo": "ppo", "total_timesteps": 8, "visit_summary": spec})
+    )
+    with pytest.raises(ValueError) as err:
+        TrainConfig.load(path)
+    assert str(err.value).startswith(needle)
 
 
 def test_a_config_centre_is_used_as_given(tmp_path) -> None:
@@ -205,5 +268,7 @@ def test_a_config_centre_is_used_as_given(tmp_path) -> None:
     base = {"name": "t", "algo": "ppo", "total_timesteps": 8}
     path.write_text(yaml.safe_dump({**base, "residual_center": [0.01, 0, -0.01]}))
     assert TrainConfig.load(path).residual_center_m() == [0.01, 0.0, -0.01]
+    path.write_text(yaml.safe_dump({**base, "residual_scale": 0.5}))
+    assert TrainConfig.load(path).residual_scale == 0.5  # below 1 is a finer residual
     path.write_text(yaml.safe_dump(base))
     assert TrainConfig.load(path).residual_center_m() is None
