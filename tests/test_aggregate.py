@@ -226,6 +226,8 @@ def test_adaptation_counts_wins_over_the_population_and_pairs_patients() -> None
     # without the population centre in the comparison there is nothing to beat
     alone = adaptation([r for r in rows if r["policy"] != "PopulationCircle"])
     assert alone["ppo:m/seed_*/b.zip"]["beats_reference"] is None
+    assert alone["ppo:m/seed_*/b.zip"]["reference"] is None
+    assert ppo["reference"] == "PopulationCircle"
 
 
 POP = np.array([0.01, 0.005, -0.002])  # the population centre, off the origin
@@ -243,17 +245,22 @@ def _session(policy, patient, final, oracle, spec=True, **more):
 
 def _toward_rows(methods):
     """The population centre's sessions and ``methods`` ({name: {patient: offset}}) on
-    two patients whose oracles lie 40 mm above and 20 mm below the population centre
-    (offsets from it, in m)."""
-    oracle = {"p0": np.array([0.0, 0.04, 0.0]), "p1": np.array([0.0, -0.02, 0.0])}
+    three patients whose oracles lie 40 mm above, 20 mm below and 15 mm beside the
+    population centre (offsets from it, in m)."""
+    oracle = {
+        "p0": np.array([0.0, 0.04, 0.0]),
+        "p1": np.array([0.0, -0.02, 0.0]),
+        "p2": np.array([0.015, 0.0, 0.0]),
+    }
     rows = [_session("PopulationCircle", p, np.zeros(3), o) for p, o in oracle.items()]
     for name, finals in methods.items():
         rows += [_session(name, p, np.asarray(c), oracle[p]) for p, c in finals.items()]
     return rows
 
 
-FOLLOWS = {"p0": [0.003, 0.01, 0.0], "p1": [0.0, -0.03, 0.0]}  # 10 mm and 30 mm toward
-SHIFTED = {"p0": [0.0, 0.01, 0.0], "p1": [0.0, 0.01, 0.0]}  # +10 mm, then -10 mm
+# 10, 30 and 5 mm toward; +10, -10 and 0 mm
+FOLLOWS = {"p0": [0.003, 0.01, 0.0], "p1": [0.0, -0.03, 0.0], "p2": [0.005, 0.0, 0.0]}
+SHIFTED = {"p0": [0.0, 0.01, 0.0], "p1": [0.0, 0.01, 0.0], "p2": [0.0, 0.01, 0.0]}
 
 
 def test_the_move_toward_each_patients_oracle_is_measured_from_the_population_centre() -> None:
@@ -261,29 +268,30 @@ def test_the_move_toward_each_patients_oracle_is_measured_from_the_population_ce
     toward one and away from the other (numbers by hand, in mm; the population centre
     is off the origin, so a sum where a difference belongs shows)."""
     out = adaptation(_toward_rows({"follows": FOLLOWS, "shifted": SHIFTED}))
-    assert out["follows"]["toward_oracle_mm"] == pytest.approx((10.0 + 30.0) / 2)
-    assert out["shifted"]["toward_oracle_mm"] == pytest.approx((10.0 - 10.0) / 2, abs=1e-9)
-    # |c - o|: follows p0 30.1 mm < 40 mm, p1 10 mm < 20 mm; shifted p0 30 < 40, p1 30 > 20
+    assert out["follows"]["toward_oracle_mm"] == pytest.approx((10.0 + 30.0 + 5.0) / 3)
+    assert out["shifted"]["toward_oracle_mm"] == pytest.approx(0.0, abs=1e-9)
+    # |c - o|: follows p0 30.1 mm < 40, p1 10 < 20, p2 10 < 15; shifted p0 30 < 40,
+    # p1 30 > 20, p2 18.0 > 15
     assert out["follows"]["closer_than_reference"] == 1.0
-    assert out["shifted"]["closer_than_reference"] == 0.5
+    assert out["shifted"]["closer_than_reference"] == pytest.approx(1 / 3)
     for key in ("toward_oracle_mm", "toward_oracle_mm_runs", "closer_than_reference"):
         assert out["population"][key] is None
     assert out["follows"]["reference"] == "PopulationCircle"
     # a session ending at the population centre is as far from the oracle: not closer
-    still = adaptation(_toward_rows({"still": {"p0": [0.0, 0.0, 0.0], "p1": [0.0, 0.0, 0.0]}}))
+    still = adaptation(_toward_rows({"still": {p: [0.0, 0.0, 0.0] for p in FOLLOWS}}))
     assert still["still"]["closer_than_reference"] == 0.0
     assert still["still"]["toward_oracle_mm"] == 0.0
 
 
 def test_an_oracle_at_the_population_centre_has_no_direction() -> None:
     rows = _toward_rows({"shifted": SHIFTED})
-    rows.append(_session("PopulationCircle", "p2", np.zeros(3), np.zeros(3)))
-    rows.append(_session("shifted", "p2", np.array([0.0, 0.01, 0.0]), np.zeros(3)))
+    rows.append(_session("PopulationCircle", "p3", np.zeros(3), np.zeros(3)))
+    rows.append(_session("shifted", "p3", np.array([0.0, 0.01, 0.0]), np.zeros(3)))
     again = adaptation(rows)["shifted"]
-    assert again["toward_oracle_mm"] == pytest.approx(0.0, abs=1e-9)  # p2 left out
-    assert again["closer_than_reference"] == pytest.approx(1 / 3)  # p0 of p0, p1, p2
+    assert again["toward_oracle_mm"] == pytest.approx(0.0, abs=1e-9)  # p3 left out
+    assert again["closer_than_reference"] == pytest.approx(1 / 4)  # p0 of p0 .. p3
     # where every oracle is the population centre there is no move to measure
-    only = [r for r in rows if r["patient"] == "p2"]
+    only = [r for r in rows if r["patient"] == "p3"]
     alone = adaptation(only)["shifted"]
     assert alone["toward_oracle_mm"] is None and alone["closer_than_reference"] == 0.0
 
@@ -298,7 +306,7 @@ def test_sessions_without_centres_are_left_out_not_an_error() -> None:
         _session("follows", "p0", np.array([0.0, 0.04, 0.0]), None),
     ]
     out = adaptation(first + rows)["follows"]
-    assert out["toward_oracle_mm"] == pytest.approx(20.0)
+    assert out["toward_oracle_mm"] == pytest.approx(15.0)
     assert out["closer_than_reference"] == 1.0
     bare = [{k: v for k, v in r.items() if k != "final_center_m"} for r in rows]
     assert adaptation(bare)["follows"]["toward_oracle_mm"] is None
