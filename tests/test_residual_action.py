@@ -101,6 +101,18 @@ def test_a_reference_outside_the_region_or_malformed_is_refused() -> None:
         ResidualMap.of_circle(object(), POPULATION)
 
 
+def test_the_refusal_names_the_centre_and_the_region_in_rounded_metres() -> None:
+    """At a prescribed radius of 43.21 mm the region is Table 4's box (x in +-70 mm,
+    y from -60 to +70, z from -70 to +65) shrunk by the radius in x and z."""
+    env = RehabCircleV1Env(patients="validation-000", session_s=1.0, prescribed_radius=0.04321)
+    with pytest.raises(ValueError) as err:
+        ResidualMap.of_circle(env, [0.02999, 0.0, 0.0])
+    assert str(err.value) == (
+        "the reference centre [0.03, 0.0, 0.0] m lies outside the region of commandable "
+        "centres, [-0.0268, -0.06, -0.0268] to [0.0268, 0.07, 0.0218] m"
+    )
+
+
 def test_the_wrapped_env_holds_the_reference_circle_for_zero_actions() -> None:
     """With zero actions the commanded centre moves from the origin to the reference at
     the centre's rate limit and stays there (read from the session's own observation)."""
