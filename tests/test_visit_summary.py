@@ -304,6 +304,38 @@ def test_an_episode_ending_without_its_last_observation_still_starts_afresh() ->
     obs, *_ = vec.step(np.ones((1, 3), np.float32))
     assert obs[0, DIM : DIM + N_CELLS].sum() == pytest.approx(1.0)
     assert vec.memory.counts.sum() == 1  # the new episode's first decision only
+    # beside a longer session, only the ending one starts afresh: the other's tally
+    # goes on (5 decisions of one, 10 of the other)
+    long = {**kw, "session_s": 1.0}
+    two = VecVisitSummary(
+        DropLast(DummyVecEnv([lambda: RehabCircleV1Env(**kw), lambda: RehabCircleV1Env(**long)]))
+    )
+    two.reset()
+    for _ in range(6):
+        two.step(np.ones((2, 3), np.float32))
+    assert two.memory.counts[0].sum() == 1 and two.memory.counts[1].sum() == 6
+
+
+def test_sb3s_vector_wrapper_reads_the_entries_of_each_env_with_sensor_faults() -> None:
+    """With sensor faults the observation has 32 entries, not the class's 23: the SB3
+    wrapper reads the env's own names, and gives the Gymnasium wrapper's observations."""
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from rehab_gym.agents.vec_env import VecVisitSummary
+
+    kw = {"patients": "validation-001", "session_s": 1.0, "faults": "moderate"}
+    assert len(RehabCircleV1Env(**kw).obs_fields) == 32
+    mine = VecVisitSummary(DummyVecEnv([lambda: RehabCircleV1Env(**kw)]), min_visits=2)
+    theirs = DummyVecEnv([lambda: VisitSummaryObservation(RehabCircleV1Env(**kw), min_visits=2)])
+    mine.seed(5)
+    theirs.seed(5)
+    np.testing.assert_array_equal(mine.reset(), theirs.reset())
+    for step in range(12):
+        a = np.full((1, 3), 1.0 if step < 6 else -1.0, np.float32)
+        ours, *_ = mine.step(a)
+        want, *_ = theirs.step(a)
+        np.testing.assert_array_equal(ours, want)
+    assert ours[0, 32:].any()
 
 
 def test_a_trained_agent_rebuilds_the_summary_the_model_was_trained_on() -> None:
