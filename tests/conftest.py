@@ -63,3 +63,31 @@ def _committed_results_are_left_alone():  # type: ignore[no-untyped-def]
     yield
     changed = [n for n, s in _stamps().items() if s != before[n]]
     assert not changed, f"a test rewrote committed results: {changed} (use a copy in tmp_path)"
+
+
+def acts_as_the_model_on(policy, mine, theirs, through=None) -> None:
+    """``policy`` on the bare env ``mine`` takes, step for step, the actions its model
+    takes on SB3's wrappers ``theirs`` over the same sessions, across an episode's end
+    (10 decisions a session: the second episode starts at step 10). With ``through``
+    (a map of the model's action to the env's, as a residual's), the policy's action is
+    the model's through it, and differs from the model's own (applied once, not zero
+    times)."""
+    import numpy as np
+
+    theirs.seed(4)
+    stacked = theirs.reset()
+    obs, _ = mine.reset(seed=4)
+    start = True
+    for _ in range(15):
+        a_mine, _ = policy.predict(obs, None, np.array([start]))
+        a_theirs, _ = policy.model.predict(stacked, deterministic=True)
+        if through is None:
+            assert np.array_equal(a_mine, a_theirs[0])
+        else:
+            assert np.array_equal(a_mine, through(a_theirs[0]))
+            assert not np.allclose(a_mine, a_theirs[0], atol=1e-3)
+        obs, _, terminated, truncated, _ = mine.step(a_mine)
+        stacked, _, _, _ = theirs.step(a_theirs)
+        start = terminated or truncated
+        if start:
+            obs, _ = mine.reset()

@@ -10,6 +10,7 @@ import yaml
 from rehab_gym.envs.rehab_circle_v0 import RehabCircleEnv
 from rehab_gym.envs.rehab_circle_v1 import RehabCircleV1Env
 from rehab_gym.wrappers.residual_action import ResidualAction, ResidualMap
+from tests.conftest import acts_as_the_model_on
 
 POPULATION = [-0.01, 0.005, 0.015]
 
@@ -193,22 +194,7 @@ def test_a_residual_agent_trains_and_plays_as_it_was_trained(tmp_path) -> None:
         str(tmp_path / "run" / "model_vecnormalize.pkl"), DummyVecEnv([make])
     )
     theirs.training, theirs.norm_reward = False, False
-    theirs.seed(4)
-    seen = theirs.reset()
-    obs, _ = env.reset(seed=4)
-    start = True
-    for _ in range(15):
-        mine, _ = policy.predict(obs, None, np.array([start]))
-        raw, _ = policy.model.predict(seen, deterministic=True)
-        # the policy's env action is the model's action through the map, and the model's
-        # own action is not already it (the residual is applied once, not zero times)
-        assert np.array_equal(mine, theirs.venv.envs[0].action(raw[0]))
-        assert not np.allclose(mine, raw[0], atol=1e-3)
-        obs, _, terminated, truncated, _ = env.step(mine)
-        seen, *_ = theirs.step(raw)
-        start = terminated or truncated
-        if start:
-            obs, _ = env.reset()
+    acts_as_the_model_on(policy, env, theirs, through=theirs.venv.envs[0].action)
 
 
 @pytest.mark.parametrize(

@@ -12,6 +12,7 @@ import yaml
 from rehab_gym.agents.config import TrainConfig
 from rehab_gym.agents.train import latest_checkpoint, train
 from rehab_gym.cli import main
+from tests.conftest import acts_as_the_model_on
 
 TINY = {
     "name": "tiny", "algo": "ppo", "total_timesteps": 128, "n_envs": 1,
@@ -383,7 +384,7 @@ def test_a_frame_stack_trains_and_plays_as_sb3s_own_wrappers_stack_it(tmp_path) 
     )
     theirs.training, theirs.norm_reward = False, False
     theirs = VecFrameStack(theirs, 3)
-    _acts_as_the_model_on(policy, mine, theirs)
+    acts_as_the_model_on(policy, mine, theirs)
     # without episode_start, the session time 0 marks the episode's start
     plain = TrainedPolicy.load("ppo", tmp_path / "run" / "model.zip")
     obs, _ = mine.reset(seed=4)
@@ -437,9 +438,7 @@ def test_a_visit_summary_trains_and_plays_as_the_gymnasium_wrapper_gives_it(tmp_
         str(tmp_path / "run" / "model_vecnormalize.pkl"), DummyVecEnv([make])
     )
     theirs.training, theirs.norm_reward = False, False
-    _acts_as_the_model_on(
-        policy, RehabCircleV1Env(patients="validation-001", session_s=1.0), theirs
-    )
+    acts_as_the_model_on(policy, RehabCircleV1Env(patients="validation-001", session_s=1.0), theirs)
 
 
 def test_a_model_trained_at_longer_decisions_is_played_at_the_contests(tmp_path) -> None:
@@ -494,25 +493,4 @@ def test_an_off_policy_frame_stack_trains_and_plays_as_its_wrappers_in_their_ord
     )
     theirs = VecNormalize.load(str(tmp_path / "run" / "model_vecnormalize.pkl"), stack)
     theirs.training, theirs.norm_reward = False, False
-    _acts_as_the_model_on(policy, mine, theirs)
-
-
-def _acts_as_the_model_on(policy, mine, theirs) -> None:
-    """``policy`` on the bare env ``mine`` takes, step for step, the actions its model
-    takes on SB3's wrappers ``theirs`` over the same sessions, across an episode's end
-    (10 decisions a session: the second episode starts at step 10)."""
-    import numpy as np
-
-    theirs.seed(4)
-    stacked = theirs.reset()
-    obs, _ = mine.reset(seed=4)
-    start = True
-    for _ in range(15):
-        a_mine, _ = policy.predict(obs, None, np.array([start]))
-        a_theirs, _ = policy.model.predict(stacked, deterministic=True)
-        assert np.array_equal(a_mine, a_theirs[0])
-        obs, _, terminated, truncated, _ = mine.step(a_mine)
-        stacked, _, _, _ = theirs.step(a_theirs)
-        start = terminated or truncated
-        if start:
-            obs, _ = mine.reset()
+    acts_as_the_model_on(policy, mine, theirs)
