@@ -9,24 +9,33 @@ validation patient, the same sessions (seeds) every time, so the best model is c
 its policy and not by which patients or noise an evaluation happened to draw. Training
 has observation normalisation (``VecNormalize``), checkpoints, TensorBoard logs and a
 progress bar. The output folder holds ``model.zip``,
-``model_vecnormalize.pkl``, ``best/``, ``checkpoints/``, the config and
+``model_vecnormalize.pkl``, ``best/`` (with ``best.json``: the step and reward of the
+best model), ``checkpoints/``, ``eval/evaluations.npz``, the config and
 ``training.json`` (time taken, steps, command, versions).
+
+Every model, statistics file and record is written atomically, so a run killed at any
+moment resumes (``--resume``) from its latest complete checkpoint, keeping its
+evaluations up to that step and its best model until a better one is found.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import os
 import sys
 import time
 import warnings
+import zipfile
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from rehab_gym.agents.config import TrainConfig
 from rehab_gym.agents.trained import algorithm_class, policy_name
-from rehab_gym.io_utils import atomic_write_text
+from rehab_gym.io_utils import atomic_open, atomic_write_text
 
 #: the algorithms that learn from a replay buffer
 OFF_POLICY = ("sac", "td3", "tqc")
@@ -139,13 +148,26 @@ def eval_seed(cfg: TrainConfig) -> int:
     return cfg.seed + 10_000
 
 
-def _same_sessions_evaluation(seed: int, at_start: bool = False, **kwargs: Any):  # type: ignore[no-untyped-def]
+def _same_sessions_evaluation(
+    seed: int, at_start: bool = False, resumed_at: int | None = None, **kwargs: Any
+):  # type: ignore[no-untyped-def]
     """SB3's ``EvalCallback``, re-seeding its sessions before every evaluation; with
     ``at_start``, the policy is also evaluated before its first update (a candidate for
-    the best model like any other)."""
+    the best model like any other). Its record (``evaluations.npz``) is written
+    atomically. A run resumed from the checkpoint at ``resumed_at`` steps keeps the
+    record's evaluations up to that step (later ones were of the policy the kill lost)
+    and the best reward of the model in ``best/`` (``best.json``), so that only a better
+    model replaces it."""
     from stable_baselines3.common.callbacks import EvalCallback
 
     class SameSessionsEvalCallback(EvalCallback):  # type: ignore[misc]
+        def __init__(self, **kw: Any) -> None:
+            super().__init__(**kw)
+            # SB3 writes its record beside the real one, which it then replaces
+            self.record = self.log_path
+            if self.log_path is not None:
+                self.log_path = os.path.join(os.path.dirname(self.log_path), ".partial")
+
         def _on_training_start(self) -> None:
             super()._on_training_start()
             if at_start and self.eval_freq > 0:
@@ -158,36 +180,133 @@ def _same_sessions_evaluation(seed: int, at_start: bool = False, **kwargs: Any):
             with warnings.catch_warnings():
                 warnings.filterwarnings("ignore", "Training and eval env are not of the same")
                 super()._init_callback()
+            if resumed_at is not None:
+                self._restore(resumed_at)
+
+        def _restore(self, steps: int) -> None:
+            record = None if self.record is None else Path(self.record + ".npz")
+            if record is not None and record.exists():
+                with np.load(record) as old:
+                    keep = np.asarray(old["timesteps"]) <= steps
+                    self.evaluations_timesteps = old["timesteps"][keep].tolist()
+                    self.evaluations_results = old["results"][keep].tolist()
+                    self.evaluations_length = old["ep_lengths"][keep].tolist()
+                    if "successes" in old:
+                        self.evaluations_successes = old["successes"][keep].tolist()
+            best = _best_record(self.callback_on_new_best)
+            if best is not None:
+                self.best_mean_reward = best["mean_reward"]
 
         def _on_step(self) -> bool:
             if self.eval_freq > 0 and self.n_calls % self.eval_freq == 0:
                 self.eval_env.seed(seed)  # applies at the evaluation's first reset
-            return bool(super()._on_step())
+            go_on = bool(super()._on_step())
+            partial = None if self.log_path is None else Path(self.log_path + ".npz")
+            if partial is not None and partial.exists():
+                os.replace(partial, self.record + ".npz")
+            return go_on
 
     return SameSessionsEvalCallback(**kwargs)
 
 
-def _save_normalization(path: Path):  # type: ignore[no-untyped-def]
-    """A callback saving the training env's VecNormalize statistics beside the best model."""
+def _save_best(folder: Path, normalize: bool):  # type: ignore[no-untyped-def]
+    """The callback on a new best model: it saves the model (``best_model.zip``), its
+    VecNormalize statistics with ``normalize``, and then ``best.json`` (its step and
+    reward), each atomically."""
     from stable_baselines3.common.callbacks import BaseCallback
 
-    class SaveNormalization(BaseCallback):
+    class SaveBest(BaseCallback):
+        def __init__(self) -> None:
+            super().__init__()
+            self.folder = folder
+
         def _on_step(self) -> bool:
-            env = self.model.get_vec_normalize_env()
-            if env is not None:
-                path.parent.mkdir(parents=True, exist_ok=True)
-                env.save(str(path))
+            stats = folder / "best_model_vecnormalize.pkl" if normalize else None
+            _save_atomically(self.model, folder / "best_model.zip", with_stats=stats)
+            best = {"timesteps": int(self.model.num_timesteps),
+                    "mean_reward": float(self.parent.best_mean_reward)}  # fmt: skip
+            atomic_write_text(folder / "best.json", json.dumps(best))
             return True
 
-    return SaveNormalization()
+    return SaveBest()
 
 
-def latest_checkpoint(folder: Path) -> Path | None:
-    """The newest checkpoint in ``folder/checkpoints`` (by step count), if any."""
-    ckpts = sorted(
-        (folder / "checkpoints").glob("model_*_steps.zip"), key=lambda p: int(p.stem.split("_")[-2])
-    )
-    return ckpts[-1] if ckpts else None
+def _best_record(callback: Any) -> dict[str, Any] | None:
+    """The best model's ``best.json``, when it and the model are in the callback's
+    folder."""
+    folder = getattr(callback, "folder", None)
+    if folder is None or not (folder / "best_model.zip").exists():
+        return None
+    path = folder / "best.json"
+    return json.loads(path.read_text()) if path.exists() else None
+
+
+def _stats_of(ckpt: Path) -> Path:
+    """The VecNormalize statistics saved with checkpoint ``ckpt``."""
+    return ckpt.with_name(ckpt.stem.replace("model_", "model_vecnormalize_") + ".pkl")
+
+
+def _steps(ckpt: Path) -> int:
+    """The step count in a checkpoint's name (``model_<steps>_steps.zip``)."""
+    return int(ckpt.stem.split("_")[-2])
+
+
+def checkpoints(folder: Path) -> list[Path]:
+    """The checkpoints in ``folder/checkpoints``, oldest first (by step count)."""
+    return sorted((folder / "checkpoints").glob("model_*_steps.zip"), key=_steps)
+
+
+def _readable(ckpt: Path) -> bool:
+    """Whether ``ckpt`` is a whole SB3 archive: its members, each with the right
+    checksum (a cut-short file can still look like a zip, by the torch archive inside)."""
+    try:
+        with zipfile.ZipFile(ckpt) as archive:
+            return "data" in archive.namelist() and archive.testzip() is None
+    except (zipfile.BadZipFile, OSError, EOFError):
+        return False
+
+
+def latest_checkpoint(folder: Path, *, need_stats: bool = False) -> Path | None:
+    """The newest complete checkpoint in ``folder/checkpoints``, if any: a whole archive
+    (:func:`_readable`) and, with ``need_stats``, its VecNormalize statistics beside it.
+    This project writes both atomically (the statistics first); an incomplete one, from
+    an older run or a full disk, is passed over for the one before it."""
+    for ckpt in reversed(checkpoints(folder)):
+        if (not need_stats or _stats_of(ckpt).exists()) and _readable(ckpt):
+            return ckpt
+    return None
+
+
+def _save_atomically(model: Any, path: Path, *, with_stats: Path | None = None) -> None:
+    """Save ``model`` to ``path`` so that the file appears only complete; with
+    ``with_stats``, its training env's VecNormalize statistics go there first, so a
+    model on disk always has its statistics."""
+    import pickle
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    norm = model.get_vec_normalize_env() if with_stats is not None else None
+    if norm is not None:
+        with atomic_open(with_stats) as fh:  # what VecNormalize.save writes
+            pickle.dump(norm, fh)
+    with atomic_open(path) as fh:
+        model.save(fh)
+
+
+def _atomic_checkpoints(every: int, folder: Path, normalize: bool):  # type: ignore[no-untyped-def]
+    """SB3's ``CheckpointCallback`` (its file names), with every file written atomically
+    and the statistics before the model: a run killed while saving leaves its previous
+    checkpoint as the latest complete one."""
+    from stable_baselines3.common.callbacks import CheckpointCallback
+
+    class AtomicCheckpoint(CheckpointCallback):  # type: ignore[misc]
+        def _on_step(self) -> bool:
+            if self.n_calls % self.save_freq == 0:
+                path = Path(self._checkpoint_path(extension="zip"))
+                stats = Path(self._checkpoint_path("vecnormalize_", extension="pkl"))
+                _save_atomically(self.model, path, with_stats=stats if normalize else None)
+            return True
+
+    return AtomicCheckpoint(every, str(folder), name_prefix="model", save_vecnormalize=normalize)
 
 
 def train(
@@ -201,18 +320,22 @@ def train(
     """Train ``cfg`` into ``out`` (the module docstring); ``verbose=1`` prints SB3's
     evaluation lines on stdout, 0 nothing. Returns the ``training.json`` record."""
     import stable_baselines3 as sb3
-    from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
+    from stable_baselines3.common.callbacks import CallbackList
     from stable_baselines3.common.vec_env import VecFrameStack, VecNormalize
 
     algo_cls = algorithm_class(cfg.algo)
     out.mkdir(parents=True, exist_ok=True)
     venv = _vec_env(cfg, cfg.train_patients, cfg.n_envs, cfg.seed, True, cfg.vec_env)
     evaluation_env = eval_env(cfg)
-    ckpt = latest_checkpoint(out) if resume else None
+    ckpt = latest_checkpoint(out, need_stats=cfg.normalize) if resume else None
+    # the incomplete checkpoints newer than the one resumed from (a kill while saving)
+    passed_over = [
+        str(c) for c in checkpoints(out) if resume and (ckpt is None or _steps(c) > _steps(ckpt))
+    ]  # fmt: skip
     done_steps = 0
     if ckpt is not None:
         model = algo_cls.load(str(ckpt), env=venv, device="cpu")
-        stats = ckpt.with_name(ckpt.stem.replace("model_", "model_vecnormalize_") + ".pkl")
+        stats = _stats_of(ckpt)
         if cfg.normalize and stats.exists():
             norm = model.get_vec_normalize_env()
             venv = VecNormalize.load(str(stats), norm.venv)
@@ -243,19 +366,16 @@ def train(
         model.residual_reference = None if residual is None else residual.reference.tolist()
         model.residual_scale = None if residual is None else residual.scale
     every = max(1, cfg.checkpoint_freq // cfg.n_envs)
-    on_best = (
-        _save_normalization(out / "best" / "best_model_vecnormalize.pkl") if cfg.normalize else None
-    )
     validation_sessions = cfg.eval_sessions_per_patient * evaluation_env.num_envs
     evaluation = _same_sessions_evaluation(
-        eval_seed(cfg), cfg.eval_at_start and ckpt is None, eval_env=evaluation_env,
-        n_eval_episodes=validation_sessions, eval_freq=max(1, cfg.eval_freq // cfg.n_envs),
-        best_model_save_path=str(out / "best"), log_path=str(out / "eval"), deterministic=True,
-        callback_on_new_best=on_best, verbose=verbose,
+        eval_seed(cfg), cfg.eval_at_start and ckpt is None, done_steps if ckpt else None,
+        eval_env=evaluation_env, n_eval_episodes=validation_sessions,
+        eval_freq=max(1, cfg.eval_freq // cfg.n_envs), log_path=str(out / "eval"),
+        deterministic=True, callback_on_new_best=_save_best(out / "best", cfg.normalize),
+        verbose=verbose,
     )  # fmt: skip
     callbacks = CallbackList([
-        CheckpointCallback(every, str(out / "checkpoints"), name_prefix="model",
-                           save_vecnormalize=cfg.normalize),
+        _atomic_checkpoints(every, out / "checkpoints", cfg.normalize),
         evaluation,
     ])  # fmt: skip
     remaining = cfg.total_timesteps - done_steps
@@ -269,9 +389,8 @@ def train(
             tb_log_name=cfg.name,
         )
     wall = time.time() - start
-    model.save(str(out / "model.zip"))
-    if cfg.normalize:
-        model.get_vec_normalize_env().save(str(out / "model_vecnormalize.pkl"))
+    stats = out / "model_vecnormalize.pkl" if cfg.normalize else None
+    _save_atomically(model, out / "model.zip", with_stats=stats)
     info = {
         "name": cfg.name,
         "algo": cfg.algo,
@@ -288,6 +407,7 @@ def train(
             else None
         ),
         "resumed_from": str(ckpt) if ckpt else None,
+        "passed_over": passed_over,
         "command": " ".join(["rehab-gym", *sys.argv[1:]]) if sys.argv else None,
         "versions": {"stable_baselines3": sb3.__version__},
     }

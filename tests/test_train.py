@@ -10,7 +10,7 @@ import pytest
 import yaml
 
 from rehab_gym.agents.config import TrainConfig
-from rehab_gym.agents.train import latest_checkpoint, train
+from rehab_gym.agents.train import _save_atomically, checkpoints, latest_checkpoint, train
 from rehab_gym.cli import main
 from tests.conftest import acts_as_the_model_on
 
@@ -222,6 +222,88 @@ def test_tiny_training_checkpoints_and_resumes(tmp_path, frame_stack) -> None:
     assert json.loads((out / "training.json").read_text())["total_timesteps"] == 128
 
 
+def test_a_save_cut_short_leaves_the_file_as_it_was(tmp_path) -> None:
+    """A model whose saving stops part-way (a kill, a full disk) leaves nothing under
+    its name, or the previous file whole, and no temporary file behind."""
+
+    class CutShort:
+        def get_vec_normalize_env(self) -> None:
+            return None
+
+        def save(self, fh) -> None:
+            fh.write(b"PK\x03\x04 the first bytes of an archive")
+            raise KeyboardInterrupt
+
+    path = tmp_path / "model.zip"
+    with pytest.raises(KeyboardInterrupt):
+        _save_atomically(CutShort(), path)
+    assert list(tmp_path.iterdir()) == []
+    path.write_bytes(b"the previous model")
+    with pytest.raises(KeyboardInterrupt):
+        _save_atomically(CutShort(), path)
+    assert list(tmp_path.iterdir()) == [path] and path.read_bytes() == b"the previous model"
+
+
+@pytest.mark.parametrize("cut", ["truncated", "without its statistics"])
+def test_resuming_passes_over_an_incomplete_checkpoint(tmp_path, cut) -> None:
+    """The newest checkpoint of an older run, cut short by a kill: resuming starts from
+    the one before it, says so, and saves that step's checkpoint again, whole."""
+    import zipfile
+
+    cfg = TrainConfig.load(write(tmp_path, {**TINY, "total_timesteps": 128}))
+    out = tmp_path / "run"
+    train(cfg, out, progress_bar=False)
+    first, newest = checkpoints(out)
+    assert (first.name, newest.name) == ("model_64_steps.zip", "model_128_steps.zip")
+    if cut == "truncated":
+        data = newest.read_bytes()
+        for end in (1, len(data) // 3, len(data) // 2, len(data) - 22, len(data) - 1):
+            newest.write_bytes(data[:end])
+            assert latest_checkpoint(out) == first, end
+    else:
+        (out / "checkpoints" / "model_vecnormalize_128_steps.pkl").unlink()
+        assert latest_checkpoint(out) == newest  # a model without statistics is a zip
+    assert latest_checkpoint(out, need_stats=True) == first
+    cfg.total_timesteps = 192
+    info = train(cfg, out, resume=True, progress_bar=False)
+    assert info["resumed_from"] == str(first) and info["passed_over"] == [str(newest)]
+    assert info["total_timesteps"] == 192
+    assert zipfile.is_zipfile(newest)
+    assert (out / "checkpoints" / "model_vecnormalize_128_steps.pkl").exists()
+    assert latest_checkpoint(out, need_stats=True).name == "model_192_steps.zip"
+
+
+def test_a_resumed_run_keeps_its_record_and_replaces_only_a_worse_best(tmp_path) -> None:
+    """Resumed from its first checkpoint, a run keeps the evaluations up to it, adds
+    its own after it, and keeps the best model while no evaluation beats its reward."""
+    import numpy as np
+
+    data = {**TINY, "total_timesteps": 128, "eval_freq": 32}
+    cfg = TrainConfig.load(write(tmp_path, data))
+    out = tmp_path / "run"
+    train(cfg, out, progress_bar=False)
+    old = dict(np.load(out / "eval" / "evaluations.npz"))
+    assert old["timesteps"].tolist() == [32, 64, 96, 128]
+    best = json.loads((out / "best" / "best.json").read_text())
+    means = old["results"].mean(axis=1)
+    assert best["mean_reward"] == pytest.approx(means.max())
+    assert best["timesteps"] == old["timesteps"][means.argmax()]
+    # as if the kill came before the second checkpoint, after a best no policy reaches
+    for name in ("model_128_steps.zip", "model_vecnormalize_128_steps.pkl"):
+        (out / "checkpoints" / name).unlink()
+    unbeatable = {"timesteps": 96, "mean_reward": 1e9}
+    (out / "best" / "best.json").write_text(json.dumps(unbeatable))
+    model = (out / "best" / "best_model.zip").read_bytes()
+    info = train(cfg, out, resume=True, progress_bar=False)
+    assert info["resumed_from"].endswith("model_64_steps.zip")
+    new = dict(np.load(out / "eval" / "evaluations.npz"))
+    assert new["timesteps"].tolist() == [32, 64, 96, 128]
+    np.testing.assert_array_equal(new["results"][:2], old["results"][:2])
+    assert info["best_validation_reward"] == 1e9
+    assert (out / "best" / "best_model.zip").read_bytes() == model
+    assert json.loads((out / "best" / "best.json").read_text()) == unbeatable
+
+
 @pytest.mark.slow
 def test_killed_training_resumes_from_its_latest_checkpoint(tmp_path) -> None:
     """Kill a training run after its first checkpoint, resume it, and let it finish."""
@@ -265,7 +347,7 @@ def test_killed_training_resumes_from_its_latest_checkpoint(tmp_path) -> None:
     info = json.loads(proc.stdout)
     assert info["resumed_from"] == str(ckpt)
     assert info["total_timesteps"] >= target
-    # no evaluation fell in the resumed 128 decisions: no best reward, and valid JSON
+    # no evaluation fell in either run (eval_freq 10 000): no best reward, and valid JSON
     assert info["best_validation_reward"] is None
     assert (out / "model.zip").exists()
 
