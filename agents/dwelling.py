@@ -99,6 +99,10 @@ class DwellingPolicy(EpisodicPolicy[DwellEpisode]):
         """The centre held once the measurements are over."""
         raise NotImplementedError
 
+    def dwell_length(self, ep: DwellEpisode) -> float:
+        """Seconds the coming dwell measures (default ``dwell_s``, every dwell alike)."""
+        return self.dwell_s
+
     @property
     def exploration_s(self) -> float | None:
         """When the last episode's measurements ended and its final centre was asked for
@@ -124,7 +128,7 @@ class DwellingPolicy(EpisodicPolicy[DwellEpisode]):
             ep.phase, ep.phase_start_s, ep.samples = "dwell", t, []
         elif ep.phase == "dwell":
             ep.samples.append(float(row[N_EMG]))  # the interval just ended: measured
-            if t >= ep.phase_start_s + self.dwell_s - 1e-9:
+            if t >= ep.phase_start_s + self.dwell_length(ep) - 1e-9:
                 assert ep.target is not None
                 ep.dwells.append(
                     Dwell(tuple(float(v) for v in ep.target), float(np.mean(ep.samples)),  # type: ignore[arg-type]

@@ -1,7 +1,7 @@
 """Policies by name, and the ground truth they are scored against (cached on disk).
 
 Names on the command line: ``fixed``, ``population``, ``baseline``, ``dwell``, ``bo``,
-``esc``, ``oracle`` and trained agents as ``ALGO:PATH`` (``ppo:models/x.zip``).
+``esc``, ``probe``, ``oracle`` and trained agents as ``ALGO:PATH`` (``ppo:models/x.zip``).
 
 Ground truth (the oracle's circles, the patients' effort maps) is computed on the
 simulator and kept in a JSON table (:class:`GroundTruthCache`, by default the committed
@@ -25,7 +25,7 @@ from rehab_gym.physiology.patient import Patient
 from rehab_gym.sources import simulator_hash
 
 #: the hand-written policies; trained agents are named ``ppo:PATH`` / ``sac:PATH``
-BUILTIN = ("fixed", "population", "baseline", "dwell", "bo", "esc", "oracle")
+BUILTIN = ("fixed", "population", "baseline", "dwell", "bo", "esc", "probe", "oracle")
 ALGORITHMS = ("ppo", "sac", "td3", "a2c", "recurrentppo", "tqc")
 #: the committed table of ground truth
 DEFAULT_ORACLE_CACHE = Path("models") / "oracles.json"
@@ -103,6 +103,10 @@ def make_policy(name: str, env: Any, oracle_center: Any = None) -> Any:
         from rehab_gym.agents.esc import ExtremumSeeking
 
         return ExtremumSeeking(env)
+    if name == "probe":
+        from rehab_gym.agents.probe import ProbeAndVerify
+
+        return ProbeAndVerify(env)
     if name == "oracle":
         from rehab_gym.agents.policies import OracleCircle
 

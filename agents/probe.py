@@ -1,0 +1,283 @@
+"""Probe, predict, verify: a learned identification of the patient's circle (``--policies probe``).
+
+The hand-written adaptive policies (BO, ESC, the dwell design) learn each patient from
+scratch within the session, and the population centre learns nothing about the
+patient. This policy sits between them: what it knows about the population it learned
+beforehand from the ``train`` patients, and it uses the first seconds of the session
+to find out which of them this patient resembles.
+
+1. **Probe**: travel to the population centre (``PopulationCircle``'s) and dwell there
+   for ``probe_s``. Around the prescribed circle the hand passes through a ring of
+   positions, so how each EMG channel changes with the tip position shows the local
+   slope of the patient's effort. The features are, for each of the 8 channels and
+   N_EMG, a least-squares fit of ``log(EMG)`` to ``1 + tip position`` over the probe's
+   decisions (the level and the three slopes: 36 numbers; :func:`probe_features`).
+2. **Predict**: a ridge regression, fitted on the ``train`` patients
+   (:func:`fit_probe_model`), maps the features to the patient's whole ground-truth
+   effort map (the logarithm of the effort at each of the centre region's grid points;
+   the maps of ``rehab-gym population``). The ``candidates`` grid points of least
+   predicted effort, at least ``min_spacing_m`` apart, are the centres to try.
+3. **Verify**: dwell on each candidate (``dwell_s``) and hold, for the rest of the
+   session, the centre of least measured N_EMG among the population centre and the
+   candidates. A prediction that is wrong for this patient so costs one dwell, not the
+   session.
+
+The model is a JSON file (by default the committed ``rehab_gym/data/probe_v1.json``,
+written by ``rehab-gym probe-fit``), tied to the simulator's physics by its hash. Only
+observed quantities are used in the session: the tip position, the EMG channels and
+N_EMG from the observation. The ground truth enters only the fit, on train patients.
+This is an addition beside the paper's method, not part of it.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+import rehab_gym
+from rehab_gym.agents.dwelling import DwellEpisode, DwellingPolicy
+from rehab_gym.agents.episodes import N_EMG, TIP, TIP_SCALE
+
+#: the committed model (``rehab-gym probe-fit`` writes it)
+PROBE_MODEL_FILE = Path(rehab_gym.__file__).resolve().parent / "data" / "probe_v1.json"
+#: observation entries of the 8 filtered EMG channels (v0 and v1 alike)
+CHANNELS = slice(12, 20)
+#: decisions of the probe left out of the fit: the travel's start, while the circle
+#: and the EMG filter settle
+SKIP_DECISIONS = 5
+#: the floor under EMG before its logarithm (fraction of MVC)
+EMG_FLOOR = 1e-4
+#: features per probe: (8 channels + N_EMG) x (level + 3 slopes)
+N_FEATURES = 36
+
+
+def probe_features(rows: Any) -> NDArray[np.float64]:
+    """The 36 features of a probe's observation rows (the reset's, then one per step).
+
+    Each decision pairs the tip position at the start of an interval (the previous row)
+    with the EMG averaged over it (the row that ends it). For each channel and N_EMG,
+    ``log(max(EMG, EMG_FLOOR))`` is fitted by least squares to ``1 + (tip - mean tip)``
+    over the decisions after the first :data:`SKIP_DECISIONS`; the features are the
+    level and the three slopes (per 10 mm).
+    """
+    r = np.asarray(rows, dtype=float)
+    if r.ndim != 2 or len(r) < SKIP_DECISIONS + 6:
+        raise ValueError(
+            f"a probe needs at least {SKIP_DECISIONS + 6} observation rows, got {len(r)}"
+        )
+    tip = r[:-1, TIP][SKIP_DECISIONS:] * TIP_SCALE
+    emg = np.c_[r[1:, CHANNELS], r[1:, N_EMG]][SKIP_DECISIONS:]
+    design = np.c_[np.ones(len(tip)), tip - tip.mean(axis=0)]
+    coef, *_ = np.linalg.lstsq(design, np.log(np.maximum(emg, EMG_FLOOR)), rcond=None)
+    return np.r_[coef[0], coef[1:].ravel() * 0.01]
+
+
+def fit_probe_model(
+    features: dict[str, list[NDArray[np.float64]]],
+    maps: dict[str, NDArray[np.float64]],
+    grid: NDArray[np.float64],
+    alpha: float,
+) -> dict[str, Any]:
+    """The ridge regression from probe features to log effort maps.
+
+    Args:
+        features: per patient, the features of one or more probes (seeds).
+        maps: per patient, the ground-truth effort at each grid point (flat).
+        grid: the grid points (n, 3), m, in the maps' order.
+        alpha: the ridge penalty, on standardised features.
+
+    Returns the model's arrays as lists (the JSON file's ``model`` entry).
+    """
+    if not features:
+        raise ValueError("fit_probe_model needs at least one patient's probes")
+    if not alpha > 0:
+        raise ValueError(f"alpha must be > 0, got {alpha}")
+    ids = sorted(features)
+    x = np.concatenate([np.asarray(features[p], dtype=float) for p in ids])
+    y = np.concatenate([[np.log(np.asarray(maps[p], dtype=float))] * len(features[p]) for p in ids])
+    if y.shape[1] != len(grid):
+        raise ValueError(f"the maps have {y.shape[1]} points, the grid {len(grid)}")
+    mean, scale = x.mean(axis=0), x.std(axis=0)
+    scale = np.where(scale > 0, scale, 1.0)
+    z = (x - mean) / scale
+    y_mean = y.mean(axis=0)
+    weights = np.linalg.solve(z.T @ z + alpha * np.eye(z.shape[1]), z.T @ (y - y_mean))
+    return {
+        "feature_mean": mean.tolist(),
+        "feature_scale": scale.tolist(),
+        "weights": weights.tolist(),
+        "log_effort_mean": y_mean.tolist(),
+        "grid_m": np.asarray(grid, dtype=float).tolist(),
+        "alpha": float(alpha),
+    }
+
+
+def predict_log_effort(model: dict[str, Any], features: Any) -> NDArray[np.float64]:
+    """The predicted log effort at each grid point of ``model`` for one probe."""
+    z = (np.asarray(features, dtype=float) - np.asarray(model["feature_mean"])) / np.asarray(
+        model["feature_scale"]
+    )
+    return np.asarray(z @ np.asarray(model["weights"]) + np.asarray(model["log_effort_mean"]))
+
+
+def load_probe_model(path: Path | None = None) -> dict[str, Any]:
+    """The probe model's JSON (the committed one unless ``path`` names another)."""
+    path = PROBE_MODEL_FILE if path is None else Path(path)
+    try:
+        data = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise FileNotFoundError(
+            f"no probe model at {path}; `rehab-gym probe-fit` writes one"
+        ) from None
+    if "model" not in data or "population_center_m" not in data:
+        raise ValueError(f"{path} is not a probe model (no 'model' or 'population_center_m')")
+    return data
+
+
+class ProbeAndVerify(DwellingPolicy):
+    """Probe at the population centre, predict the patient's map, verify the best
+    candidates (the module docstring).
+
+    Args:
+        env_or_map: the environment or its action map.
+        model: the probe model's JSON (:func:`load_probe_model`; default the committed).
+        probe_s: seconds of the probe's dwell (default: the model's, what it was fitted on).
+        candidates: predicted centres to verify.
+        min_spacing_m: least distance between two candidates, and from the population
+            centre.
+        settle_s, dwell_s: the dwell cycle's (:class:`DwellingPolicy`) for the candidates.
+    """
+
+    name = "ProbeAndVerify"
+
+    def __init__(
+        self,
+        env_or_map: Any,
+        model: dict[str, Any] | None = None,
+        probe_s: float | None = None,
+        candidates: int = 1,
+        min_spacing_m: float = 0.01,
+        settle_s: float = 0.3,
+        dwell_s: float = 2.0,
+        verify: bool = True,
+    ) -> None:
+        super().__init__(env_or_map, settle_s=settle_s, dwell_s=dwell_s)
+        self.model = load_probe_model() if model is None else model
+        self.probe_s = float(self.model["probe_s"] if probe_s is None else probe_s)
+        if self.probe_s != float(self.model["probe_s"]):
+            raise ValueError(
+                f"the model was fitted on {self.model['probe_s']} s probes; "
+                f"probe_s={probe_s} would give it other features"
+            )
+        if candidates < 0:
+            raise ValueError(f"candidates must be >= 0, got {candidates}")
+        self.candidates = int(candidates)
+        self.verify = bool(verify)
+        self.min_spacing_m = float(min_spacing_m)
+        self.population = self.action_map.project(
+            np.asarray(self.model["population_center_m"], dtype=float)
+        )
+        grid = np.asarray(self.model["model"]["grid_m"], dtype=float)
+        # the grid's points as the env can command them (the region may differ in a bit)
+        self._grid = np.array([self.action_map.project(g) for g in grid])
+
+    def first_center(self, ep: DwellEpisode) -> NDArray[np.float64]:
+        return self.population
+
+    def act(self, ep: DwellEpisode, row: NDArray[np.float64], t: float) -> NDArray[np.float32]:
+        if not ep.dwells:  # the probe: every row until its dwell ends
+            ep.extra.setdefault("rows", []).append(np.array(row, dtype=float))
+        return super().act(ep, row, t)
+
+    def dwell_length(self, ep: DwellEpisode) -> float:
+        """The probe dwells ``probe_s``, each candidate ``dwell_s``."""
+        return self.probe_s if not ep.dwells else self.dwell_s
+
+    def predicted(self, rows: Any) -> NDArray[np.float64]:
+        """The candidate centres (k, 3) a probe's rows give, best predicted first."""
+        score = predict_log_effort(self.model["model"], probe_features(rows))
+        chosen: list[NDArray[np.float64]] = []
+        for i in np.argsort(score, kind="stable"):
+            c = self._grid[i]
+            near = [self.population, *chosen]
+            if all(np.linalg.norm(c - q) >= self.min_spacing_m - 1e-12 for q in near):
+                chosen.append(c)
+            if len(chosen) == self.candidates:
+                break
+        return np.array(chosen).reshape(-1, 3)
+
+    def next_center(self, ep: DwellEpisode, t: float) -> NDArray[np.float64] | None:
+        if len(ep.dwells) == 1:
+            found = list(self.predicted(ep.extra["rows"])) if self.candidates else []
+            ep.extra["predicted"] = found
+            ep.extra["queue"] = list(found) if self.verify else []
+        queue = ep.extra["queue"]
+        return queue.pop(0) if queue else None
+
+    def final_center(self, ep: DwellEpisode) -> NDArray[np.float64]:
+        if not self.verify and ep.extra["predicted"]:
+            return np.asarray(ep.extra["predicted"][0], dtype=float)
+        best = min(ep.dwells, key=lambda d: d.n_emg)
+        return np.asarray(best.center, dtype=float)
+
+
+def probe_rows(env: Any, policy: ProbeAndVerify, seed: int) -> list[NDArray[np.float64]]:
+    """The observation rows of one session's probe (reset with ``seed``, played by
+    ``policy`` until the probe's dwell ends): what the policy's features are made of."""
+    obs, _ = env.reset(seed=seed)
+    while True:
+        action, _ = policy.predict(obs)
+        ep = policy.last_episode
+        assert ep is not None
+        if ep.dwells:
+            return list(ep.extra["rows"])
+        obs, _, terminated, truncated, _ = env.step(action)
+        if terminated or truncated:
+            raise ValueError(f"the session ended before the {policy.probe_s} s probe did")
+
+
+def skeleton_model(population_center: Any, probe_s: float, grid: Any) -> dict[str, Any]:
+    """A model without a fit: enough to play the probe (for :func:`probe_rows`)."""
+    return {
+        "probe_s": float(probe_s),
+        "population_center_m": [float(v) for v in population_center],
+        "model": {"grid_m": np.asarray(grid, dtype=float).tolist()},
+    }
+
+
+def leave_one_out(
+    features: dict[str, list[NDArray[np.float64]]],
+    maps: dict[str, NDArray[np.float64]],
+    grid: NDArray[np.float64],
+    alpha: float,
+) -> dict[str, float]:
+    """A leave-one-patient-out check of the fit: for each patient, the model fitted on
+    the others predicts its map from each of its probes, and the share of its map's gap
+    (the grid point nearest the origin to its least effort) closed by the best predicted
+    point is recorded; beside it, the same share for the others' population centre."""
+    ids = sorted(features)
+    origin = int(np.argmin(np.linalg.norm(np.asarray(grid), axis=1)))
+    closed, population = [], []
+    for pid in ids:
+        others = [q for q in ids if q != pid]
+        model = fit_probe_model({q: features[q] for q in others}, maps, grid, alpha)
+        pop = int(np.argmin(np.mean([maps[q] for q in others], axis=0)))
+        effort = np.asarray(maps[pid], dtype=float)
+        gap = effort[origin] - effort.min()
+        if gap <= 0:
+            continue  # the origin is this patient's least effort: nothing to close
+        for x in features[pid]:
+            best = int(np.argmin(predict_log_effort(model, x)))
+            closed.append((effort[origin] - effort[best]) / gap)
+        population.append((effort[origin] - effort[pop]) / gap)
+    return {
+        "gap_closed_mean": float(np.mean(closed)),
+        "gap_closed_median": float(np.median(closed)),
+        "population_mean": float(np.mean(population)),
+        "population_median": float(np.median(population)),
+        "patients": len(population),
+    }

@@ -1,0 +1,137 @@
+"""Fit the probe policy's model: from a probe's features to the patient's effort map.
+
+Plays the probe of ``ProbeAndVerify`` (travel to the population centre, dwell
+``--probe-s``) on every ``train`` patient, ``--seeds`` sessions each, computes the
+features of each probe and fits the ridge regression from them to the patients'
+ground-truth effort maps (the maps of ``rehab-gym population``, from the oracle cache).
+Only train patients may be used. Writes the model as JSON (by default the committed
+``rehab_gym/data/probe_v1.json``), with a leave-one-patient-out check: the share of
+each held-out patient's map gap (origin to least effort) that the best predicted
+centre closes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from rehab_gym.cli.common import UserError, emit_json, table
+
+NAME = "probe-fit"
+HELP = "fit the probe policy's model (probe features to effort maps) on the train patients"
+
+
+def _seeds(text: str) -> list[int]:
+    try:
+        seeds = [int(s) for s in text.split(",") if s.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"seeds are integers, got {text!r}") from None
+    if not seeds:
+        raise argparse.ArgumentTypeError("--seeds needs at least one seed")
+    return seeds
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    from rehab_gym.agents.probe import PROBE_MODEL_FILE
+
+    p.add_argument("--patients", default="train", help="train, or train patient ids (comma list)")
+    p.add_argument("--seeds", type=_seeds, default=[0, 1, 2], help="probe sessions per patient")
+    p.add_argument("--probe-s", type=float, default=4.5, help="the probe's dwell, s (4.5)")
+    p.add_argument("--alpha", type=float, default=30.0, help="ridge penalty (30)")
+    p.add_argument("--jobs", type=int, default=2, help="processes for missing maps (2)")
+    p.add_argument(
+        "--oracle-cache", type=Path, default=Path("models/oracles.json"), metavar="FILE",
+        help="effort maps kept between runs (default: the committed table)",
+    )  # fmt: skip
+    p.add_argument(
+        "--out", type=Path, default=PROBE_MODEL_FILE, metavar="FILE",
+        help="where to write the model (default: the committed probe_v1.json)",
+    )  # fmt: skip
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+
+
+def run(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from rehab_gym.agents.policies import load_population
+    from rehab_gym.agents.probe import (
+        ProbeAndVerify,
+        fit_probe_model,
+        leave_one_out,
+        probe_features,
+        probe_rows,
+        skeleton_model,
+    )
+    from rehab_gym.agents.registry import effort_map_table
+    from rehab_gym.envs.rehab_circle_v1 import RehabCircleV1Env
+    from rehab_gym.io_utils import atomic_write_text
+    from rehab_gym.oracle import SESSION_ORACLE_GRID
+    from rehab_gym.physiology.patient import resolve_patients
+    from rehab_gym.sources import simulator_hash
+
+    if args.jobs < 1:
+        raise UserError(f"--jobs must be at least 1, got {args.jobs}")
+    if not args.alpha > 0:
+        raise UserError(f"--alpha must be > 0, got {args.alpha}")
+    if not 1.0 <= args.probe_s <= 30.0:
+        raise UserError(f"--probe-s must be 1-30 s, got {args.probe_s}")
+    try:
+        patients = [p for s in args.patients.split(",") for p in resolve_patients(s.strip())]
+    except ValueError as e:
+        raise UserError(str(e)) from None
+    bad = [p.patient_id for p in patients if not p.patient_id.startswith("train-")]
+    if bad:
+        raise UserError(f"the probe model is fitted on train patients only, not {', '.join(bad)}")
+    if len(patients) < 3:
+        raise UserError(f"the fit needs at least 3 train patients, got {len(patients)}")
+    maps = effort_map_table(
+        patients, args.oracle_cache, grid=SESSION_ORACLE_GRID, refine=False, jobs=args.jobs
+    )
+    ids = [p.patient_id for p in patients]
+    axes = maps[ids[0]]["grid_axes_m"]
+    grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+    flat = {i: np.asarray(maps[i]["grid_effort"], dtype=float).ravel() for i in ids}
+    population = load_population()["center_m"]
+    features: dict[str, list] = {}
+    for pid in ids:
+        env = RehabCircleV1Env(patients=pid)
+        policy = ProbeAndVerify(
+            env, model=skeleton_model(population, args.probe_s, grid), candidates=0
+        )
+        features[pid] = [probe_features(probe_rows(env, policy, s)) for s in args.seeds]
+        env.close()
+    model = fit_probe_model(features, flat, grid, args.alpha)
+    check = leave_one_out(features, flat, grid, args.alpha)
+    command = (
+        f"rehab-gym probe-fit --patients {args.patients} --seeds "
+        f"{','.join(map(str, args.seeds))} --probe-s {args.probe_s:g} --alpha {args.alpha:g}"
+    )
+    result = {
+        "probe_s": args.probe_s,
+        "population_center_m": [float(v) for v in population],
+        "patients": ids,
+        "seeds": args.seeds,
+        "leave_one_out": check,
+        "simulator": simulator_hash("session"),
+        "command": command,
+        "model": model,
+    }
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(args.out, json.dumps(result, indent=0))
+    if args.json:
+        emit_json({k: v for k, v in result.items() if k != "model"})
+    else:
+        print(
+            table(
+                [
+                    ("patients x probes", f"{len(ids)} x {len(args.seeds)}"),
+                    ("probe", f"{args.probe_s:g} s at the population centre"),
+                    ("leave-one-out: map gap closed, mean", f"{check['gap_closed_mean']:+.3f}"),
+                    ("  median", f"{check['gap_closed_median']:+.3f}"),
+                    ("  the population centre's mean", f"{check['population_mean']:+.3f}"),
+                    ("written to", str(args.out)),
+                ]
+            )
+        )
+    return 0
