@@ -61,8 +61,9 @@ def probe_features(rows: Any) -> NDArray[np.float64]:
     Each decision pairs the tip position at the start of an interval (the previous row)
     with the EMG averaged over it (the row that ends it). For each channel and N_EMG,
     ``log(max(EMG, EMG_FLOOR))`` is fitted by least squares to ``1 + (tip - mean tip)``
-    over the decisions after the first :data:`SKIP_DECISIONS`; the features are the
-    level and the three slopes (per 10 mm).
+    over the decisions after the first :data:`SKIP_DECISIONS`. The features are the 9
+    levels (channels 0-7, then N_EMG), then the slopes per 10 mm along x of the 9, along
+    y, along z.
     """
     r = np.asarray(rows, dtype=float)
     if r.ndim != 2 or len(r) < SKIP_DECISIONS + 6:

@@ -45,7 +45,9 @@ def report(capsys):
 
 
 #: committed results no test may rewrite (a run on a changed simulator would prune them)
-COMMITTED = ("models/oracles.json", "rehab_gym/data/population.json")
+COMMITTED = (
+    "models/oracles.json", "rehab_gym/data/population.json", "rehab_gym/data/probe_v1.json"
+)
 
 
 def _stamps() -> dict[str, tuple[int, int]]:

@@ -1,0 +1,242 @@
+"""The probe policy: its features, its fit, its verification, its model and its CLI.
+
+Features and fit are checked on data with a known answer (EMG built from known levels
+and slopes; maps that are an exact linear function of the features). The policy is
+played on :class:`tests.test_contest_policies.KnownLandscape`, whose observed N_EMG is a
+known bowl, with models whose prediction is known to be right or wrong.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rehab_gym.agents.probe import (
+    CHANNELS,
+    N_FEATURES,
+    SKIP_DECISIONS,
+    ProbeAndVerify,
+    fit_probe_model,
+    load_probe_model,
+    predict_log_effort,
+    probe_features,
+    skeleton_model,
+)
+from rehab_gym.cli import main
+from rehab_gym.envs.rehab_circle_v1 import OBS_FIELDS, RehabCircleV1Env
+from tests.test_contest_policies import MINIMUM, KnownLandscape, bowl, play
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def rows_with(levels: np.ndarray, slopes: np.ndarray, n: int = 40) -> np.ndarray:
+    """Observation rows whose EMG over each interval is exp(level + slope . (tip at the
+    interval's start - the mean of those tips)): a circle in x-z, drifting in y."""
+    t = np.arange(n + 1) * 0.1
+    tip = np.c_[0.05 * np.sin(10 * t), 0.002 * t - 0.01, 0.05 * np.cos(10 * t)]
+    used = tip[:-1][SKIP_DECISIONS:]
+    rows = np.zeros((n + 1, len(OBS_FIELDS)))
+    rows[:, 0:3] = tip / 0.1
+    log_emg = levels + (tip[:-1] - used.mean(axis=0)) @ slopes.T  # (n, 9)
+    rows[1:, CHANNELS] = np.exp(log_emg[:, :8])
+    rows[1:, -3] = np.exp(log_emg[:, 8])
+    rows[0, CHANNELS] = rows[0, -3] = 123.0  # the reset's row: no interval ends there
+    return rows
+
+
+def test_features_are_the_known_levels_and_slopes() -> None:
+    rng = np.random.default_rng(0)
+    levels = rng.uniform(-4, -1, 9)
+    slopes = rng.uniform(-30, 30, (9, 3))  # per m
+    f = probe_features(rows_with(levels, slopes))
+    assert f.shape == (N_FEATURES,)
+    np.testing.assert_allclose(f[:9], levels, atol=1e-9)
+    # the slopes axis by axis (x of every channel, then y, then z), per 10 mm
+    np.testing.assert_allclose(f[9:].reshape(3, 9), slopes.T * 0.01, atol=1e-9)
+
+
+def test_features_leave_out_the_first_decisions() -> None:
+    rng = np.random.default_rng(1)
+    rows = rows_with(rng.uniform(-4, -1, 9), rng.uniform(-30, 30, (9, 3)))
+    spoiled = rows.copy()
+    spoiled[1 : SKIP_DECISIONS + 1, CHANNELS] *= 50.0  # the travel's first intervals
+    np.testing.assert_allclose(probe_features(spoiled), probe_features(rows), atol=1e-9)
+    spoiled[SKIP_DECISIONS + 1, CHANNELS] *= 50.0  # the first one used
+    assert not np.allclose(probe_features(spoiled), probe_features(rows))
+
+
+def test_features_refuse_a_probe_too_short_to_fit() -> None:
+    with pytest.raises(ValueError, match="at least"):
+        probe_features(np.zeros((SKIP_DECISIONS + 5, len(OBS_FIELDS))))
+
+
+def test_the_fit_recovers_an_exact_linear_map_and_shrinks_to_the_mean() -> None:
+    rng = np.random.default_rng(2)
+    grid = rng.uniform(-0.02, 0.02, (7, 3))
+    truth = rng.normal(size=(N_FEATURES, 7))
+    features = {f"train-{i:03d}": [rng.normal(size=N_FEATURES)] for i in range(80)}
+    maps = {p: np.exp(-3.0 + f[0] @ truth * 0.1) for p, f in features.items()}
+    model = fit_probe_model(features, maps, grid, alpha=1e-6)
+    for p, f in features.items():
+        np.testing.assert_allclose(predict_log_effort(model, f[0]), np.log(maps[p]), atol=1e-6)
+    heavy = fit_probe_model(features, maps, grid, alpha=1e9)
+    mean_map = np.mean([np.log(m) for m in maps.values()], axis=0)
+    np.testing.assert_allclose(predict_log_effort(heavy, features["train-000"][0]), mean_map,
+                               atol=1e-4)  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [({"alpha": 0.0}, "alpha"), ({"grid": np.zeros((3, 3))}, "grid"), ({"features": {}}, "one")],
+)
+def test_the_fit_refuses_bad_input(change, message) -> None:
+    args = {
+        "features": {"train-000": [np.ones(N_FEATURES)]},
+        "maps": {"train-000": np.ones(5)},
+        "grid": np.zeros((5, 3)),
+        "alpha": 1.0,
+    }
+    with pytest.raises(ValueError, match=message):
+        fit_probe_model(**{**args, **change})
+
+
+def model_predicting(env: KnownLandscape, best: np.ndarray, population: np.ndarray) -> dict:
+    """A model that predicts, whatever the probe, a map with its least effort at ``best``."""
+    axes = [np.linspace(lo, hi, 5) for lo, hi in zip(env.action_map.region.lo,
+                                                      env.action_map.region.hi, strict=True)]  # fmt: skip
+    grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+    model = skeleton_model(population, 4.5, grid)
+    model["model"].update(
+        feature_mean=[0.0] * N_FEATURES, feature_scale=[1.0] * N_FEATURES,
+        weights=np.zeros((N_FEATURES, len(grid))).tolist(),
+        log_effort_mean=(np.linalg.norm(grid - best, axis=1)).tolist(),
+    )  # fmt: skip
+    return model
+
+
+POPULATION = np.array([0.0, -0.02, 0.0])
+
+
+def test_a_right_prediction_is_verified_and_held() -> None:
+    env = KnownLandscape(bowl, noise=0.01)
+    policy = ProbeAndVerify(env, model=model_predicting(env, MINIMUM, POPULATION))
+    final = play(env, policy)
+    ep = policy.last_episode
+    probe, candidate = ep.dwells
+    assert np.allclose(probe.center, env.action_map.project(POPULATION))
+    assert probe.samples == 45  # probe_s 4.5 s of 0.1 s decisions
+    assert candidate.samples == 20  # dwell_s 2 s
+    # the grid point nearest the bowl's minimum, and it measured less than the probe
+    assert np.linalg.norm(np.asarray(candidate.center) - MINIMUM) < 0.012
+    assert candidate.n_emg < probe.n_emg
+    assert np.allclose(final, candidate.center, atol=1e-9)
+
+
+def test_a_wrong_prediction_is_refused_by_the_measurement() -> None:
+    """Predicted: the bowl's worst corner. Measured worse than the population centre, it
+    is left; without verification it would be held."""
+    env = KnownLandscape(bowl, noise=0.01)
+    region = env.action_map.region
+    worst = np.where(MINIMUM > (region.lo + region.hi) / 2, region.lo, region.hi)
+    model = model_predicting(env, worst, POPULATION)
+    final = play(env, ProbeAndVerify(env, model=model))
+    assert np.allclose(final, env.action_map.project(POPULATION), atol=1e-9)
+    trusting = play(env, ProbeAndVerify(env, model=model, verify=False))
+    assert np.allclose(trusting, worst, atol=1e-9)
+    assert bowl(trusting) > bowl(final)
+
+
+def test_candidates_keep_their_distance() -> None:
+    env = KnownLandscape(bowl)
+    policy = ProbeAndVerify(env, model=model_predicting(env, MINIMUM, POPULATION),
+                            candidates=3, min_spacing_m=0.015)  # fmt: skip
+    found = policy.predicted(rows_with(np.zeros(9), np.zeros((9, 3))))
+    assert found.shape == (3, 3)
+    near = [env.action_map.project(POPULATION), *found]
+    gaps = [np.linalg.norm(a - b) for i, a in enumerate(near) for b in near[i + 1 :]]
+    assert min(gaps) >= 0.015 - 1e-12
+
+
+def test_the_policy_refuses_a_probe_the_model_was_not_fitted_on() -> None:
+    env = KnownLandscape(bowl)
+    model = model_predicting(env, MINIMUM, POPULATION)
+    with pytest.raises(ValueError, match="fitted on 4.5 s probes"):
+        ProbeAndVerify(env, model=model, probe_s=3.0)
+    with pytest.raises(ValueError, match="candidates"):
+        ProbeAndVerify(env, model=model, candidates=-1)
+
+
+def test_load_says_what_is_missing(tmp_path) -> None:
+    with pytest.raises(FileNotFoundError, match="probe-fit"):
+        load_probe_model(tmp_path / "none.json")
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"center_m": [0, 0, 0]}))
+    with pytest.raises(ValueError, match="not a probe model"):
+        load_probe_model(bad)
+
+
+def test_the_committed_model_is_of_this_simulator_and_of_train_patients_only() -> None:
+    from rehab_gym.agents.policies import load_population
+    from rehab_gym.sources import simulator_hash
+
+    data = load_probe_model()
+    assert data["simulator"] == simulator_hash("session")
+    assert data["patients"] and all(p.startswith("train-") for p in data["patients"])
+    assert np.allclose(data["population_center_m"], load_population()["center_m"])
+    assert np.asarray(data["model"]["weights"]).shape == (N_FEATURES, 225)
+
+
+def test_on_the_real_env_it_probes_then_holds_one_of_its_two_centres() -> None:
+    env = RehabCircleV1Env(patients="validation-000", session_s=12.0)
+    policy = ProbeAndVerify(env)
+    obs, _ = env.reset(seed=0)
+    done = False
+    while not done:
+        action, _ = policy.predict(obs)
+        assert env.action_space.contains(action)
+        obs, _, _, done, info = env.step(action)
+    ep = policy.last_episode
+    assert len(ep.dwells) == 2 and ep.phase == "hold"
+    assert np.allclose(info["center_m"], min(ep.dwells, key=lambda d: d.n_emg).center)
+
+
+def test_probe_fit_cli_writes_a_model_the_policy_plays(tmp_path, capsys) -> None:
+    cache = tmp_path / "oracles.json"
+    shutil.copy(ROOT / "models" / "oracles.json", cache)
+    out = tmp_path / "probe.json"
+    argv = ["probe-fit", "--patients", "train-000,train-001,train-002", "--seeds", "0",
+            "--oracle-cache", str(cache), "--out", str(out), "--json"]  # fmt: skip
+    assert main(argv) == 0
+    printed = json.loads(capsys.readouterr().out)
+    assert printed["patients"] == ["train-000", "train-001", "train-002"]
+    assert "model" not in printed and 0 < printed["leave_one_out"]["patients"] <= 3
+    model = load_probe_model(out)
+    env = RehabCircleV1Env(patients="validation-001", session_s=8.0)
+    centre = np.asarray(play(env, ProbeAndVerify(env, model=model)))
+    assert env.action_map.region.contains(centre)
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--patients", "validation-000,train-001,train-002"], "train patients only"),
+        (["--patients", "train-000,train-001"], "at least 3"),
+        (["--alpha", "0"], "--alpha"),
+        (["--probe-s", "0.5"], "--probe-s"),
+        (["--seeds", "a"], "seeds are integers"),
+        (["--patients", "nobody"], "nobody"),
+    ],
+)
+def test_probe_fit_cli_refuses_bad_input_in_one_line(tmp_path, capsys, argv, message) -> None:
+    try:
+        code = main(["probe-fit", "--out", str(tmp_path / "m.json"), *argv])
+    except SystemExit as e:  # argparse's own errors
+        code = e.code
+    assert code == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "m.json").exists()
