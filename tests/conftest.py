@@ -46,7 +46,9 @@ def report(capsys):
 
 #: committed results no test may rewrite (a run on a changed simulator would prune them)
 COMMITTED = (
-    "models/oracles.json", "rehab_gym/data/population.json", "rehab_gym/data/probe_v1.json"
+    "models/oracles.json",
+    "rehab_gym/data/population.json",
+    "rehab_gym/data/probe_v1.json",
 )
 
 

@@ -106,8 +106,8 @@ def test_the_fit_refuses_bad_input(change, message) -> None:
 
 def model_predicting(env: KnownLandscape, best: np.ndarray, population: np.ndarray) -> dict:
     """A model that predicts, whatever the probe, a map with its least effort at ``best``."""
-    axes = [np.linspace(lo, hi, 5) for lo, hi in zip(env.action_map.region.lo,
-                                                      env.action_map.region.hi, strict=True)]  # fmt: skip
+    region = env.action_map.region
+    axes = [np.linspace(lo, hi, 5) for lo, hi in zip(region.lo, region.hi, strict=True)]
     grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
     model = skeleton_model(population, 4.5, grid)
     model["model"].update(
@@ -141,7 +141,8 @@ def test_a_wrong_prediction_is_refused_by_the_measurement() -> None:
     is left; without verification it would be held."""
     env = KnownLandscape(bowl, noise=0.01)
     region = env.action_map.region
-    worst = np.where(MINIMUM > (region.lo + region.hi) / 2, region.lo, region.hi)
+    middle = (region.lo + region.hi) / 2
+    worst = np.where(middle < MINIMUM, region.lo, region.hi)
     model = model_predicting(env, worst, POPULATION)
     final = play(env, ProbeAndVerify(env, model=model))
     assert np.allclose(final, env.action_map.project(POPULATION), atol=1e-9)
@@ -164,7 +165,7 @@ def test_candidates_keep_their_distance() -> None:
 def test_the_policy_refuses_a_probe_the_model_was_not_fitted_on() -> None:
     env = KnownLandscape(bowl)
     model = model_predicting(env, MINIMUM, POPULATION)
-    with pytest.raises(ValueError, match="fitted on 4.5 s probes"):
+    with pytest.raises(ValueError, match=r"fitted on 4\.5 s probes"):
         ProbeAndVerify(env, model=model, probe_s=3.0)
     with pytest.raises(ValueError, match="candidates"):
         ProbeAndVerify(env, model=model, candidates=-1)
