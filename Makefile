@@ -54,7 +54,7 @@ warm: $(STAMP)
 
 demo: $(STAMP) warm
 	$(BIN)/rehab-gym compare --env RehabCircle-v1 --patients test \
-		--policies fixed,population,baseline,dwell,bo,esc,oracle,ppo:$(V1_MODEL) \
+		--policies fixed,population,baseline,dwell,bo,esc,probe,oracle,ppo:$(V1_MODEL) \
 		--plots out/compare_v1 --out out/compare_v1.json
 	$(BIN)/rehab-gym compare --patients test \
 		--policies fixed,baseline,oracle,ppo:$(MODEL) \

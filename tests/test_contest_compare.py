@@ -13,7 +13,7 @@ import pytest
 from rehab_gym.agents.compare import MIN_GAP_FRACTION, gap_closed
 from rehab_gym.cli import main
 
-ALL = "fixed,population,baseline,dwell,bo,esc,oracle"
+ALL = "fixed,population,baseline,dwell,bo,esc,probe,oracle"
 
 
 def test_short_v1_comparison_passes_its_check(tmp_path, capsys, report) -> None:
@@ -33,7 +33,7 @@ def test_short_v1_comparison_passes_its_check(tmp_path, capsys, report) -> None:
     rows = {r["policy"]: r for r in out["policies"]}
     assert list(rows) == [
         "FixedCircle", "PopulationCircle", "NestedPolynomialBaseline", "DwellDesignFit",
-        "BayesianOptimization", "ExtremumSeeking", "OracleCircle",
+        "BayesianOptimization", "ExtremumSeeking", "ProbeAndVerify", "OracleCircle",
     ]  # fmt: skip
     for r in rows.values():
         for key in ("gap_closed_mean", "final_center_error_mm_mean", "radius_m_mean"):

@@ -10,7 +10,7 @@ peak device force, time saturated and the return; then ``gap_closed`` with its 9
 confidence interval and paired differences against the paper's baseline.
 
 ``--env RehabCircle-v1`` runs the contest at the prescribed radius (the default
-policies there: fixed, population, baseline, dwell, bo, esc, oracle).
+policies there: fixed, population, baseline, dwell, bo, esc, probe, oracle).
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ HELP = "evaluate policies (fixed, baseline, oracle, trained agents) on held-out 
 
 
 V0_POLICIES = "fixed,baseline,oracle"
-V1_POLICIES = "fixed,population,baseline,dwell,bo,esc,oracle"
+V1_POLICIES = "fixed,population,baseline,dwell,bo,esc,probe,oracle"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -41,7 +41,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--policies",
         default=None,
-        help=f"comma list of fixed, population, baseline, dwell, bo, esc, oracle, "
+        help=f"comma list of fixed, population, baseline, dwell, bo, esc, probe, oracle, "
         f"ppo:MODEL.zip, sac:MODEL.zip (default: {V0_POLICIES} on v0, {V1_POLICIES} on v1)",
     )
     p.add_argument(
