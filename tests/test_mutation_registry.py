@@ -264,7 +264,7 @@ def test_policy_lists_are_checked_with_messages(tmp_path) -> None:
     cases = [
         (" , ", "--policies needs at least one policy"),
         ("fixed,random", "unknown policy 'random'; use fixed, population, baseline, dwell, bo, "
-         "esc, oracle or ALGO:MODEL.zip with ALGO in ppo, sac, td3, a2c, recurrentppo, tqc"),
+         "esc, probe, oracle or ALGO:MODEL.zip with ALGO in ppo, sac, td3, a2c, recurrentppo, tqc"),
         ("ppo:", "unknown policy 'ppo:'; use"),
         (f"dqn:{model}", "unknown policy 'dqn:"),
         (f"ppo:{tmp_path / 'none.zip'}", f"policy 'ppo:{tmp_path / 'none.zip'}': no model file "

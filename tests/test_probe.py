@@ -241,3 +241,20 @@ def test_probe_fit_cli_refuses_bad_input_in_one_line(tmp_path, capsys, argv, mes
     err = capsys.readouterr().err
     assert message in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "m.json").exists()
+
+
+@pytest.mark.slow
+def test_probe_fit_reproduces_the_committed_model(tmp_path) -> None:
+    """The committed model is what its recorded command writes on this simulator."""
+    committed = load_probe_model()
+    cache = tmp_path / "oracles.json"
+    shutil.copy(ROOT / "models" / "oracles.json", cache)
+    out = tmp_path / "probe.json"
+    argv = committed["command"].split()[1:]  # without the program's name
+    assert main([*argv, "--oracle-cache", str(cache), "--out", str(out)]) == 0
+    again = load_probe_model(out)
+    assert again["patients"] == committed["patients"] and again["seeds"] == committed["seeds"]
+    for key in ("weights", "feature_mean", "feature_scale", "log_effort_mean", "grid_m"):
+        np.testing.assert_allclose(again["model"][key], committed["model"][key], rtol=1e-9,
+                                   atol=1e-12, err_msg=key)  # fmt: skip
+    assert again["leave_one_out"] == pytest.approx(committed["leave_one_out"], rel=1e-9)
