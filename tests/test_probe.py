@@ -21,9 +21,11 @@ from rehab_gym.agents.probe import (
     SKIP_DECISIONS,
     ProbeAndVerify,
     fit_probe_model,
+    leave_one_out,
     load_probe_model,
     predict_log_effort,
     probe_features,
+    probe_rows,
     skeleton_model,
 )
 from rehab_gym.cli import main
@@ -70,8 +72,12 @@ def test_features_leave_out_the_first_decisions() -> None:
 
 
 def test_features_refuse_a_probe_too_short_to_fit() -> None:
-    with pytest.raises(ValueError, match="at least"):
-        probe_features(np.zeros((SKIP_DECISIONS + 5, len(OBS_FIELDS))))
+    """Six decisions after the skipped ones are the least fitted (4 unknowns each)."""
+    rng = np.random.default_rng(3)
+    rows = rows_with(rng.uniform(-4, -1, 9), rng.uniform(-30, 30, (9, 3)), n=SKIP_DECISIONS + 5)
+    assert len(rows) == SKIP_DECISIONS + 6 and probe_features(rows).shape == (N_FEATURES,)
+    with pytest.raises(ValueError, match=f"at least {SKIP_DECISIONS + 6} observation rows, got"):
+        probe_features(rows[:-1])
 
 
 def test_the_fit_recovers_an_exact_linear_map_and_shrinks_to_the_mean() -> None:
@@ -89,10 +95,80 @@ def test_the_fit_recovers_an_exact_linear_map_and_shrinks_to_the_mean() -> None:
                                atol=1e-4)  # fmt: skip
 
 
+def test_the_fit_is_ridge_on_standardised_features() -> None:
+    """Against a second method: the ridge solution as the least-squares solution of the
+    augmented system [Z; sqrt(alpha) I] w = [y - mean; 0], with features of scales 1e-3
+    to 1e3 and one constant feature (standardised, it is zero: no weight, no NaN)."""
+    rng = np.random.default_rng(4)
+    n, alpha = 50, 7.0
+    scales = np.logspace(-3, 3, N_FEATURES)
+    x = rng.normal(size=(n, N_FEATURES)) * scales + 5.0
+    x[:, 3] = 2.5  # constant
+    grid = rng.uniform(-0.02, 0.02, (4, 3))
+    y = rng.normal(-3.0, 0.5, (n, 4))
+    features = {f"train-{i:03d}": [x[i]] for i in range(n)}
+    maps = {f"train-{i:03d}": np.exp(y[i]) for i in range(n)}
+    model = fit_probe_model(features, maps, grid, alpha)
+    assert model["alpha"] == alpha and np.allclose(model["grid_m"], grid)
+    sd = x.std(axis=0)
+    sd[3] = 1.0
+    z = (x - x.mean(axis=0)) / sd
+    aug = np.r_[z, np.sqrt(alpha) * np.eye(N_FEATURES)]
+    rhs = np.r_[y - y.mean(axis=0), np.zeros((N_FEATURES, 4))]
+    w, *_ = np.linalg.lstsq(aug, rhs, rcond=None)
+    probe = rng.normal(size=N_FEATURES) * scales + 5.0
+    expected = ((probe - x.mean(axis=0)) / sd) @ w + y.mean(axis=0)
+    np.testing.assert_allclose(predict_log_effort(model, probe), expected, rtol=1e-9, atol=1e-12)
+    assert np.all(np.isfinite(model["weights"])) and np.allclose(model["weights"][3], 0.0)
+
+
+def test_leave_one_out_of_an_exact_map_closes_every_gap() -> None:
+    """Maps an exact function of the features: each held-out patient's best point is
+    predicted, so every gap is closed; a patient least effortful at the origin has no
+    gap and is left out; patients sharing one map have it as their population centre."""
+    rng = np.random.default_rng(5)
+    grid = np.r_[[[0.0, 0.0, 0.0]], rng.uniform(-0.02, 0.02, (6, 3))]
+    truth = rng.normal(size=(N_FEATURES, 7))
+    features = {f"train-{i:03d}": [rng.normal(size=N_FEATURES)] for i in range(90)}
+    maps = {p: np.exp(f[0] @ truth * 0.3) for p, f in features.items()}
+    check = leave_one_out(features, maps, grid, alpha=1e-8)
+    assert check["gap_closed_mean"] == pytest.approx(1.0, abs=1e-9)
+    assert check["gap_closed_median"] == pytest.approx(1.0, abs=1e-9)
+    # one patient more, least effortful at the origin
+    flat = np.full(7, 2.0)
+    flat[0] = 1.0
+    features["train-999"], maps["train-999"] = [rng.normal(size=N_FEATURES)], flat
+    with_gap = sum(int(np.argmin(m) != 0) for m in maps.values())
+    assert leave_one_out(features, maps, grid, alpha=1e-8)["patients"] == with_gap < 91
+    shared = {p: np.exp(np.arange(7.0)[::-1] * 0.1) for p in features}  # least at the end
+    same = leave_one_out(features, shared, grid, alpha=1.0)
+    assert same["population_mean"] == pytest.approx(1.0) == same["population_median"]
+    assert same["gap_closed_mean"] == pytest.approx(1.0) and same["patients"] == 91
+
+
+def test_leave_one_out_scores_the_population_centre_of_the_others() -> None:
+    """Two kinds of patient (least effort at point 1 or point 2, by hand): for one of the
+    first kind the others' mean map is least at point 2 when they are mostly the second
+    kind, and the share it closes is worked out by hand."""
+    grid = np.array([[0.0, 0.0, 0.0], [0.01, 0.0, 0.0], [0.0, 0.01, 0.0]])
+    a, b = np.array([3.0, 1.0, 2.0]), np.array([3.0, 2.5, 1.0])
+    ids = ["train-000"] + [f"train-{i:03d}" for i in range(1, 4)]
+    maps = {ids[0]: a, **{p: b for p in ids[1:]}}
+    features = {p: [np.full(N_FEATURES, float(i))] for i, p in enumerate(ids)}
+    check = leave_one_out(features, maps, grid, alpha=1e6)
+    # train-000's others are all b: least at point 2, closing (3 - 2) / (3 - 1) = 0.5 of
+    # its gap; each b patient's others are a, b, b: mean (3, 2, 4/3), least at point 2,
+    # closing all of its gap
+    assert check["population_mean"] == pytest.approx((0.5 + 3 * 1.0) / 4)
+    assert check["population_median"] == pytest.approx(1.0)
+    assert check["patients"] == 4
+
+
 @pytest.mark.parametrize(
     ("change", "message"),
-    [({"alpha": 0.0}, "alpha"), ({"grid": np.zeros((3, 3))}, "grid"), ({"features": {}}, "one")],
-)
+    [({"alpha": 0.0}, "alpha"), ({"grid": np.zeros((3, 3))}, "grid"),
+     ({"features": {}}, "fit_probe_model needs at least one patient's probes")],
+)  # fmt: skip
 def test_the_fit_refuses_bad_input(change, message) -> None:
     args = {
         "features": {"train-000": [np.ones(N_FEATURES)]},
@@ -128,6 +204,9 @@ def test_a_right_prediction_is_verified_and_held() -> None:
     ep = policy.last_episode
     probe, candidate = ep.dwells
     assert np.allclose(probe.center, env.action_map.project(POPULATION))
+    # 20 mm at the 20 mm/s rate limit: arrived after 1.0 s (seen at the next decision),
+    # then the 0.3 s settle
+    assert 1.3 - 1e-9 <= probe.started_s <= 1.4 + 1e-9
     assert probe.samples == 45  # probe_s 4.5 s of 0.1 s decisions
     assert candidate.samples == 20  # dwell_s 2 s
     # the grid point nearest the bowl's minimum, and it measured less than the probe
@@ -146,8 +225,10 @@ def test_a_wrong_prediction_is_refused_by_the_measurement() -> None:
     model = model_predicting(env, worst, POPULATION)
     final = play(env, ProbeAndVerify(env, model=model))
     assert np.allclose(final, env.action_map.project(POPULATION), atol=1e-9)
-    trusting = play(env, ProbeAndVerify(env, model=model, verify=False))
+    unverified = ProbeAndVerify(env, model=model, verify=False)
+    trusting = play(env, unverified)
     assert np.allclose(trusting, worst, atol=1e-9)
+    assert len(unverified.last_episode.dwells) == 1  # the probe only: no dwell to verify
     assert bowl(trusting) > bowl(final)
 
 
@@ -160,6 +241,45 @@ def test_candidates_keep_their_distance() -> None:
     near = [env.action_map.project(POPULATION), *found]
     gaps = [np.linalg.norm(a - b) for i, a in enumerate(near) for b in near[i + 1 :]]
     assert min(gaps) >= 0.015 - 1e-12
+
+
+def test_a_candidate_at_exactly_the_spacing_counts_and_ties_go_to_the_grid_order() -> None:
+    env = KnownLandscape(bowl)
+    edge = POPULATION + np.array([0.0, 0.01, 0.0])  # 0.01 m away, to rounding
+    model = skeleton_model(POPULATION, 4.5, [edge, [0.0, 0.05, 0.0]])
+    model["model"].update(
+        feature_mean=[0.0] * N_FEATURES, feature_scale=[1.0] * N_FEATURES,
+        weights=np.zeros((N_FEATURES, 2)).tolist(), log_effort_mean=[0.0, 1.0],
+    )  # fmt: skip
+    rows = rows_with(np.zeros(9), np.zeros((9, 3)))
+    assert np.allclose(ProbeAndVerify(env, model=model).predicted(rows), [edge])
+    level = model_predicting(env, edge, POPULATION)
+    level["model"]["log_effort_mean"] = [0.0] * len(level["model"]["grid_m"])
+    first = ProbeAndVerify(env, model=level, candidates=2, min_spacing_m=0.0).predicted(rows)
+    grid = np.asarray(level["model"]["grid_m"])
+    assert np.allclose(first, grid[:2])  # every point alike: the first two, in order
+
+
+def test_no_candidate_far_enough_leaves_the_population_centre() -> None:
+    env = KnownLandscape(bowl)
+    policy = ProbeAndVerify(env, model=model_predicting(env, MINIMUM, POPULATION),
+                            min_spacing_m=1.0)  # fmt: skip
+    assert policy.predicted(rows_with(np.zeros(9), np.zeros((9, 3)))).shape == (0, 3)
+    final = play(env, policy)
+    assert np.allclose(final, env.action_map.project(POPULATION), atol=1e-9)
+    assert len(policy.last_episode.dwells) == 1
+
+
+def test_probe_rows_follow_the_seed_and_refuse_a_session_shorter_than_the_probe() -> None:
+    env = RehabCircleV1Env(patients="validation-002", session_s=8.0)
+    policy = ProbeAndVerify(env, candidates=0)
+    one, again, other = (probe_rows(env, policy, s) for s in (3, 3, 4))
+    assert len(one) == len(again) == len(other) > 45
+    np.testing.assert_array_equal(np.asarray(one), np.asarray(again))
+    assert not np.array_equal(np.asarray(one), np.asarray(other))
+    short = RehabCircleV1Env(patients="validation-002", session_s=3.0)
+    with pytest.raises(ValueError, match=r"the session ended before the 4\.5 s probe did"):
+        probe_rows(short, ProbeAndVerify(short, candidates=0), 0)
 
 
 def test_the_policy_refuses_a_probe_the_model_was_not_fitted_on() -> None:
@@ -175,9 +295,10 @@ def test_load_says_what_is_missing(tmp_path) -> None:
     with pytest.raises(FileNotFoundError, match="probe-fit"):
         load_probe_model(tmp_path / "none.json")
     bad = tmp_path / "bad.json"
-    bad.write_text(json.dumps({"center_m": [0, 0, 0]}))
-    with pytest.raises(ValueError, match="not a probe model"):
-        load_probe_model(bad)
+    for data in ({"center_m": [0, 0, 0]}, {"model": {}}, {"population_center_m": [0, 0, 0]}):
+        bad.write_text(json.dumps(data))
+        with pytest.raises(ValueError, match="not a probe model"):
+            load_probe_model(bad)
 
 
 def test_the_committed_model_is_of_this_simulator_and_of_train_patients_only() -> None:
