@@ -150,14 +150,15 @@ def test_leave_one_out_scores_the_population_centre_of_the_others() -> None:
     """Two kinds of patient (least effort at point 1 or point 2, by hand): for one of the
     first kind the others' mean map is least at point 2 when they are mostly the second
     kind, and the share it closes is worked out by hand."""
-    grid = np.array([[0.0, 0.0, 0.0], [0.01, 0.0, 0.0], [0.0, 0.01, 0.0]])
-    a, b = np.array([3.0, 1.0, 2.0]), np.array([3.0, 2.5, 1.0])
+    # the origin is the grid's second point (the share is counted from it)
+    grid = np.array([[0.01, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.01, 0.0]])
+    a, b = np.array([1.0, 3.0, 2.0]), np.array([2.5, 3.0, 1.0])
     ids = ["train-000"] + [f"train-{i:03d}" for i in range(1, 4)]
     maps = {ids[0]: a, **{p: b for p in ids[1:]}}
     features = {p: [np.full(N_FEATURES, float(i))] for i, p in enumerate(ids)}
     check = leave_one_out(features, maps, grid, alpha=1e6)
-    # train-000's others are all b: least at point 2, closing (3 - 2) / (3 - 1) = 0.5 of
-    # its gap; each b patient's others are a, b, b: mean (3, 2, 4/3), least at point 2,
+    # train-000's others are all b: least at point 3, closing (3 - 2) / (3 - 1) = 0.5 of
+    # its gap; each b patient's others are a, b, b: mean (2, 3, 4/3), least at point 3,
     # closing all of its gap
     assert check["population_mean"] == pytest.approx((0.5 + 3 * 1.0) / 4)
     assert check["population_median"] == pytest.approx(1.0)
@@ -167,7 +168,7 @@ def test_leave_one_out_scores_the_population_centre_of_the_others() -> None:
 @pytest.mark.parametrize(
     ("change", "message"),
     [({"alpha": 0.0}, "alpha"), ({"grid": np.zeros((3, 3))}, "grid"),
-     ({"features": {}}, "fit_probe_model needs at least one patient's probes")],
+     ({"features": {}}, "^fit_probe_model needs at least one patient's probes$")],
 )  # fmt: skip
 def test_the_fit_refuses_bad_input(change, message) -> None:
     args = {
@@ -207,6 +208,9 @@ def test_a_right_prediction_is_verified_and_held() -> None:
     # 20 mm at the 20 mm/s rate limit: arrived after 1.0 s (seen at the next decision),
     # then the 0.3 s settle
     assert 1.3 - 1e-9 <= probe.started_s <= 1.4 + 1e-9
+    slower = ProbeAndVerify(env, model=model_predicting(env, MINIMUM, POPULATION), settle_s=0.6)
+    play(env, slower)
+    assert 1.6 - 1e-9 <= slower.last_episode.dwells[0].started_s <= 1.7 + 1e-9
     assert probe.samples == 45  # probe_s 4.5 s of 0.1 s decisions
     assert candidate.samples == 20  # dwell_s 2 s
     # the grid point nearest the bowl's minimum, and it measured less than the probe
