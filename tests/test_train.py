@@ -304,6 +304,71 @@ def test_a_resumed_run_keeps_its_record_and_replaces_only_a_worse_best(tmp_path)
     assert json.loads((out / "best" / "best.json").read_text()) == unbeatable
 
 
+def test_a_record_cut_short_while_saving_leaves_the_one_before(tmp_path, monkeypatch) -> None:
+    """SB3 writes the evaluation record with ``np.savez``; a write that stops part-way
+    (here the second evaluation's: half a file, then an interrupt) leaves the record
+    of the first evaluation whole under its name."""
+    import numpy as np
+
+    real = np.savez
+    calls = []
+
+    def cut_short(file, *args, **kwargs):  # type: ignore[no-untyped-def]
+        calls.append(file)
+        if len(calls) == 2:
+            Path(str(file) + ".npz").write_bytes(b"PK\x03\x04 half a record")
+            raise KeyboardInterrupt
+        return real(file, *args, **kwargs)
+
+    monkeypatch.setattr(np, "savez", cut_short)
+    cfg = TrainConfig.load(write(tmp_path, {**TINY, "total_timesteps": 128, "eval_freq": 32}))
+    with pytest.raises(KeyboardInterrupt):
+        train(cfg, tmp_path / "run", progress_bar=False, verbose=0)
+    monkeypatch.setattr(np, "savez", real)
+    record = np.load(tmp_path / "run" / "eval" / "evaluations.npz")
+    assert record["timesteps"].tolist() == [32] and record["results"].shape == (1, 8)
+
+
+def test_training_keeps_the_best_models_statistics_and_no_spurious_warning(tmp_path) -> None:
+    """The best model is saved with its VecNormalize statistics under the name loading
+    looks for; SB3's warning that the (batched) training env and the evaluation's
+    DummyVecEnv differ in type is not shown (the same transitions, tests/test_vector_env)."""
+    import warnings
+
+    cfg = TrainConfig.load(write(tmp_path, {**TINY, "total_timesteps": 64, "eval_freq": 32}))
+    train(cfg, tmp_path / "run", progress_bar=False, verbose=0)
+    # without normalisation the two envs are not both VecNormalize: SB3 would warn
+    bare = TrainConfig.load(write(tmp_path, {**TINY, "total_timesteps": 32, "eval_freq": 32,
+                                             "normalize": False}))  # fmt: skip
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        train(bare, tmp_path / "bare", progress_bar=False, verbose=0)
+    assert not [w for w in caught if "Training and eval env are not of the same" in str(w.message)]
+    best = tmp_path / "run" / "best"
+    assert (best / "best_model.zip").exists() and (best / "best_model_vecnormalize.pkl").exists()
+    assert json.loads((best / "best.json").read_text())["timesteps"] in (32, 64)
+
+
+@pytest.mark.parametrize("missing", ["best.json", "best_model.zip"])
+def test_a_best_model_without_its_record_is_replaced_by_the_next_evaluation(
+    tmp_path, missing
+) -> None:
+    """A ``best/`` without ``best.json`` (a run of an earlier release) or with a record
+    but no model: the resumed run's first evaluation is the best so far."""
+    cfg = TrainConfig.load(write(tmp_path, {**TINY, "total_timesteps": 64, "eval_freq": 32}))
+    out = tmp_path / "run"
+    train(cfg, out, progress_bar=False, verbose=0)
+    (out / "best" / "best.json").write_text(json.dumps({"timesteps": 32, "mean_reward": 1e9}))
+    (out / "best" / missing).unlink()
+    cfg.total_timesteps = 96
+    info = train(cfg, out, resume=True, progress_bar=False, verbose=0)
+    assert info["resumed_from"].endswith("model_64_steps.zip")
+    assert info["best_validation_reward"] is not None and info["best_validation_reward"] < 0
+    record = json.loads((out / "best" / "best.json").read_text())
+    assert record == {"timesteps": 96, "mean_reward": info["best_validation_reward"]}
+    assert (out / "best" / "best_model.zip").exists()
+
+
 @pytest.mark.slow
 def test_killed_training_resumes_from_its_latest_checkpoint(tmp_path) -> None:
     """Kill a training run after its first checkpoint, resume it, and let it finish."""
