@@ -174,6 +174,12 @@ class ProbeAndVerify(DwellingPolicy):
                 f"the model was fitted on {self.model['probe_s']} s probes; "
                 f"probe_s={probe_s} would give it other features"
             )
+        fitted = self.model.get("decision_s")
+        if fitted is not None and abs(float(fitted) - self.action_map.decision_s) > 1e-9:
+            raise ValueError(
+                f"the model was fitted on {fitted} s decisions; this env decides every "
+                f"{self.action_map.decision_s} s, which gives its probe other features"
+            )
         if candidates < 0:
             raise ValueError(f"candidates must be >= 0, got {candidates}")
         self.candidates = int(candidates)
@@ -241,10 +247,13 @@ def probe_rows(env: Any, policy: ProbeAndVerify, seed: int) -> list[NDArray[np.f
             raise ValueError(f"the session ended before the {policy.probe_s} s probe did")
 
 
-def skeleton_model(population_center: Any, probe_s: float, grid: Any) -> dict[str, Any]:
+def skeleton_model(
+    population_center: Any, probe_s: float, grid: Any, decision_s: float | None = None
+) -> dict[str, Any]:
     """A model without a fit: enough to play the probe (for :func:`probe_rows`)."""
     return {
         "probe_s": float(probe_s),
+        "decision_s": None if decision_s is None else float(decision_s),
         "population_center_m": [float(v) for v in population_center],
         "model": {"grid_m": np.asarray(grid, dtype=float).tolist()},
     }

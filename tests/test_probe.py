@@ -293,6 +293,13 @@ def test_the_policy_refuses_a_probe_the_model_was_not_fitted_on() -> None:
         ProbeAndVerify(env, model=model, probe_s=3.0)
     with pytest.raises(ValueError, match="candidates"):
         ProbeAndVerify(env, model=model, candidates=-1)
+    # the committed model was fitted at the contest's 0.1 s decisions
+    assert load_probe_model()["decision_s"] == pytest.approx(0.1)
+    slow = RehabCircleV1Env(patients="validation-000", decision_s=0.5)
+    with pytest.raises(
+        ValueError, match=r"fitted on 0\.1 s decisions; this env decides every 0\.5"
+    ):
+        ProbeAndVerify(slow)
 
 
 def test_load_says_what_is_missing(tmp_path) -> None:

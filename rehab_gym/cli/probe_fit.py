@@ -94,8 +94,10 @@ def run(args: argparse.Namespace) -> int:
     flat = {i: np.asarray(maps[i]["grid_effort"], dtype=float).ravel() for i in ids}
     population = load_population()["center_m"]
     features: dict[str, list] = {}
+    decision_s = None
     for pid in ids:
         env = RehabCircleV1Env(patients=pid)
+        decision_s = float(env.decision_s)
         policy = ProbeAndVerify(
             env, model=skeleton_model(population, args.probe_s, grid), candidates=0
         )
@@ -109,6 +111,7 @@ def run(args: argparse.Namespace) -> int:
     )
     result = {
         "probe_s": args.probe_s,
+        "decision_s": decision_s,
         "population_center_m": [float(v) for v in population],
         "patients": ids,
         "seeds": args.seeds,
