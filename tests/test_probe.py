@@ -360,7 +360,8 @@ def test_probe_fit_cli_writes_a_model_the_policy_plays(tmp_path, capsys) -> None
         (["--patients", "train-000,train-001"], "at least 3"),
         (["--alpha", "0"], "--alpha"),
         (["--probe-s", "0.5"], "--probe-s"),
-        (["--seeds", "a"], "seeds are integers"),
+        (["--seeds", "a"], "--seeds must be integers separated by commas"),
+        (["--seeds", "0,0"], "--seeds must be distinct"),
         (["--patients", "nobody"], "nobody"),
     ],
 )

@@ -20,6 +20,31 @@ def add_output_arguments(parser: argparse.ArgumentParser, *, plot: bool = True) 
         parser.add_argument("--plot", type=Path, metavar="PATH", help="write a figure (PNG)")
 
 
+def add_oracle_cache_argument(
+    parser: argparse.ArgumentParser,
+    help: str = "effort maps kept between runs (default: the committed table)",
+) -> None:
+    """``--oracle-cache FILE``: the ground-truth table to read and extend (by default
+    the committed one, ``DEFAULT_ORACLE_CACHE``)."""
+    from rehab_gym.agents.registry import DEFAULT_ORACLE_CACHE
+
+    parser.add_argument(
+        "--oracle-cache", type=Path, default=DEFAULT_ORACLE_CACHE, metavar="FILE", help=help
+    )
+
+
+def seed_list(text: str) -> list[int]:
+    """A ``--seeds`` value: distinct integers separated by commas (``ValueError``, which
+    the CLI reports in one line, otherwise)."""
+    try:
+        seeds = [int(s) for s in text.split(",")]
+    except ValueError:
+        raise ValueError(f"--seeds must be integers separated by commas, got {text!r}") from None
+    if len(set(seeds)) != len(seeds):
+        raise ValueError(f"--seeds must be distinct, got {text!r}")
+    return seeds
+
+
 def _float(text: str, *, allow_zero: bool) -> float:
     try:
         value = float(text)

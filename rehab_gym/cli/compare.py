@@ -19,7 +19,7 @@ import argparse
 import subprocess
 from pathlib import Path
 
-from rehab_gym.cli.common import emit_json, positive_float, warn
+from rehab_gym.cli.common import add_oracle_cache_argument, emit_json, positive_float, warn
 
 NAME = "compare"
 HELP = "evaluate policies (fixed, baseline, oracle, trained agents) on held-out patients"
@@ -69,12 +69,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="with --backend ray: the cluster to join (e.g. ray://head:10001 or auto); "
         "without it a local Ray on 127.0.0.1 is started and stopped",
     )
-    p.add_argument(
-        "--oracle-cache",
-        type=Path,
-        default=Path("models/oracles.json"),
-        metavar="FILE",
-        help="oracle circles kept between runs (default: the committed table; "
+    add_oracle_cache_argument(
+        p,
+        "oracle circles kept between runs (default: the committed table; "
         "missing patients are computed and added)",
     )
     p.add_argument("--out", type=Path, metavar="FILE", help="also write the JSON result here")

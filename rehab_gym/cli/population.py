@@ -15,7 +15,7 @@ import argparse
 import json
 from pathlib import Path
 
-from rehab_gym.cli.common import UserError, emit_json, table
+from rehab_gym.cli.common import UserError, add_oracle_cache_argument, emit_json, table
 
 NAME = "population"
 HELP = "the centre of least mean effort over the train patients (the population policy)"
@@ -26,10 +26,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
     p.add_argument("--patients", default="train", help="train, or train patient ids (comma list)")
     p.add_argument("--jobs", type=int, default=2, help="processes (default 2)")
-    p.add_argument(
-        "--oracle-cache", type=Path, default=Path("models/oracles.json"), metavar="FILE",
-        help="effort maps kept between runs (default: the committed table)",
-    )  # fmt: skip
+    add_oracle_cache_argument(p)
     p.add_argument(
         "--out", type=Path, default=POPULATION_FILE, metavar="FILE",
         help="where to write the centre (default: the committed population.json)",

@@ -16,34 +16,21 @@ import argparse
 import json
 from pathlib import Path
 
-from rehab_gym.cli.common import UserError, emit_json, table
+from rehab_gym.cli.common import UserError, add_oracle_cache_argument, emit_json, seed_list, table
 
 NAME = "probe-fit"
 HELP = "fit the probe policy's model (probe features to effort maps) on the train patients"
-
-
-def _seeds(text: str) -> list[int]:
-    try:
-        seeds = [int(s) for s in text.split(",") if s.strip()]
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"seeds are integers, got {text!r}") from None
-    if not seeds:
-        raise argparse.ArgumentTypeError("--seeds needs at least one seed")
-    return seeds
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     from rehab_gym.agents.probe import PROBE_MODEL_FILE
 
     p.add_argument("--patients", default="train", help="train, or train patient ids (comma list)")
-    p.add_argument("--seeds", type=_seeds, default=[0, 1, 2], help="probe sessions per patient")
+    p.add_argument("--seeds", default="0,1,2", help="probe sessions per patient (0,1,2)")
     p.add_argument("--probe-s", type=float, default=4.5, help="the probe's dwell, s (4.5)")
     p.add_argument("--alpha", type=float, default=30.0, help="ridge penalty (30)")
     p.add_argument("--jobs", type=int, default=2, help="processes for missing maps (2)")
-    p.add_argument(
-        "--oracle-cache", type=Path, default=Path("models/oracles.json"), metavar="FILE",
-        help="effort maps kept between runs (default: the committed table)",
-    )  # fmt: skip
+    add_oracle_cache_argument(p)
     p.add_argument(
         "--out", type=Path, default=PROBE_MODEL_FILE, metavar="FILE",
         help="where to write the model (default: the committed probe_v1.json)",
@@ -72,6 +59,7 @@ def run(args: argparse.Namespace) -> int:
 
     if args.jobs < 1:
         raise UserError(f"--jobs must be at least 1, got {args.jobs}")
+    seeds = seed_list(args.seeds)
     if not args.alpha > 0:
         raise UserError(f"--alpha must be > 0, got {args.alpha}")
     if not 1.0 <= args.probe_s <= 30.0:
@@ -101,20 +89,20 @@ def run(args: argparse.Namespace) -> int:
         policy = ProbeAndVerify(
             env, model=skeleton_model(population, args.probe_s, grid), candidates=0
         )
-        features[pid] = [probe_features(probe_rows(env, policy, s)) for s in args.seeds]
+        features[pid] = [probe_features(probe_rows(env, policy, s)) for s in seeds]
         env.close()
     model = fit_probe_model(features, flat, grid, args.alpha)
     check = leave_one_out(features, flat, grid, args.alpha)
     command = (
         f"rehab-gym probe-fit --patients {args.patients} --seeds "
-        f"{','.join(map(str, args.seeds))} --probe-s {args.probe_s:g} --alpha {args.alpha:g}"
+        f"{','.join(map(str, seeds))} --probe-s {args.probe_s:g} --alpha {args.alpha:g}"
     )
     result = {
         "probe_s": args.probe_s,
         "decision_s": decision_s,
         "population_center_m": [float(v) for v in population],
         "patients": ids,
-        "seeds": args.seeds,
+        "seeds": seeds,
         "leave_one_out": check,
         "simulator": simulator_hash("session"),
         "command": command,
@@ -128,7 +116,7 @@ def run(args: argparse.Namespace) -> int:
         print(
             table(
                 [
-                    ("patients x probes", f"{len(ids)} x {len(args.seeds)}"),
+                    ("patients x probes", f"{len(ids)} x {len(seeds)}"),
                     ("probe", f"{args.probe_s:g} s at the population centre"),
                     ("leave-one-out: map gap closed, mean", f"{check['gap_closed_mean']:+.3f}"),
                     ("  median", f"{check['gap_closed_median']:+.3f}"),

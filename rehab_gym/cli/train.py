@@ -12,7 +12,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from rehab_gym.cli.common import emit_json, table
+from rehab_gym.cli.common import emit_json, seed_list, table
 
 NAME = "train"
 HELP = "train an SB3 agent (PPO, SAC, ...) from configs/<name>.yaml"
@@ -106,13 +106,5 @@ def _reward(value: float | None) -> str:
 
 
 def _seeds(text: str | None) -> list[int] | None:
-    """``--seeds``: distinct integers separated by commas."""
-    if text is None:
-        return None
-    try:
-        seeds = [int(s) for s in text.split(",")]
-    except ValueError:
-        raise ValueError(f"--seeds must be integers separated by commas, got {text!r}") from None
-    if len(set(seeds)) != len(seeds):
-        raise ValueError(f"--seeds must be distinct, got {text!r}")
-    return seeds
+    """``--seeds``: distinct integers separated by commas (:func:`seed_list`)."""
+    return None if text is None else seed_list(text)
