@@ -12,15 +12,15 @@ to find out which of them this patient resembles.
    slope of the patient's effort. The features are, for each of the 8 channels and
    N_EMG, a least-squares fit of ``log(EMG)`` to ``1 + tip position`` over the probe's
    decisions (the level and the three slopes: 36 numbers; :func:`probe_features`).
-2. **Predict**: a ridge regression, fitted on the ``train`` patients
-   (:func:`fit_probe_model`), maps the features to the patient's whole ground-truth
+2. **Predict**: a kernel ridge regression (or a linear one), fitted on the ``train``
+   patients (:func:`fit_probe_model`), maps the features to the patient's whole ground-truth
    effort map (the logarithm of the effort at each of the centre region's grid points;
    the maps of ``rehab-gym population``). The ``candidates`` grid points of least
    predicted effort, at least ``min_spacing_m`` apart, are the centres to try.
 3. **Verify**: dwell on each candidate (``dwell_s``) and hold, for the rest of the
-   session, the centre of least measured N_EMG among the population centre and the
-   candidates. A prediction that is wrong for this patient so costs one dwell, not the
-   session.
+   session, the candidate of least measured N_EMG, unless the population centre's probe
+   measured clearly less (by ``margin``). A prediction that is wrong for this patient
+   so costs one dwell, not the session.
 
 The model is a JSON file (by default the committed ``rehab_gym/data/probe_v1.json``,
 written by ``rehab-gym probe-fit``), tied to the simulator's physics by its hash. Only
@@ -33,12 +33,14 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 import rehab_gym
+from rehab_gym.agents.compare import MIN_GAP_FRACTION
 from rehab_gym.agents.dwelling import DwellEpisode, DwellingPolicy
 from rehab_gym.agents.episodes import N_EMG, TIP, TIP_SCALE
 
@@ -77,19 +79,32 @@ def probe_features(rows: Any) -> NDArray[np.float64]:
     return np.r_[coef[0], coef[1:].ravel() * 0.01]
 
 
+#: the regressions :func:`fit_probe_model` offers
+MODEL_KINDS = ("ridge", "kernel")
+
+
 def fit_probe_model(
     features: dict[str, list[NDArray[np.float64]]],
     maps: dict[str, NDArray[np.float64]],
     grid: NDArray[np.float64],
     alpha: float,
+    kind: str = "ridge",
+    gamma: float = 0.3,
 ) -> dict[str, Any]:
-    """The ridge regression from probe features to log effort maps.
+    """The regression from probe features to log effort maps, on standardised features.
 
     Args:
         features: per patient, the features of one or more probes (seeds).
         maps: per patient, the ground-truth effort at each grid point (flat).
         grid: the grid points (n, 3), m, in the maps' order.
-        alpha: the ridge penalty, on standardised features.
+        alpha: the penalty.
+        kind: ``"ridge"``, a linear map (its weights are the model); or ``"kernel"``,
+            kernel ridge regression with the Gaussian kernel
+            ``exp(-gamma * |z - z'|^2 / N_FEATURES)`` (scikit-learn's ``KernelRidge``),
+            whose model is its training set: the standardised features of every probe,
+            the patient each is of, and the patients' log maps. Either predicts the
+            train patients' mean log map for a probe unlike any of theirs.
+        gamma: the kernel's width, per standardised feature (``"kernel"`` only).
 
     Returns the model's arrays as lists (the JSON file's ``model`` entry).
     """
@@ -97,32 +112,72 @@ def fit_probe_model(
         raise ValueError("fit_probe_model needs at least one patient's probes")
     if not alpha > 0:
         raise ValueError(f"alpha must be > 0, got {alpha}")
+    if kind not in MODEL_KINDS:
+        raise ValueError(f"kind must be one of {', '.join(MODEL_KINDS)}, got {kind!r}")
+    if kind == "kernel" and not gamma > 0:
+        raise ValueError(f"gamma must be > 0, got {gamma}")
     ids = sorted(features)
     x = np.concatenate([np.asarray(features[p], dtype=float) for p in ids])
-    y = np.concatenate([[np.log(np.asarray(maps[p], dtype=float))] * len(features[p]) for p in ids])
-    if y.shape[1] != len(grid):
-        raise ValueError(f"the maps have {y.shape[1]} points, the grid {len(grid)}")
+    log_maps = np.array([np.log(np.asarray(maps[p], dtype=float)) for p in ids])
+    if log_maps.shape[1] != len(grid):
+        raise ValueError(f"the maps have {log_maps.shape[1]} points, the grid {len(grid)}")
+    of = np.concatenate([[i] * len(features[p]) for i, p in enumerate(ids)]).astype(int)
+    y = log_maps[of]
     mean, scale = x.mean(axis=0), x.std(axis=0)
     scale = np.where(scale > 0, scale, 1.0)
     z = (x - mean) / scale
     y_mean = y.mean(axis=0)
-    weights = np.linalg.solve(z.T @ z + alpha * np.eye(z.shape[1]), z.T @ (y - y_mean))
-    return {
+    common = {
+        "kind": kind,
         "feature_mean": mean.tolist(),
         "feature_scale": scale.tolist(),
-        "weights": weights.tolist(),
         "log_effort_mean": y_mean.tolist(),
         "grid_m": np.asarray(grid, dtype=float).tolist(),
         "alpha": float(alpha),
     }
+    if kind == "kernel":
+        return {
+            **common,
+            "gamma": float(gamma),
+            "train_features": z.tolist(),
+            "train_patient": of.tolist(),
+            "train_log_effort": log_maps.tolist(),
+        }
+    weights = np.linalg.solve(z.T @ z + alpha * np.eye(z.shape[1]), z.T @ (y - y_mean))
+    return {**common, "weights": weights.tolist()}
+
+
+def probe_predictor(model: dict[str, Any]) -> Callable[[Any], NDArray[np.float64]]:
+    """The function from one probe's features to the predicted log effort at each grid
+    point of ``model`` (a kernel model is fitted once, here, from its training set)."""
+    mean = np.asarray(model["feature_mean"], dtype=float)
+    scale = np.asarray(model["feature_scale"], dtype=float)
+    y_mean = np.asarray(model["log_effort_mean"], dtype=float)
+    kind = model.get("kind", "ridge")  # models written before kernels were offered
+    if kind == "ridge":
+        weights = np.asarray(model["weights"], dtype=float)
+        return lambda f: np.asarray(((np.asarray(f, dtype=float) - mean) / scale) @ weights + y_mean)
+    if kind != "kernel":
+        raise ValueError(f"unknown probe model kind {kind!r}; choose from {', '.join(MODEL_KINDS)}")
+    from sklearn.kernel_ridge import KernelRidge
+
+    z = np.asarray(model["train_features"], dtype=float)
+    y = np.asarray(model["train_log_effort"], dtype=float)[np.asarray(model["train_patient"])]
+    fit = KernelRidge(
+        alpha=float(model["alpha"]), kernel="rbf", gamma=float(model["gamma"]) / z.shape[1]
+    ).fit(z, y - y_mean)
+
+    def predict(f: Any) -> NDArray[np.float64]:
+        zf = ((np.asarray(f, dtype=float) - mean) / scale).reshape(1, -1)
+        return np.asarray(fit.predict(zf)[0] + y_mean)
+
+    return predict
 
 
 def predict_log_effort(model: dict[str, Any], features: Any) -> NDArray[np.float64]:
-    """The predicted log effort at each grid point of ``model`` for one probe."""
-    z = (np.asarray(features, dtype=float) - np.asarray(model["feature_mean"])) / np.asarray(
-        model["feature_scale"]
-    )
-    return np.asarray(z @ np.asarray(model["weights"]) + np.asarray(model["log_effort_mean"]))
+    """The predicted log effort at each grid point of ``model`` for one probe (for many,
+    :func:`probe_predictor` fits a kernel model once)."""
+    return probe_predictor(model)(features)
 
 
 def load_probe_model(path: Path | None = None) -> dict[str, Any]:
@@ -151,6 +206,12 @@ class ProbeAndVerify(DwellingPolicy):
         min_spacing_m: least distance between two candidates, and from the population
             centre.
         settle_s, dwell_s: the dwell cycle's (:class:`DwellingPolicy`) for the candidates.
+        verify: dwell on the candidates; without, hold the first candidate after the probe.
+        margin: how much less N_EMG (a share of the best candidate's) the probe must have
+            measured for the policy to go back to the population centre. A 2 s dwell's
+            N_EMG is noisy, and the prediction is right more often than a small measured
+            difference: 0.05 was chosen on the train patients (each played with a model
+            fitted without it) and the validation patients (README).
     """
 
     name = "ProbeAndVerify"
@@ -165,6 +226,7 @@ class ProbeAndVerify(DwellingPolicy):
         settle_s: float = 0.3,
         dwell_s: float = 2.0,
         verify: bool = True,
+        margin: float = 0.05,
     ) -> None:
         super().__init__(env_or_map, settle_s=settle_s, dwell_s=dwell_s)
         self.model = load_probe_model() if model is None else model
@@ -184,10 +246,14 @@ class ProbeAndVerify(DwellingPolicy):
             raise ValueError(f"candidates must be >= 0, got {candidates}")
         self.candidates = int(candidates)
         self.verify = bool(verify)
+        if not margin >= 0:
+            raise ValueError(f"margin must be >= 0, got {margin}")
+        self.margin = float(margin)
         self.min_spacing_m = float(min_spacing_m)
         self.population = self.action_map.project(
             np.asarray(self.model["population_center_m"], dtype=float)
         )
+        self._predict = probe_predictor(self.model["model"]) if self.candidates else None
         grid = np.asarray(self.model["model"]["grid_m"], dtype=float)
         # the grid's points as the env can command them (the region may differ in a bit)
         self._grid = np.array([self.action_map.project(g) for g in grid])
@@ -206,7 +272,8 @@ class ProbeAndVerify(DwellingPolicy):
 
     def predicted(self, rows: Any) -> NDArray[np.float64]:
         """The candidate centres (k, 3) a probe's rows give, best predicted first."""
-        score = predict_log_effort(self.model["model"], probe_features(rows))
+        assert self._predict is not None, "a policy without candidates predicts nothing"
+        score = self._predict(probe_features(rows))
         chosen: list[NDArray[np.float64]] = []
         for i in np.argsort(score, kind="stable"):
             c = self._grid[i]
@@ -228,8 +295,13 @@ class ProbeAndVerify(DwellingPolicy):
     def final_center(self, ep: DwellEpisode) -> NDArray[np.float64]:
         if not self.verify and ep.extra["predicted"]:
             return np.asarray(ep.extra["predicted"][0], dtype=float)
-        best = min(ep.dwells, key=lambda d: d.n_emg)
-        return np.asarray(best.center, dtype=float)
+        probe, *tried = ep.dwells
+        if not tried:
+            return np.asarray(probe.center, dtype=float)
+        best = min(tried, key=lambda d: d.n_emg)
+        # the population centre only if it measured clearly less than the best candidate
+        back = probe.n_emg * (1.0 + self.margin) < best.n_emg
+        return np.asarray(probe.center if back else best.center, dtype=float)
 
 
 def probe_rows(env: Any, policy: ProbeAndVerify, seed: int) -> list[NDArray[np.float64]]:
@@ -264,24 +336,30 @@ def leave_one_out(
     maps: dict[str, NDArray[np.float64]],
     grid: NDArray[np.float64],
     alpha: float,
+    kind: str = "ridge",
+    gamma: float = 0.3,
 ) -> dict[str, float]:
     """A leave-one-patient-out check of the fit: for each patient, the model fitted on
     the others predicts its map from each of its probes, and the share of its map's gap
     (the grid point nearest the origin to its least effort) closed by the best predicted
-    point is recorded; beside it, the same share for the others' population centre."""
+    point is recorded; beside it, the same share for the others' population centre. A
+    patient whose map saves less than ``compare``'s :data:`MIN_GAP_FRACTION` of the
+    origin's effort is left out, as ``compare`` leaves out its ``gap_closed``."""
     ids = sorted(features)
     origin = int(np.argmin(np.linalg.norm(np.asarray(grid), axis=1)))
     closed, population = [], []
     for pid in ids:
         others = [q for q in ids if q != pid]
-        model = fit_probe_model({q: features[q] for q in others}, maps, grid, alpha)
+        predict = probe_predictor(
+            fit_probe_model({q: features[q] for q in others}, maps, grid, alpha, kind, gamma)
+        )
         pop = int(np.argmin(np.mean([maps[q] for q in others], axis=0)))
         effort = np.asarray(maps[pid], dtype=float)
         gap = effort[origin] - effort.min()
-        if gap <= 0:
-            continue  # the origin is this patient's least effort: nothing to close
+        if not gap >= MIN_GAP_FRACTION * effort[origin]:
+            continue  # next to nothing to close: compare leaves such a patient out too
         for x in features[pid]:
-            best = int(np.argmin(predict_log_effort(model, x)))
+            best = int(np.argmin(predict(x)))
             closed.append((effort[origin] - effort[best]) / gap)
         population.append((effort[origin] - effort[pop]) / gap)
     return {

@@ -122,6 +122,61 @@ def test_the_fit_is_ridge_on_standardised_features() -> None:
     assert np.all(np.isfinite(model["weights"])) and np.allclose(model["weights"][3], 0.0)
 
 
+def test_the_kernel_model_learns_what_no_linear_map_can() -> None:
+    """Two kinds of patient in an exclusive-or pattern of two features: least effort at
+    point 0 when the features' signs agree, at point 1 when they differ. No linear map of
+    the features tells them apart (the linear ridge predicts every probe alike, to the
+    mean map); the kernel model does, and a probe unlike any of the train patients' is
+    predicted the mean map."""
+    rng = np.random.default_rng(6)
+    grid = rng.uniform(-0.02, 0.02, (2, 3))
+    features, maps = {}, {}
+    for i, (a, b) in enumerate([(1, 1), (-1, -1), (1, -1), (-1, 1)] * 10):
+        f = np.zeros(N_FEATURES)  # the others constant: standardised, they are 0
+        f[:2] = np.add((a, b), rng.normal(0.0, 0.05, 2))
+        features[f"train-{i:03d}"] = [f]
+        maps[f"train-{i:03d}"] = np.exp([0.0, 1.0] if a == b else [1.0, 0.0])
+    kernel = fit_probe_model(features, maps, grid, alpha=0.1, kind="kernel", gamma=20.0)
+    linear = fit_probe_model(features, maps, grid, alpha=0.1)
+    for signs, best in (((1, 1), 0), ((-1, -1), 0), ((1, -1), 1), ((-1, 1), 1)):
+        probe = np.zeros(N_FEATURES)
+        probe[:2] = signs
+        k = predict_log_effort(kernel, probe)
+        assert int(np.argmin(k)) == best and abs(k[0] - k[1]) > 0.5
+        lin = predict_log_effort(linear, probe)
+        assert abs(lin[0] - lin[1]) < 0.2
+    far = np.full(N_FEATURES, 40.0)
+    np.testing.assert_allclose(predict_log_effort(kernel, far), [0.5, 0.5], atol=1e-9)
+
+
+def test_the_kernel_is_gaussian_in_the_standardised_features_over_their_number() -> None:
+    """Two train probes, a known answer by hand. Standardised, they are -1 and +1 in every
+    feature: their squared distance is 4 N_FEATURES, so the kernel between them is
+    k = exp(-4 gamma). Their log maps are 1 and 3 (mean 2), so the dual weights solve
+    [[1 + alpha, k], [k, 1 + alpha]] c = (-1, 1): c = (-c0, c0), c0 = 1 / (1 + alpha - k).
+    A probe at the features' mean is as near to both: it is predicted the mean, 2; a
+    probe equal to the second is predicted 2 + c0 (1 - k)."""
+    grid = np.zeros((1, 3))
+    features = {"train-000": [np.zeros(N_FEATURES)], "train-001": [np.full(N_FEATURES, 2.0)]}
+    maps = {"train-000": np.exp([1.0]), "train-001": np.exp([3.0])}
+    alpha, gamma = 0.5, 0.2
+    model = fit_probe_model(features, maps, grid, alpha, kind="kernel", gamma=gamma)
+    k = np.exp(-4 * gamma)
+    c = 1.0 / (1 + alpha - k)  # the second probe's dual weight; the first's is -c
+    assert predict_log_effort(model, np.ones(N_FEATURES))[0] == pytest.approx(2.0)
+    at_second = 2.0 + c * (1 - k)  # mean + c k(x, second) - c k(x, first)
+    assert predict_log_effort(model, np.full(N_FEATURES, 2.0))[0] == pytest.approx(at_second)
+    assert model["kind"] == "kernel" and model["gamma"] == gamma and model["alpha"] == alpha
+    assert np.asarray(model["train_features"]).shape == (2, N_FEATURES)
+
+
+def test_a_model_of_an_unknown_kind_is_refused() -> None:
+    model = {"kind": "forest", "feature_mean": [0.0], "feature_scale": [1.0],
+             "log_effort_mean": [0.0]}  # fmt: skip
+    with pytest.raises(ValueError, match="unknown probe model kind 'forest'"):
+        predict_log_effort(model, [0.0])
+
+
 def test_leave_one_out_of_an_exact_map_closes_every_gap() -> None:
     """Maps an exact function of the features: each held-out patient's best point is
     predicted, so every gap is closed; a patient least effortful at the origin has no
@@ -168,7 +223,9 @@ def test_leave_one_out_scores_the_population_centre_of_the_others() -> None:
 @pytest.mark.parametrize(
     ("change", "message"),
     [({"alpha": 0.0}, "alpha"), ({"grid": np.zeros((3, 3))}, "grid"),
-     ({"features": {}}, "^fit_probe_model needs at least one patient's probes$")],
+     ({"features": {}}, "^fit_probe_model needs at least one patient's probes$"),
+     ({"kind": "forest"}, "kind must be one of ridge, kernel, got 'forest'"),
+     ({"kind": "kernel", "gamma": 0.0}, "gamma must be > 0")],
 )  # fmt: skip
 def test_the_fit_refuses_bad_input(change, message) -> None:
     args = {
@@ -236,6 +293,30 @@ def test_a_wrong_prediction_is_refused_by_the_measurement() -> None:
     assert bowl(trusting) > bowl(final)
 
 
+@pytest.mark.parametrize(
+    ("worse", "margin", "held"),
+    [(0.03, 0.05, "candidate"), (0.03, 0.0, "population"), (0.10, 0.05, "population"),
+     (0.03, 0.02, "population"), (-0.01, 0.0, "candidate")],
+)  # fmt: skip
+def test_the_population_centre_is_taken_back_only_when_it_measured_clearly_less(
+    worse, margin, held
+) -> None:
+    """A plateau, noise-free: N_EMG 1.0 at the population centre, 1 + ``worse`` elsewhere.
+    The candidate is left for the population centre only when it measured more than
+    ``1 + margin`` times the probe's."""
+    env = KnownLandscape(
+        lambda c: 1.0 + worse * (np.linalg.norm(c - env.action_map.project(POPULATION)) > 0.005),
+        noise=0.0,
+    )
+    policy = ProbeAndVerify(env, model=model_predicting(env, MINIMUM, POPULATION), margin=margin)
+    final = play(env, policy)
+    probe, candidate = policy.last_episode.dwells
+    assert probe.n_emg == pytest.approx(1.0) and candidate.n_emg == pytest.approx(1.0 + worse)
+    expected = probe.center if held == "population" else candidate.center
+    assert np.allclose(final, expected, atol=1e-9)
+    assert not np.allclose(probe.center, candidate.center)
+
+
 def test_candidates_keep_their_distance() -> None:
     env = KnownLandscape(bowl)
     policy = ProbeAndVerify(env, model=model_predicting(env, MINIMUM, POPULATION),
@@ -293,6 +374,8 @@ def test_the_policy_refuses_a_probe_the_model_was_not_fitted_on() -> None:
         ProbeAndVerify(env, model=model, probe_s=3.0)
     with pytest.raises(ValueError, match="candidates"):
         ProbeAndVerify(env, model=model, candidates=-1)
+    with pytest.raises(ValueError, match=r"margin must be >= 0, got -0\.1"):
+        ProbeAndVerify(env, model=model, margin=-0.1)
     # the committed model was fitted at the contest's 0.1 s decisions
     assert load_probe_model()["decision_s"] == pytest.approx(0.1)
     slow = RehabCircleV1Env(patients="validation-000", decision_s=0.5)
@@ -320,7 +403,15 @@ def test_the_committed_model_is_of_this_simulator_and_of_train_patients_only() -
     assert data["simulator"] == simulator_hash("session")
     assert data["patients"] and all(p.startswith("train-") for p in data["patients"])
     assert np.allclose(data["population_center_m"], load_population()["center_m"])
-    assert np.asarray(data["model"]["weights"]).shape == (N_FEATURES, 225)
+    model = data["model"]
+    assert model["kind"] == "kernel"
+    probes = len(data["patients"]) * len(data["seeds"])
+    assert np.asarray(model["train_features"]).shape == (probes, N_FEATURES)
+    assert np.asarray(model["train_log_effort"]).shape == (len(data["patients"]), 225)
+    # each probe is of its patient: the seeds' probes one patient after the other
+    np.testing.assert_array_equal(
+        model["train_patient"], np.repeat(np.arange(len(data["patients"])), len(data["seeds"]))
+    )
 
 
 def test_on_the_real_env_it_probes_then_holds_one_of_its_two_centres() -> None:
@@ -337,17 +428,21 @@ def test_on_the_real_env_it_probes_then_holds_one_of_its_two_centres() -> None:
     assert np.allclose(info["center_m"], min(ep.dwells, key=lambda d: d.n_emg).center)
 
 
-def test_probe_fit_cli_writes_a_model_the_policy_plays(tmp_path, capsys) -> None:
+@pytest.mark.parametrize(("kind", "alpha"), [("kernel", 1.0), ("ridge", 30.0)])
+def test_probe_fit_cli_writes_a_model_the_policy_plays(tmp_path, capsys, kind, alpha) -> None:
     cache = tmp_path / "oracles.json"
     shutil.copy(ROOT / "models" / "oracles.json", cache)
     out = tmp_path / "probe.json"
     argv = ["probe-fit", "--patients", "train-000,train-001,train-002", "--seeds", "0",
             "--oracle-cache", str(cache), "--out", str(out), "--json"]  # fmt: skip
-    assert main(argv) == 0
+    assert main([*argv, "--model", kind] if kind == "ridge" else argv) == 0
     printed = json.loads(capsys.readouterr().out)
     assert printed["patients"] == ["train-000", "train-001", "train-002"]
     assert "model" not in printed and 0 < printed["leave_one_out"]["patients"] <= 3
+    assert f"--model {kind} --alpha {alpha:g}" in printed["command"]
     model = load_probe_model(out)
+    assert model["model"]["kind"] == kind and model["model"]["alpha"] == alpha
+    assert ("weights" in model["model"]) == (kind == "ridge")
     env = RehabCircleV1Env(patients="validation-001", session_s=8.0)
     centre = np.asarray(play(env, ProbeAndVerify(env, model=model)))
     assert env.action_map.region.contains(centre)
@@ -359,6 +454,8 @@ def test_probe_fit_cli_writes_a_model_the_policy_plays(tmp_path, capsys) -> None
         (["--patients", "validation-000,train-001,train-002"], "train patients only"),
         (["--patients", "train-000,train-001"], "at least 3"),
         (["--alpha", "0"], "--alpha"),
+        (["--gamma", "-1"], "--gamma must be > 0"),
+        (["--model", "forest"], "invalid choice: 'forest'"),
         (["--probe-s", "0.5"], "--probe-s"),
         (["--seeds", "a"], "--seeds must be integers separated by commas"),
         (["--seeds", "0,0"], "--seeds must be distinct"),
@@ -387,7 +484,9 @@ def test_probe_fit_reproduces_the_committed_model(tmp_path) -> None:
     assert main([*argv, "--oracle-cache", str(cache), "--out", str(out)]) == 0
     again = load_probe_model(out)
     assert again["patients"] == committed["patients"] and again["seeds"] == committed["seeds"]
-    for key in ("weights", "feature_mean", "feature_scale", "log_effort_mean", "grid_m"):
+    assert again["model"]["kind"] == committed["model"]["kind"] == "kernel"
+    for key in ("train_features", "train_patient", "train_log_effort", "feature_mean",
+                "feature_scale", "log_effort_mean", "grid_m", "alpha", "gamma"):  # fmt: skip
         np.testing.assert_allclose(again["model"][key], committed["model"][key], rtol=1e-9,
                                    atol=1e-12, err_msg=key)  # fmt: skip
     assert again["leave_one_out"] == pytest.approx(committed["leave_one_out"], rel=1e-9)

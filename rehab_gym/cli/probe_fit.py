@@ -2,8 +2,8 @@
 
 Plays the probe of ``ProbeAndVerify`` (travel to the population centre, dwell
 ``--probe-s``) on every ``train`` patient, ``--seeds`` sessions each, computes the
-features of each probe and fits the ridge regression from them to the patients'
-ground-truth effort maps (the maps of ``rehab-gym population``, from the oracle cache).
+features of each probe and fits the regression (``--model``: kernel ridge, by default,
+or linear ridge) from them to the patients' ground-truth effort maps (the maps of ``rehab-gym population``, from the oracle cache).
 Only train patients may be used. Writes the model as JSON (by default the committed
 ``rehab_gym/data/probe_v1.json``), with a leave-one-patient-out check: the share of
 each held-out patient's map gap (origin to least effort) that the best predicted
@@ -20,15 +20,31 @@ from rehab_gym.cli.common import UserError, add_oracle_cache_argument, emit_json
 
 NAME = "probe-fit"
 HELP = "fit the probe policy's model (probe features to effort maps) on the train patients"
+#: the penalty of each kind of model, chosen by the leave-one-out check (README)
+DEFAULT_ALPHA = {"kernel": 1.0, "ridge": 30.0}
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     from rehab_gym.agents.probe import PROBE_MODEL_FILE
 
     p.add_argument("--patients", default="train", help="train, or train patient ids (comma list)")
-    p.add_argument("--seeds", default="0,1,2", help="probe sessions per patient (0,1,2)")
+    p.add_argument(
+        "--seeds", default="0,1,2,3,4,5", help="probe sessions per patient (0,1,2,3,4,5)"
+    )
     p.add_argument("--probe-s", type=float, default=4.5, help="the probe's dwell, s (4.5)")
-    p.add_argument("--alpha", type=float, default=30.0, help="ridge penalty (30)")
+    p.add_argument(
+        "--model", choices=("kernel", "ridge"), default="kernel",
+        help="kernel ridge with a Gaussian kernel (default), or linear ridge",
+    )  # fmt: skip
+    p.add_argument(
+        "--alpha", type=float, default=None,
+        help=f"the penalty (default {DEFAULT_ALPHA['kernel']:g} for kernel, "
+        f"{DEFAULT_ALPHA['ridge']:g} for ridge)",
+    )  # fmt: skip
+    p.add_argument(
+        "--gamma", type=float, default=0.3,
+        help="the kernel's width per standardised feature (0.3; kernel only)",
+    )  # fmt: skip
     p.add_argument("--jobs", type=int, default=2, help="processes for missing maps (2)")
     add_oracle_cache_argument(p)
     p.add_argument(
@@ -60,8 +76,12 @@ def run(args: argparse.Namespace) -> int:
     if args.jobs < 1:
         raise UserError(f"--jobs must be at least 1, got {args.jobs}")
     seeds = seed_list(args.seeds)
+    if args.alpha is None:
+        args.alpha = DEFAULT_ALPHA[args.model]
     if not args.alpha > 0:
         raise UserError(f"--alpha must be > 0, got {args.alpha}")
+    if not args.gamma > 0:
+        raise UserError(f"--gamma must be > 0, got {args.gamma}")
     if not 1.0 <= args.probe_s <= 30.0:
         raise UserError(f"--probe-s must be 1-30 s, got {args.probe_s}")
     try:
@@ -91,11 +111,13 @@ def run(args: argparse.Namespace) -> int:
         )
         features[pid] = [probe_features(probe_rows(env, policy, s)) for s in seeds]
         env.close()
-    model = fit_probe_model(features, flat, grid, args.alpha)
-    check = leave_one_out(features, flat, grid, args.alpha)
+    fit = {"alpha": args.alpha, "kind": args.model, "gamma": args.gamma}
+    model = fit_probe_model(features, flat, grid, **fit)
+    check = leave_one_out(features, flat, grid, **fit)
     command = (
         f"rehab-gym probe-fit --patients {args.patients} --seeds "
-        f"{','.join(map(str, seeds))} --probe-s {args.probe_s:g} --alpha {args.alpha:g}"
+        f"{','.join(map(str, seeds))} --probe-s {args.probe_s:g} --model {args.model} "
+        f"--alpha {args.alpha:g}" + (f" --gamma {args.gamma:g}" if args.model == "kernel" else "")
     )
     result = {
         "probe_s": args.probe_s,
@@ -118,6 +140,8 @@ def run(args: argparse.Namespace) -> int:
                 [
                     ("patients x probes", f"{len(ids)} x {len(seeds)}"),
                     ("probe", f"{args.probe_s:g} s at the population centre"),
+                    ("model", f"{args.model}, penalty {args.alpha:g}"
+                     + (f", width {args.gamma:g}" if args.model == "kernel" else "")),
                     ("leave-one-out: map gap closed, mean", f"{check['gap_closed_mean']:+.3f}"),
                     ("  median", f"{check['gap_closed_median']:+.3f}"),
                     ("  the population centre's mean", f"{check['population_mean']:+.3f}"),
