@@ -32,8 +32,8 @@ This is an addition beside the paper's method, not part of it.
 from __future__ import annotations
 
 import json
-from pathlib import Path
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -156,9 +156,12 @@ def probe_predictor(model: dict[str, Any]) -> Callable[[Any], NDArray[np.float64
     kind = model.get("kind", "ridge")  # models written before kernels were offered
     if kind == "ridge":
         weights = np.asarray(model["weights"], dtype=float)
-        return lambda f: np.asarray(((np.asarray(f, dtype=float) - mean) / scale) @ weights + y_mean)
+        return lambda f: np.asarray(
+            ((np.asarray(f, dtype=float) - mean) / scale) @ weights + y_mean
+        )
     if kind != "kernel":
-        raise ValueError(f"unknown probe model kind {kind!r}; choose from {', '.join(MODEL_KINDS)}")
+        choices = ", ".join(MODEL_KINDS)
+        raise ValueError(f"unknown probe model kind {kind!r}; choose from {choices}")
     from sklearn.kernel_ridge import KernelRidge
 
     z = np.asarray(model["train_features"], dtype=float)
@@ -368,4 +371,77 @@ def leave_one_out(
         "population_mean": float(np.mean(population)),
         "population_median": float(np.median(population)),
         "patients": len(population),
+    }
+
+
+def _held_out_session(args: tuple[Any, ...]) -> tuple[float, float, float]:
+    """One train patient's sessions for :func:`leave_one_out_sessions`: the fixed
+    circle's, the population centre's and the probe policy's (its model fitted without
+    the patient) ground-truth session effort."""
+    from rehab_gym.agents.evaluate import run_episode
+    from rehab_gym.agents.policies import FixedCircle, PopulationCircle
+    from rehab_gym.envs.rehab_circle_v1 import RehabCircleV1Env
+
+    patient, seed, model, kwargs = args
+    env = RehabCircleV1Env(patients=patient)
+    try:
+        policies = (FixedCircle(env), PopulationCircle(env, model["population_center_m"]),
+                    ProbeAndVerify(env, model=model, **kwargs))  # fmt: skip
+        return tuple(run_episode(env, p, seed)[0].effort_truth for p in policies)  # type: ignore[return-value]
+    finally:
+        env.close()
+
+
+def leave_one_out_sessions(
+    patients: list[Any],
+    features: dict[str, list[NDArray[np.float64]]],
+    maps: dict[str, NDArray[np.float64]],
+    grid: NDArray[np.float64],
+    skeleton: dict[str, Any],
+    fit: dict[str, Any],
+    oracle_cache: Path | None,
+    jobs: int = 1,
+    policy_kwargs: dict[str, Any] | None = None,
+) -> dict[str, float]:
+    """The leave-one-patient-out check played out: each train patient's 60 s session
+    (seed: its index, as ``compare`` seeds them) played by :class:`ProbeAndVerify` with a
+    model fitted on the others' probes (``fit``: :func:`fit_probe_model`'s arguments),
+    scored as ``compare`` scores it (``gap_closed`` against the fixed circle's session
+    and the patient's session oracle). Beside it, the population centre's (fitted on all
+    the train patients, the held-out one among them: it is favoured)."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    from scipy.stats import trim_mean
+
+    from rehab_gym.agents.compare import gap_closed
+    from rehab_gym.agents.registry import session_oracle_table
+
+    seeds = list(range(len(patients)))
+    oracles = session_oracle_table(patients, seeds, oracle_cache, jobs=jobs)
+    cells = []
+    for p, seed in zip(patients, seeds, strict=True):
+        others = {q: f for q, f in features.items() if q != p.patient_id}
+        model = {**skeleton, "model": fit_probe_model(others, maps, grid, **fit)}
+        cells.append((p, seed, model, dict(policy_kwargs or {})))
+    if jobs > 1:
+        with ProcessPoolExecutor(max_workers=jobs) as pool:
+            done = list(pool.map(_held_out_session, cells))
+    else:
+        done = [_held_out_session(c) for c in cells]
+    probe, population = [], []
+    for p, (fixed, pop, played) in zip(patients, done, strict=True):
+        best = oracles[p.patient_id]["effort_truth"]
+        g = gap_closed(fixed, best, played)
+        if g is not None:
+            probe.append(g)
+            population.append(gap_closed(fixed, best, pop))
+    return {
+        "gap_closed_mean": float(np.mean(probe)),
+        "gap_closed_median": float(np.median(probe)),
+        "gap_closed_iqm": float(trim_mean(probe, 0.25)),
+        "population_mean": float(np.mean(population)),
+        "population_median": float(np.median(population)),
+        "population_iqm": float(trim_mean(population, 0.25)),
+        "beats_population": float(np.mean(np.greater(probe, population))),
+        "patients": len(probe),
     }

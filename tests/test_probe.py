@@ -490,3 +490,70 @@ def test_probe_fit_reproduces_the_committed_model(tmp_path) -> None:
         np.testing.assert_allclose(again["model"][key], committed["model"][key], rtol=1e-9,
                                    atol=1e-12, err_msg=key)  # fmt: skip
     assert again["leave_one_out"] == pytest.approx(committed["leave_one_out"], rel=1e-9)
+
+
+def test_the_sessions_check_plays_each_patient_with_a_model_fitted_without_it(
+    monkeypatch,
+) -> None:
+    """Three train patients, an oracle stubbed to zero effort (so each patient's
+    ``gap_closed`` is 1 - policy / fixed): the check's numbers are those of sessions
+    played here, each with a model fitted on the other two, whether in one process or
+    two; the population centre's likewise."""
+    from scipy.stats import trim_mean
+
+    from rehab_gym.agents import registry
+    from rehab_gym.agents.evaluate import run_episode
+    from rehab_gym.agents.policies import FixedCircle, PopulationCircle, load_population
+    from rehab_gym.agents.probe import leave_one_out_sessions
+    from rehab_gym.physiology.patient import resolve_patients
+
+    patients = resolve_patients("train")[:3]
+    ids = [p.patient_id for p in patients]
+    grid = np.asarray(load_probe_model()["model"]["grid_m"])
+    rng = np.random.default_rng(8)
+    maps = {p: np.exp(rng.normal(-4.0, 0.3, len(grid))) for p in ids}
+    skeleton = skeleton_model(load_population()["center_m"], 4.5, grid, 0.1)
+    features = {}
+    for p in patients:
+        env = RehabCircleV1Env(patients=p)
+        features[p.patient_id] = [probe_features(probe_rows(env, ProbeAndVerify(
+            env, model=skeleton, candidates=0), 50))]  # fmt: skip
+
+    def zero_effort_oracles(ps, *args, **kwargs):  # type: ignore[no-untyped-def]
+        return {p.patient_id: {"effort_truth": 0.0} for p in ps}
+
+    monkeypatch.setattr(registry, "session_oracle_table", zero_effort_oracles)
+    fit = {"alpha": 1.0, "kind": "kernel", "gamma": 0.3}
+    check = leave_one_out_sessions(patients, features, maps, grid, skeleton, fit, None)
+    probe, population = [], []
+    for seed, p in enumerate(patients):
+        others = {q: f for q, f in features.items() if q != p.patient_id}
+        model = {**skeleton, "model": fit_probe_model(others, maps, grid, **fit)}
+        env = RehabCircleV1Env(patients=p)
+        fixed = run_episode(env, FixedCircle(env), seed)[0].effort_truth
+        played = run_episode(env, ProbeAndVerify(env, model=model), seed)[0].effort_truth
+        pop = run_episode(env, PopulationCircle(env), seed)[0].effort_truth
+        probe.append(1 - played / fixed)
+        population.append(1 - pop / fixed)
+    assert check["patients"] == 3
+    assert check["gap_closed_mean"] == pytest.approx(np.mean(probe), rel=1e-12)
+    assert check["gap_closed_median"] == pytest.approx(np.median(probe), rel=1e-12)
+    assert check["gap_closed_iqm"] == pytest.approx(trim_mean(probe, 0.25), rel=1e-12)
+    assert check["population_mean"] == pytest.approx(np.mean(population), rel=1e-12)
+    assert check["population_median"] == pytest.approx(np.median(population), rel=1e-12)
+    assert check["beats_population"] == pytest.approx(np.mean(np.greater(probe, population)))
+    assert len(set(probe)) == 3  # three sessions, not one played thrice
+    twice = leave_one_out_sessions(patients, features, maps, grid, skeleton, fit, None, jobs=2)
+    assert twice == check
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [(["--margin", "0.1"], "--margin is for --check-sessions only"),
+     (["--check-sessions", "--margin", "-0.5"], "--margin must be >= 0, got -0.5")],
+)  # fmt: skip
+def test_probe_fit_refuses_a_margin_it_would_not_use(tmp_path, capsys, argv, message) -> None:
+    assert main(["probe-fit", "--out", str(tmp_path / "m.json"), *argv]) == 2
+    err = capsys.readouterr().err
+    assert message in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "m.json").exists()

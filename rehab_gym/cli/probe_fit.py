@@ -3,11 +3,13 @@
 Plays the probe of ``ProbeAndVerify`` (travel to the population centre, dwell
 ``--probe-s``) on every ``train`` patient, ``--seeds`` sessions each, computes the
 features of each probe and fits the regression (``--model``: kernel ridge, by default,
-or linear ridge) from them to the patients' ground-truth effort maps (the maps of ``rehab-gym population``, from the oracle cache).
+or linear ridge) from them to the patients' ground-truth effort maps (the maps of
+``rehab-gym population``, from the oracle cache).
 Only train patients may be used. Writes the model as JSON (by default the committed
 ``rehab_gym/data/probe_v1.json``), with a leave-one-patient-out check: the share of
 each held-out patient's map gap (origin to least effort) that the best predicted
-centre closes.
+centre closes. ``--check-sessions`` plays it out: each train patient's session with a
+model fitted without it, scored as ``compare`` scores it.
 """
 
 from __future__ import annotations
@@ -45,6 +47,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--gamma", type=float, default=0.3,
         help="the kernel's width per standardised feature (0.3; kernel only)",
     )  # fmt: skip
+    p.add_argument(
+        "--check-sessions", action="store_true",
+        help="also play each train patient's session with a model fitted without it "
+        "(minutes; the session oracles of train patients are added to the cache)",
+    )  # fmt: skip
+    p.add_argument(
+        "--margin", type=float, default=None,
+        help="the policy's margin in --check-sessions (default: the policy's, 0.05)",
+    )  # fmt: skip
     p.add_argument("--jobs", type=int, default=2, help="processes for missing maps (2)")
     add_oracle_cache_argument(p)
     p.add_argument(
@@ -73,6 +84,10 @@ def run(args: argparse.Namespace) -> int:
     from rehab_gym.physiology.patient import resolve_patients
     from rehab_gym.sources import simulator_hash
 
+    if args.margin is not None and not args.check_sessions:
+        raise UserError("--margin is for --check-sessions only")
+    if args.margin is not None and not args.margin >= 0:
+        raise UserError(f"--margin must be >= 0, got {args.margin}")
     if args.jobs < 1:
         raise UserError(f"--jobs must be at least 1, got {args.jobs}")
     seeds = seed_list(args.seeds)
@@ -130,21 +145,55 @@ def run(args: argparse.Namespace) -> int:
         "command": command,
         "model": model,
     }
+    if args.check_sessions:
+        from rehab_gym.agents.probe import leave_one_out_sessions
+
+        played = leave_one_out_sessions(
+            patients, features, flat, grid,
+            skeleton_model(population, args.probe_s, grid, decision_s), fit,
+            args.oracle_cache, jobs=args.jobs,
+            policy_kwargs={} if args.margin is None else {"margin": args.margin},
+        )  # fmt: skip
     args.out.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_text(args.out, json.dumps(result, indent=0))
     if args.json:
-        emit_json({k: v for k, v in result.items() if k != "model"})
+        printed = {k: v for k, v in result.items() if k != "model"}
+        emit_json({**printed, "sessions": played} if args.check_sessions else printed)
     else:
         print(
             table(
                 [
                     ("patients x probes", f"{len(ids)} x {len(seeds)}"),
                     ("probe", f"{args.probe_s:g} s at the population centre"),
-                    ("model", f"{args.model}, penalty {args.alpha:g}"
-                     + (f", width {args.gamma:g}" if args.model == "kernel" else "")),
+                    (
+                        "model",
+                        f"{args.model}, penalty {args.alpha:g}"
+                        + (f", width {args.gamma:g}" if args.model == "kernel" else ""),
+                    ),
                     ("leave-one-out: map gap closed, mean", f"{check['gap_closed_mean']:+.3f}"),
                     ("  median", f"{check['gap_closed_median']:+.3f}"),
                     ("  the population centre's mean", f"{check['population_mean']:+.3f}"),
+                    *(
+                        [
+                            ("sessions, each with a model fitted without its patient:", ""),
+                            (
+                                "  gap_closed mean / median / IQM",
+                                "{gap_closed_mean:+.3f} / {gap_closed_median:+.3f} / "
+                                "{gap_closed_iqm:+.3f}".format(**played),
+                            ),
+                            (
+                                "  the population centre's",
+                                "{population_mean:+.3f} / {population_median:+.3f} / "
+                                "{population_iqm:+.3f}".format(**played),
+                            ),
+                            (
+                                "  beats the population centre on",
+                                f"{played['beats_population']:.0%} of {played['patients']}",
+                            ),
+                        ]
+                        if args.check_sessions
+                        else []
+                    ),
                     ("written to", str(args.out)),
                 ]
             )
