@@ -215,6 +215,8 @@ class ProbeAndVerify(DwellingPolicy):
             N_EMG is noisy, and the prediction is right more often than a small measured
             difference: 0.05 was chosen on the train patients (each played with a model
             fitted without it) and the validation patients (README).
+        min_gain: the least share of effort a candidate must be predicted to save
+            against the population centre's predicted effort to be tried.
     """
 
     name = "ProbeAndVerify"
@@ -230,6 +232,7 @@ class ProbeAndVerify(DwellingPolicy):
         dwell_s: float = 2.0,
         verify: bool = True,
         margin: float = 0.05,
+        min_gain: float = 0.0,
     ) -> None:
         super().__init__(env_or_map, settle_s=settle_s, dwell_s=dwell_s)
         self.model = load_probe_model() if model is None else model
@@ -252,6 +255,9 @@ class ProbeAndVerify(DwellingPolicy):
         if not margin >= 0:
             raise ValueError(f"margin must be >= 0, got {margin}")
         self.margin = float(margin)
+        if not min_gain >= 0:
+            raise ValueError(f"min_gain must be >= 0, got {min_gain}")
+        self.min_gain = float(min_gain)
         self.min_spacing_m = float(min_spacing_m)
         self.population = self.action_map.project(
             np.asarray(self.model["population_center_m"], dtype=float)
@@ -277,8 +283,12 @@ class ProbeAndVerify(DwellingPolicy):
         """The candidate centres (k, 3) a probe's rows give, best predicted first."""
         assert self._predict is not None, "a policy without candidates predicts nothing"
         score = self._predict(probe_features(rows))
+        # the prediction at the population centre (its nearest grid point)
+        at_population = score[int(np.argmin(np.linalg.norm(self._grid - self.population, axis=1)))]
         chosen: list[NDArray[np.float64]] = []
         for i in np.argsort(score, kind="stable"):
+            if score[i] > at_population - np.log1p(self.min_gain):
+                break  # predicted to save less than min_gain: not worth the move
             c = self._grid[i]
             near = [self.population, *chosen]
             if all(np.linalg.norm(c - q) >= self.min_spacing_m - 1e-12 for q in near):

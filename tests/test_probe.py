@@ -317,6 +317,28 @@ def test_the_population_centre_is_taken_back_only_when_it_measured_clearly_less(
     assert not np.allclose(probe.center, candidate.center)
 
 
+def test_a_candidate_predicted_to_save_less_than_min_gain_is_not_tried() -> None:
+    """The model's predicted log effort is the distance from the bowl's minimum: the best
+    grid point is predicted to save expm1(d_population - d_best) of the population
+    centre's effort. Just under that share, the candidate is tried; just over, the
+    policy stays at the population centre without a second dwell."""
+    env = KnownLandscape(bowl, noise=0.0)
+    model = model_predicting(env, MINIMUM, POPULATION)
+    grid = np.array([env.action_map.project(g) for g in model["model"]["grid_m"]])
+    log_effort = np.asarray(model["model"]["log_effort_mean"])
+    at_population = log_effort[np.argmin(np.linalg.norm(grid - POPULATION, axis=1))]
+    gain = np.expm1(at_population - log_effort.min())
+    assert gain > 0.01
+    rows = rows_with(np.zeros(9), np.zeros((9, 3)))
+    tried = ProbeAndVerify(env, model=model, min_gain=0.99 * gain)
+    assert tried.predicted(rows).shape == (1, 3)
+    kept = ProbeAndVerify(env, model=model, min_gain=1.01 * gain)
+    assert kept.predicted(rows).shape == (0, 3)
+    final = play(env, kept)
+    assert len(kept.last_episode.dwells) == 1
+    assert np.allclose(final, env.action_map.project(POPULATION), atol=1e-9)
+
+
 def test_candidates_keep_their_distance() -> None:
     env = KnownLandscape(bowl)
     policy = ProbeAndVerify(env, model=model_predicting(env, MINIMUM, POPULATION),
@@ -376,6 +398,8 @@ def test_the_policy_refuses_a_probe_the_model_was_not_fitted_on() -> None:
         ProbeAndVerify(env, model=model, candidates=-1)
     with pytest.raises(ValueError, match=r"margin must be >= 0, got -0\.1"):
         ProbeAndVerify(env, model=model, margin=-0.1)
+    with pytest.raises(ValueError, match=r"min_gain must be >= 0, got -0\.2"):
+        ProbeAndVerify(env, model=model, min_gain=-0.2)
     # the committed model was fitted at the contest's 0.1 s decisions
     assert load_probe_model()["decision_s"] == pytest.approx(0.1)
     slow = RehabCircleV1Env(patients="validation-000", decision_s=0.5)
@@ -550,7 +574,9 @@ def test_the_sessions_check_plays_each_patient_with_a_model_fitted_without_it(
 @pytest.mark.parametrize(
     ("argv", "message"),
     [(["--margin", "0.1"], "--margin is for --check-sessions only"),
-     (["--check-sessions", "--margin", "-0.5"], "--margin must be >= 0, got -0.5")],
+     (["--check-sessions", "--margin", "-0.5"], "--margin must be >= 0, got -0.5"),
+     (["--min-gain", "0.1"], "--min-gain is for --check-sessions only"),
+     (["--check-sessions", "--min-gain", "-1"], "--min-gain must be >= 0, got -1")],
 )  # fmt: skip
 def test_probe_fit_refuses_a_margin_it_would_not_use(tmp_path, capsys, argv, message) -> None:
     assert main(["probe-fit", "--out", str(tmp_path / "m.json"), *argv]) == 2

@@ -56,6 +56,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--margin", type=float, default=None,
         help="the policy's margin in --check-sessions (default: the policy's, 0.05)",
     )  # fmt: skip
+    p.add_argument(
+        "--min-gain", type=float, default=None,
+        help="the policy's min_gain in --check-sessions (default: the policy's)",
+    )  # fmt: skip
     p.add_argument("--jobs", type=int, default=2, help="processes for missing maps (2)")
     add_oracle_cache_argument(p)
     p.add_argument(
@@ -84,10 +88,11 @@ def run(args: argparse.Namespace) -> int:
     from rehab_gym.physiology.patient import resolve_patients
     from rehab_gym.sources import simulator_hash
 
-    if args.margin is not None and not args.check_sessions:
-        raise UserError("--margin is for --check-sessions only")
-    if args.margin is not None and not args.margin >= 0:
-        raise UserError(f"--margin must be >= 0, got {args.margin}")
+    for flag, value in (("--margin", args.margin), ("--min-gain", args.min_gain)):
+        if value is not None and not args.check_sessions:
+            raise UserError(f"{flag} is for --check-sessions only")
+        if value is not None and not value >= 0:
+            raise UserError(f"{flag} must be >= 0, got {value:g}")
     if args.jobs < 1:
         raise UserError(f"--jobs must be at least 1, got {args.jobs}")
     seeds = seed_list(args.seeds)
@@ -152,7 +157,10 @@ def run(args: argparse.Namespace) -> int:
             patients, features, flat, grid,
             skeleton_model(population, args.probe_s, grid, decision_s), fit,
             args.oracle_cache, jobs=args.jobs,
-            policy_kwargs={} if args.margin is None else {"margin": args.margin},
+            policy_kwargs={
+                k: v for k, v in (("margin", args.margin), ("min_gain", args.min_gain))
+                if v is not None
+            },
         )  # fmt: skip
     args.out.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_text(args.out, json.dumps(result, indent=0))
