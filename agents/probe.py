@@ -215,8 +215,10 @@ class ProbeAndVerify(DwellingPolicy):
             N_EMG is noisy, and the prediction is right more often than a small measured
             difference: 0.05 was chosen on the train patients (each played with a model
             fitted without it) and the validation patients (README).
-        min_gain: the least share of effort a candidate must be predicted to save
-            against the population centre's predicted effort to be tried.
+        min_gain: if above 0, the least share of effort a candidate must be predicted to
+            save against the population centre's predicted effort to be tried (with 0,
+            the default, the best predicted centre apart from the population centre is
+            tried whatever its prediction).
     """
 
     name = "ProbeAndVerify"
@@ -287,7 +289,7 @@ class ProbeAndVerify(DwellingPolicy):
         at_population = score[int(np.argmin(np.linalg.norm(self._grid - self.population, axis=1)))]
         chosen: list[NDArray[np.float64]] = []
         for i in np.argsort(score, kind="stable"):
-            if score[i] > at_population - np.log1p(self.min_gain):
+            if self.min_gain > 0 and score[i] > at_population - np.log1p(self.min_gain):
                 break  # predicted to save less than min_gain: not worth the move
             c = self._grid[i]
             near = [self.population, *chosen]

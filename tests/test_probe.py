@@ -337,6 +337,11 @@ def test_a_candidate_predicted_to_save_less_than_min_gain_is_not_tried() -> None
     final = play(env, kept)
     assert len(kept.last_episode.dwells) == 1
     assert np.allclose(final, env.action_map.project(POPULATION), atol=1e-9)
+    # predicted least at the population centre itself: by default the best other centre
+    # is still tried; any min_gain above 0 keeps the population centre
+    at_home = model_predicting(env, POPULATION, POPULATION)
+    assert ProbeAndVerify(env, model=at_home).predicted(rows).shape == (1, 3)
+    assert ProbeAndVerify(env, model=at_home, min_gain=1e-6).predicted(rows).shape == (0, 3)
 
 
 def test_candidates_keep_their_distance() -> None:
