@@ -150,22 +150,23 @@ def test_the_kernel_model_learns_what_no_linear_map_can() -> None:
 
 
 def test_the_kernel_is_gaussian_in_the_standardised_features_over_their_number() -> None:
-    """Two train probes, a known answer by hand. Standardised, they are -1 and +1 in every
-    feature: their squared distance is 4 N_FEATURES, so the kernel between them is
-    k = exp(-4 gamma). Their log maps are 1 and 3 (mean 2), so the dual weights solve
+    """Two train probes, a known answer by hand: 0 and 6 in every feature (mean 3, spread
+    3). Standardised, they are -1 and +1 in every feature: their squared distance is
+    4 N_FEATURES, so the kernel between them is k = exp(-4 gamma). Their log maps are 1
+    and 3 (mean 2), so the dual weights solve
     [[1 + alpha, k], [k, 1 + alpha]] c = (-1, 1): c = (-c0, c0), c0 = 1 / (1 + alpha - k).
     A probe at the features' mean is as near to both: it is predicted the mean, 2; a
     probe equal to the second is predicted 2 + c0 (1 - k)."""
     grid = np.zeros((1, 3))
-    features = {"train-000": [np.zeros(N_FEATURES)], "train-001": [np.full(N_FEATURES, 2.0)]}
+    features = {"train-000": [np.zeros(N_FEATURES)], "train-001": [np.full(N_FEATURES, 6.0)]}
     maps = {"train-000": np.exp([1.0]), "train-001": np.exp([3.0])}
     alpha, gamma = 0.5, 0.2
     model = fit_probe_model(features, maps, grid, alpha, kind="kernel", gamma=gamma)
     k = np.exp(-4 * gamma)
     c = 1.0 / (1 + alpha - k)  # the second probe's dual weight; the first's is -c
-    assert predict_log_effort(model, np.ones(N_FEATURES))[0] == pytest.approx(2.0)
+    assert predict_log_effort(model, np.full(N_FEATURES, 3.0))[0] == pytest.approx(2.0)
     at_second = 2.0 + c * (1 - k)  # mean + c k(x, second) - c k(x, first)
-    assert predict_log_effort(model, np.full(N_FEATURES, 2.0))[0] == pytest.approx(at_second)
+    assert predict_log_effort(model, np.full(N_FEATURES, 6.0))[0] == pytest.approx(at_second)
     assert model["kind"] == "kernel" and model["gamma"] == gamma and model["alpha"] == alpha
     assert np.asarray(model["train_features"]).shape == (2, N_FEATURES)
 
@@ -173,7 +174,9 @@ def test_the_kernel_is_gaussian_in_the_standardised_features_over_their_number()
 def test_a_model_of_an_unknown_kind_is_refused() -> None:
     model = {"kind": "forest", "feature_mean": [0.0], "feature_scale": [1.0],
              "log_effort_mean": [0.0]}  # fmt: skip
-    with pytest.raises(ValueError, match="unknown probe model kind 'forest'"):
+    with pytest.raises(
+        ValueError, match=r"unknown probe model kind 'forest'; choose from ridge, kernel$"
+    ):
         predict_log_effort(model, [0.0])
 
 
@@ -199,6 +202,25 @@ def test_leave_one_out_of_an_exact_map_closes_every_gap() -> None:
     same = leave_one_out(features, shared, grid, alpha=1.0)
     assert same["population_mean"] == pytest.approx(1.0) == same["population_median"]
     assert same["gap_closed_mean"] == pytest.approx(1.0) and same["patients"] == 91
+
+
+def test_leave_one_out_fits_the_kernel_it_is_given() -> None:
+    """The exclusive-or patients of the kernel test, ten of each kind: a narrow kernel
+    tells every held-out patient's kind from its nine neighbours and closes every gap; a
+    kernel so wide that it is nearly constant predicts every patient alike and closes
+    every gap of only the kinds the prediction happens to favour."""
+    rng = np.random.default_rng(7)
+    grid = np.array([[0.0, 0.0, 0.0], [0.01, 0.0, 0.0], [0.0, 0.01, 0.0]])
+    features, maps = {}, {}
+    for i, (a, b) in enumerate([(1, 1), (-1, -1), (1, -1), (-1, 1)] * 10):
+        f = np.zeros(N_FEATURES)
+        f[:2] = np.add((a, b), rng.normal(0.0, 0.05, 2))
+        features[f"train-{i:03d}"] = [f]
+        maps[f"train-{i:03d}"] = np.exp([2.0, 0.0, 1.0] if a == b else [2.0, 1.0, 0.0])
+    narrow = leave_one_out(features, maps, grid, 0.1, kind="kernel", gamma=20.0)
+    assert narrow["gap_closed_mean"] == pytest.approx(1.0)
+    wide = leave_one_out(features, maps, grid, 0.1, kind="kernel", gamma=1e-4)
+    assert wide["gap_closed_mean"] < 0.9
 
 
 def test_leave_one_out_scores_the_population_centre_of_the_others() -> None:
@@ -296,7 +318,8 @@ def test_a_wrong_prediction_is_refused_by_the_measurement() -> None:
 @pytest.mark.parametrize(
     ("worse", "margin", "held"),
     [(0.03, 0.05, "candidate"), (0.03, 0.0, "population"), (0.10, 0.05, "population"),
-     (0.03, 0.02, "population"), (-0.01, 0.0, "candidate")],
+     (0.03, 0.02, "population"), (-0.01, 0.0, "candidate"),
+     (0.03, None, "candidate"), (0.06, None, "population")],  # None: the default, 0.05
 )  # fmt: skip
 def test_the_population_centre_is_taken_back_only_when_it_measured_clearly_less(
     worse, margin, held
@@ -308,7 +331,8 @@ def test_the_population_centre_is_taken_back_only_when_it_measured_clearly_less(
         lambda c: 1.0 + worse * (np.linalg.norm(c - env.action_map.project(POPULATION)) > 0.005),
         noise=0.0,
     )
-    policy = ProbeAndVerify(env, model=model_predicting(env, MINIMUM, POPULATION), margin=margin)
+    chosen = {} if margin is None else {"margin": margin}
+    policy = ProbeAndVerify(env, model=model_predicting(env, MINIMUM, POPULATION), **chosen)
     final = play(env, policy)
     probe, candidate = policy.last_episode.dwells
     assert probe.n_emg == pytest.approx(1.0) and candidate.n_emg == pytest.approx(1.0 + worse)
@@ -342,6 +366,38 @@ def test_a_candidate_predicted_to_save_less_than_min_gain_is_not_tried() -> None
     at_home = model_predicting(env, POPULATION, POPULATION)
     assert ProbeAndVerify(env, model=at_home).predicted(rows).shape == (1, 3)
     assert ProbeAndVerify(env, model=at_home, min_gain=1e-6).predicted(rows).shape == (0, 3)
+
+
+@pytest.mark.parametrize(("second", "held"), [(0.9, "second"), (1.1, "population")])
+def test_of_two_candidates_the_one_that_measured_less_is_weighed_against_the_probe(
+    second, held
+) -> None:
+    """N_EMG 1.0 at the population centre, 1.2 at the first candidate, ``second`` at the
+    second (noise-free): the second is the better candidate; it is held when it measured
+    under 1.05 (the default margin) times the probe's, else the population centre."""
+    env = KnownLandscape(bowl)
+    model = model_predicting(env, MINIMUM, POPULATION)
+    first, other = ProbeAndVerify(env, model=model, candidates=2).predicted(
+        rows_with(np.zeros(9), np.zeros((9, 3)))
+    )
+
+    def cost(c):  # type: ignore[no-untyped-def]
+        near = [np.linalg.norm(c - q) < 0.004 for q in (first, other)]
+        return 1.2 if near[0] else second if near[1] else 1.0
+
+    env = KnownLandscape(cost, noise=0.0)
+    policy = ProbeAndVerify(env, model=model, candidates=2)
+    final = play(env, policy)
+    assert [d.n_emg for d in policy.last_episode.dwells] == pytest.approx([1.0, 1.2, second])
+    expected = other if held == "second" else env.action_map.project(POPULATION)
+    assert np.allclose(final, expected, atol=1e-9)
+
+
+def test_a_policy_without_candidates_predicts_nothing() -> None:
+    env = KnownLandscape(bowl)
+    policy = ProbeAndVerify(env, model=model_predicting(env, MINIMUM, POPULATION), candidates=0)
+    with pytest.raises(AssertionError, match=r"^a policy without candidates predicts nothing$"):
+        policy.predicted(rows_with(np.zeros(9), np.zeros((9, 3))))
 
 
 def test_candidates_keep_their_distance() -> None:
