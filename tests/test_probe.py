@@ -604,12 +604,18 @@ def test_the_sessions_check_plays_each_patient_with_a_model_fitted_without_it(
         features[p.patient_id] = [probe_features(probe_rows(env, ProbeAndVerify(
             env, model=skeleton, candidates=0), 50))]  # fmt: skip
 
-    def zero_effort_oracles(ps, *args, **kwargs):  # type: ignore[no-untyped-def]
+    asked = []
+
+    def zero_effort_oracles(ps, seeds, cache, **kwargs):  # type: ignore[no-untyped-def]
+        asked.append((ps, seeds, cache, kwargs))
         return {p.patient_id: {"effort_truth": 0.0} for p in ps}
 
     monkeypatch.setattr(registry, "session_oracle_table", zero_effort_oracles)
     fit = {"alpha": 1.0, "kind": "kernel", "gamma": 0.3}
-    check = leave_one_out_sessions(patients, features, maps, grid, skeleton, fit, None)
+    cache = Path("oracles-of-this-test.json")  # never opened: the stub stands in
+    check = leave_one_out_sessions(patients, features, maps, grid, skeleton, fit, cache)
+    # the oracles of the sessions played: each patient's seed is its index
+    assert asked == [(patients, [0, 1, 2], cache, {"jobs": 1})]
     probe, population = [], []
     for seed, p in enumerate(patients):
         others = {q: f for q, f in features.items() if q != p.patient_id}
@@ -628,8 +634,13 @@ def test_the_sessions_check_plays_each_patient_with_a_model_fitted_without_it(
     assert check["population_median"] == pytest.approx(np.median(population), rel=1e-12)
     assert check["beats_population"] == pytest.approx(np.mean(np.greater(probe, population)))
     assert len(set(probe)) == 3  # three sessions, not one played thrice
-    twice = leave_one_out_sessions(patients, features, maps, grid, skeleton, fit, None, jobs=2)
-    assert twice == check
+    twice = leave_one_out_sessions(patients, features, maps, grid, skeleton, fit, cache, jobs=2)
+    assert twice == check and asked[-1][3] == {"jobs": 2}
+    # the policy's arguments reach it: without candidates it holds the population centre
+    held = leave_one_out_sessions(patients, features, maps, grid, skeleton, fit, cache,
+                                  policy_kwargs={"candidates": 0})  # fmt: skip
+    assert held["gap_closed_mean"] == pytest.approx(held["population_mean"], rel=1e-12)
+    assert held["population_mean"] == check["population_mean"]
 
 
 @pytest.mark.parametrize(
