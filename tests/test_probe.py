@@ -632,6 +632,7 @@ def test_the_sessions_check_plays_each_patient_with_a_model_fitted_without_it(
     assert check["gap_closed_iqm"] == pytest.approx(trim_mean(probe, 0.25), rel=1e-12)
     assert check["population_mean"] == pytest.approx(np.mean(population), rel=1e-12)
     assert check["population_median"] == pytest.approx(np.median(population), rel=1e-12)
+    assert check["population_iqm"] == pytest.approx(trim_mean(population, 0.25), rel=1e-12)
     assert check["beats_population"] == pytest.approx(np.mean(np.greater(probe, population)))
     assert len(set(probe)) == 3  # three sessions, not one played thrice
     twice = leave_one_out_sessions(patients, features, maps, grid, skeleton, fit, cache, jobs=2)
