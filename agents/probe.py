@@ -268,6 +268,10 @@ class ProbeAndVerify(DwellingPolicy):
         grid = np.asarray(self.model["model"]["grid_m"], dtype=float)
         # the grid's points as the env can command them (the region may differ in a bit)
         self._grid = np.array([self.action_map.project(g) for g in grid])
+        # the grid point that stands for the population centre in a prediction
+        self._population_point = int(
+            np.argmin(np.linalg.norm(self._grid - self.population, axis=1))
+        )
 
     def first_center(self, ep: DwellEpisode) -> NDArray[np.float64]:
         return self.population
@@ -285,11 +289,12 @@ class ProbeAndVerify(DwellingPolicy):
         """The candidate centres (k, 3) a probe's rows give, best predicted first."""
         assert self._predict is not None, "a policy without candidates predicts nothing"
         score = self._predict(probe_features(rows))
-        # the prediction at the population centre (its nearest grid point)
-        at_population = score[int(np.argmin(np.linalg.norm(self._grid - self.population, axis=1)))]
+        # with min_gain, a candidate must be predicted below the population centre's grid
+        # point by log(1 + min_gain); without, any candidate is tried
+        bar = score[self._population_point] - np.log1p(self.min_gain) if self.min_gain else np.inf
         chosen: list[NDArray[np.float64]] = []
         for i in np.argsort(score, kind="stable"):
-            if self.min_gain > 0 and score[i] > at_population - np.log1p(self.min_gain):
+            if score[i] > bar:
                 break  # predicted to save less than min_gain: not worth the move
             c = self._grid[i]
             near = [self.population, *chosen]
