@@ -641,3 +641,82 @@ def test_an_off_policy_frame_stack_trains_and_plays_as_its_wrappers_in_their_ord
     theirs = VecNormalize.load(str(tmp_path / "run" / "model_vecnormalize.pkl"), stack)
     theirs.training, theirs.norm_reward = False, False
     acts_as_the_model_on(policy, mine, theirs)
+
+
+def test_the_training_record_says_what_ran(tmp_path, monkeypatch) -> None:
+    """``training.json``: the config's names and seed, the decisions the model took, the
+    validation sessions per evaluation, the best evaluation's mean (read back from the
+    evaluation record), the wall time (within the call's own), the command and SB3's
+    version; and with 2 environments the checkpoints and evaluations fall every
+    ``checkpoint_freq`` and ``eval_freq`` decisions over both, not per environment."""
+    import sys
+    import time
+
+    import numpy as np
+    import stable_baselines3 as sb3
+
+    monkeypatch.setattr(sys, "argv", ["rehab-gym", "train", "--config", "cfg.yaml"])
+    data = {**TINY, "name": "record-check", "env_id": "RehabCircle-v1", "n_envs": 2,
+            "seed": 7, "eval_freq": 64, "checkpoint_freq": 64, "vec_env": "dummy"}  # fmt: skip
+    cfg = TrainConfig.load(write(tmp_path, data))
+    out = tmp_path / "run"
+    start = time.time()
+    info = train(cfg, out, progress_bar=False, verbose=0)
+    elapsed = time.time() - start
+    record = np.load(out / "eval" / "evaluations.npz")
+    assert record["timesteps"].tolist() == [64, 128] and record["results"].shape == (2, 8)
+    assert [c.name for c in checkpoints(out)] == ["model_64_steps.zip", "model_128_steps.zip"]
+    wall = info.pop("wall_time_s")
+    assert 0 < wall < elapsed
+    assert info == {
+        "name": "record-check", "algo": "ppo", "env_id": "RehabCircle-v1", "seed": 7,
+        "vec_env": "dummy", "total_timesteps": 128, "validation_sessions": 8,
+        "best_validation_reward": pytest.approx(record["results"].mean(axis=1).max()),
+        "resumed_from": None, "passed_over": [],
+        "command": "rehab-gym train --config cfg.yaml",
+        "versions": {"stable_baselines3": sb3.__version__},
+    }  # fmt: skip
+    assert json.loads((out / "training.json").read_text()) == {**info, "wall_time_s": wall}
+    # SB3's TensorBoard run, under the config's name
+    assert [p.name for p in (out / "tensorboard").iterdir()] == ["record-check_1"]
+
+
+@pytest.mark.parametrize("kind", ["batched", "subproc", "dummy"])
+def test_every_kind_of_training_env_plays_the_seeded_sessions_of_the_training_patients(
+    tmp_path, kind
+) -> None:
+    """``_vec_env(cfg, patients, n, seed, ...)``: environment ``i`` of each ``vec_env``
+    kind plays the session that one environment of those patients, reset with seed
+    ``seed + i``, plays (the same observations and rewards, step by step), and each kind
+    is the vector env its name says."""
+    import numpy as np
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+
+    from rehab_gym.agents.train import _vec_env, env_class
+    from rehab_gym.agents.vec_env import BatchedVecEnv
+
+    cfg = TrainConfig.load(write(tmp_path, {**TINY, "env_id": "RehabCircle-v1",
+                                            "normalize": False, "vec_env": kind}))  # fmt: skip
+    venv = _vec_env(cfg, "validation-003", 2, 11, True, cfg.vec_env)
+    try:
+        expected = {"batched": BatchedVecEnv, "subproc": SubprocVecEnv, "dummy": DummyVecEnv}
+        assert type(venv) is expected[kind]
+        singles = [env_class(cfg.env_id)(patients="validation-003", **cfg.env) for _ in range(2)]
+        for i, e in enumerate(singles):
+            e.reset(seed=11 + i)
+        # the vector env was reset once when built (as SB3's model resets it again)
+        np.testing.assert_array_equal(venv.reset(), np.stack([e.reset()[0] for e in singles]))
+        rng = np.random.default_rng(0)
+        actions = rng.uniform(-1, 1, (4, *venv.action_space.shape)).astype(np.float32)
+        seen = []
+        for action in actions:  # both environments take the same actions
+            obs, rewards, _, _ = venv.step(np.stack([action, action]))
+            steps = [e.step(action) for e in singles]
+            np.testing.assert_array_equal(obs, np.stack([s[0] for s in steps]))
+            # float32 as DummyVecEnv stores them, float64 as SubprocVecEnv hands them on
+            exact = np.array([s[1] for s in steps], rewards.dtype)
+            np.testing.assert_array_equal(rewards, exact)
+            seen.append(obs)
+        assert not np.array_equal(seen[-1][0], seen[-1][1])  # two seeds, two sessions
+    finally:
+        venv.close()
