@@ -211,6 +211,7 @@ def test_tiny_training_checkpoints_and_resumes(tmp_path, frame_stack) -> None:
     out = tmp_path / "run"
     first = train(cfg, out, progress_bar=False)
     assert first["total_timesteps"] == 64
+    assert first["best_validation_reward"] is None  # no evaluation: eval_freq 10 000
     ckpt = latest_checkpoint(out)
     assert ckpt is not None and ckpt.name == "model_64_steps.zip"
     # an interrupted run continues from its latest checkpoint
@@ -643,26 +644,32 @@ def test_an_off_policy_frame_stack_trains_and_plays_as_its_wrappers_in_their_ord
     acts_as_the_model_on(policy, mine, theirs)
 
 
-def test_the_training_record_says_what_ran(tmp_path, monkeypatch) -> None:
+def test_the_training_record_says_what_ran(tmp_path, monkeypatch, capsys) -> None:
     """``training.json``: the config's names and seed, the decisions the model took, the
     validation sessions per evaluation, the best evaluation's mean (read back from the
     evaluation record), the wall time (within the call's own), the command and SB3's
-    version; and with 2 environments the checkpoints and evaluations fall every
-    ``checkpoint_freq`` and ``eval_freq`` decisions over both, not per environment."""
+    version. With 2 environments the checkpoints and evaluations fall every
+    ``checkpoint_freq`` and ``eval_freq`` decisions over both, not per environment. The
+    config's policy arguments reach the model; ``verbose=1`` prints SB3's evaluation
+    lines and nothing of the model's own log; the worker processes are stopped."""
+    import multiprocessing
     import sys
     import time
 
     import numpy as np
     import stable_baselines3 as sb3
+    from stable_baselines3 import PPO
 
     monkeypatch.setattr(sys, "argv", ["rehab-gym", "train", "--config", "cfg.yaml"])
     data = {**TINY, "name": "record-check", "env_id": "RehabCircle-v1", "n_envs": 2,
-            "seed": 7, "eval_freq": 64, "checkpoint_freq": 64, "vec_env": "dummy"}  # fmt: skip
+            "seed": 7, "eval_freq": 64, "checkpoint_freq": 64, "vec_env": "subproc",
+            "policy_kwargs": {"net_arch": [8]}}  # fmt: skip
     cfg = TrainConfig.load(write(tmp_path, data))
-    out = tmp_path / "run"
+    out = tmp_path / "runs" / "record"  # a folder whose parent does not exist yet
     start = time.time()
-    info = train(cfg, out, progress_bar=False, verbose=0)
+    info = train(cfg, out, progress_bar=False, verbose=1)
     elapsed = time.time() - start
+    assert multiprocessing.active_children() == []
     record = np.load(out / "eval" / "evaluations.npz")
     assert record["timesteps"].tolist() == [64, 128] and record["results"].shape == (2, 8)
     assert [c.name for c in checkpoints(out)] == ["model_64_steps.zip", "model_128_steps.zip"]
@@ -670,7 +677,7 @@ def test_the_training_record_says_what_ran(tmp_path, monkeypatch) -> None:
     assert 0 < wall < elapsed
     assert info == {
         "name": "record-check", "algo": "ppo", "env_id": "RehabCircle-v1", "seed": 7,
-        "vec_env": "dummy", "total_timesteps": 128, "validation_sessions": 8,
+        "vec_env": "subproc", "total_timesteps": 128, "validation_sessions": 8,
         "best_validation_reward": pytest.approx(record["results"].mean(axis=1).max()),
         "resumed_from": None, "passed_over": [],
         "command": "rehab-gym train --config cfg.yaml",
@@ -679,6 +686,14 @@ def test_the_training_record_says_what_ran(tmp_path, monkeypatch) -> None:
     assert json.loads((out / "training.json").read_text()) == {**info, "wall_time_s": wall}
     # SB3's TensorBoard run, under the config's name
     assert [p.name for p in (out / "tensorboard").iterdir()] == ["record-check_1"]
+    model = PPO.load(out / "model.zip", device="cpu")
+    assert model.policy.mlp_extractor.policy_net[0].out_features == 8
+    printed = capsys.readouterr().out
+    assert [line.split(",")[0] for line in printed.splitlines() if line.startswith("Eval")] == [
+        "Eval num_timesteps=64",
+        "Eval num_timesteps=128",
+    ]
+    assert "rollout/" not in printed and "time/" not in printed
 
 
 @pytest.mark.parametrize("kind", ["batched", "subproc", "dummy"])
@@ -719,4 +734,56 @@ def test_every_kind_of_training_env_plays_the_seeded_sessions_of_the_training_pa
             seen.append(obs)
         assert not np.array_equal(seen[-1][0], seen[-1][1])  # two seeds, two sessions
     finally:
+        venv.close()
+
+
+def test_a_resumed_run_without_normalisation_or_with_a_first_evaluation_resumes_alike(
+    tmp_path, capsys
+) -> None:
+    """Without ``normalize`` a run resumes with no statistics to load; ``eval_at_start``
+    evaluates the untrained policy once, at step 0, and not again at the step a run
+    resumes from. ``verbose=0`` prints nothing."""
+    import numpy as np
+
+    data = {**TINY, "total_timesteps": 64, "eval_freq": 32, "normalize": False,
+            "eval_at_start": True}  # fmt: skip
+    cfg = TrainConfig.load(write(tmp_path, data))
+    out = tmp_path / "run"
+    train(cfg, out, progress_bar=False, verbose=0)
+    assert not list(out.rglob("*vecnormalize*"))
+    cfg.total_timesteps = 96
+    info = train(cfg, out, resume=True, progress_bar=False, verbose=0)
+    assert info["resumed_from"].endswith("model_64_steps.zip") and info["total_timesteps"] == 96
+    record = np.load(out / "eval" / "evaluations.npz")
+    assert record["timesteps"].tolist() == [0, 32, 64, 96]
+    assert capsys.readouterr().out == ""
+
+
+def test_the_training_env_learns_its_statistics_and_the_evaluation_env_only_reads_them(
+    tmp_path,
+) -> None:
+    """With ``normalize``, the training env's observation statistics grow with every
+    step and its rewards are scaled; the evaluation env, given the training env's
+    statistics as SB3's ``EvalCallback`` gives them, keeps them as they are and hands on
+    the sessions' own rewards."""
+    import numpy as np
+    from stable_baselines3.common.vec_env import sync_envs_normalization
+
+    from rehab_gym.agents.train import _vec_env, eval_env
+
+    cfg = TrainConfig.load(write(tmp_path, {**TINY, "env_id": "RehabCircle-v1"}))
+    training, evaluation = _vec_env(cfg, "validation-003", 2, 0, True, "dummy"), eval_env(cfg)
+    for venv, learns in ((training, True), (evaluation, False)):
+        if not learns:
+            sync_envs_normalization(training, evaluation)
+            assert evaluation.ret_rms.var.item() != 1.0  # statistics that scale rewards
+        venv.reset()
+        count = venv.obs_rms.count
+        zero = np.zeros((venv.num_envs, *venv.action_space.shape), np.float32)
+        for _ in range(3):
+            _, rewards, _, _ = venv.step(zero)
+            raw = venv.get_original_reward()
+            assert np.all(raw < 0)  # every session's reward is a cost
+            assert np.array_equal(rewards, raw) is not learns
+        assert (venv.obs_rms.count > count) is learns
         venv.close()
