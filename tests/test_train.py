@@ -787,3 +787,38 @@ def test_the_training_env_learns_its_statistics_and_the_evaluation_env_only_read
             assert np.array_equal(rewards, raw) is not learns
         assert (venv.obs_rms.count > count) is learns
         venv.close()
+
+
+def test_train_seeds_runs_each_seed_in_its_own_folder_in_the_order_given(tmp_path, capsys) -> None:
+    """``train_seeds`` (the local backend): one run per seed, in ``seed_<s>``, each with
+    its own seed; the records in the order of the seeds, a line on stderr as each ends
+    and nothing on stdout; ``resume`` reaches every run; bad seeds or a backend it does
+    not know are refused before anything runs."""
+    from rehab_gym.agents.train import train_seeds
+
+    cfg = TrainConfig.load(write(tmp_path, {**TINY, "total_timesteps": 64}))
+    out = tmp_path / "seeds"
+    infos = train_seeds(cfg, out, [5, 2])
+    assert [i["seed"] for i in infos] == [5, 2]
+    assert sorted(p.name for p in out.iterdir()) == ["seed_2", "seed_5"]
+    for seed in (5, 2):
+        assert json.loads((out / f"seed_{seed}" / "training.json").read_text())["seed"] == seed
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    lines = captured.err.strip().splitlines()
+    assert [line.split(",")[0] for line in lines] == [
+        "rehab_gym: seed 5 trained (1/2",
+        "rehab_gym: seed 2 trained (2/2",
+    ]
+    assert all(line.endswith(" s)") for line in lines)
+    cfg.total_timesteps = 96
+    again = train_seeds(cfg, out, [2, 5], resume=True)
+    assert [i["seed"] for i in again] == [2, 5]
+    assert all(i["resumed_from"].endswith("model_64_steps.zip") for i in again)
+    assert all(i["total_timesteps"] == 96 for i in again)
+    for seeds, message in (([], "distinct and at least one"), ([1, 1], "distinct")):
+        with pytest.raises(ValueError, match=message):
+            train_seeds(cfg, tmp_path / "no", seeds)
+    with pytest.raises(ValueError, match="backend must be 'local' or 'ray', got 'dask'"):
+        train_seeds(cfg, tmp_path / "no", [1], backend="dask")
+    assert not (tmp_path / "no").exists()
