@@ -792,11 +792,12 @@ def test_the_training_env_learns_its_statistics_and_the_evaluation_env_only_read
 def test_train_seeds_runs_each_seed_in_its_own_folder_in_the_order_given(tmp_path, capsys) -> None:
     """``train_seeds`` (the local backend): one run per seed, in ``seed_<s>``, each with
     its own seed; the records in the order of the seeds, a line on stderr as each ends
-    and nothing on stdout; ``resume`` reaches every run; bad seeds or a backend it does
-    not know are refused before anything runs."""
+    and nothing on stdout (not even the evaluations' lines); ``resume`` reaches every
+    run, and without it a run starts afresh; bad seeds or a backend it does not know are
+    refused before anything runs."""
     from rehab_gym.agents.train import train_seeds
 
-    cfg = TrainConfig.load(write(tmp_path, {**TINY, "total_timesteps": 64}))
+    cfg = TrainConfig.load(write(tmp_path, {**TINY, "total_timesteps": 64, "eval_freq": 64}))
     out = tmp_path / "seeds"
     infos = train_seeds(cfg, out, [5, 2])
     assert [i["seed"] for i in infos] == [5, 2]
@@ -816,6 +817,8 @@ def test_train_seeds_runs_each_seed_in_its_own_folder_in_the_order_given(tmp_pat
     assert [i["seed"] for i in again] == [2, 5]
     assert all(i["resumed_from"].endswith("model_64_steps.zip") for i in again)
     assert all(i["total_timesteps"] == 96 for i in again)
+    assert train_seeds(cfg, out, [2])[0]["resumed_from"] is None
+    assert capsys.readouterr().out == ""
     for seeds, message in (([], "distinct and at least one"), ([1, 1], "distinct")):
         with pytest.raises(ValueError, match=message):
             train_seeds(cfg, tmp_path / "no", seeds)
