@@ -381,13 +381,17 @@ def train(
     remaining = cfg.total_timesteps - done_steps
     start = time.time()
     if remaining > 0:
-        model.learn(
-            remaining,
-            callback=callbacks,
-            progress_bar=progress_bar,
-            reset_num_timesteps=ckpt is None,
-            tb_log_name=cfg.name,
-        )
+        with warnings.catch_warnings():
+            # SB3's progress bar is tqdm's rich one, which warns on every run that it is
+            # experimental: nothing the user can act on
+            warnings.filterwarnings("ignore", "rich is experimental")
+            model.learn(
+                remaining,
+                callback=callbacks,
+                progress_bar=progress_bar,
+                reset_num_timesteps=ckpt is None,
+                tb_log_name=cfg.name,
+            )
     wall = time.time() - start
     stats = out / "model_vecnormalize.pkl" if cfg.normalize else None
     _save_atomically(model, out / "model.zip", with_stats=stats)

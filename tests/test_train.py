@@ -221,6 +221,9 @@ def test_tiny_training_checkpoints_and_resumes(tmp_path, frame_stack) -> None:
     assert second["total_timesteps"] == 128
     assert (out / "model.zip").exists() and (out / "model_vecnormalize.pkl").exists()
     assert json.loads((out / "training.json").read_text())["total_timesteps"] == 128
+    # without resume, a run into the same folder starts again from its first step
+    third = train(cfg, out, progress_bar=False)
+    assert third["resumed_from"] is None and third["total_timesteps"] == 128
 
 
 def test_a_save_cut_short_leaves_the_file_as_it_was(tmp_path) -> None:
@@ -653,6 +656,7 @@ def test_the_training_record_says_what_ran(tmp_path, monkeypatch, capsys) -> Non
     config's policy arguments reach the model; ``verbose=1`` prints SB3's evaluation
     lines and nothing of the model's own log; the worker processes are stopped."""
     import multiprocessing
+    import pickle
     import sys
     import time
 
@@ -688,6 +692,11 @@ def test_the_training_record_says_what_ran(tmp_path, monkeypatch, capsys) -> Non
     assert [p.name for p in (out / "tensorboard").iterdir()] == ["record-check_1"]
     model = PPO.load(out / "model.zip", device="cpu")
     assert model.policy.mlp_extractor.policy_net[0].out_features == 8
+    # the statistics were learnt from every training observation: 2 environments, the
+    # reset at the start and 64 steps (VecNormalize's count starts at 1e-4)
+    with open(out / "model_vecnormalize.pkl", "rb") as fh:
+        stats = pickle.load(fh)
+    assert stats.obs_rms.count == pytest.approx(2 * (1 + 64) + 1e-4)
     printed = capsys.readouterr().out
     assert [line.split(",")[0] for line in printed.splitlines() if line.startswith("Eval")] == [
         "Eval num_timesteps=64",
@@ -825,3 +834,37 @@ def test_train_seeds_runs_each_seed_in_its_own_folder_in_the_order_given(tmp_pat
     with pytest.raises(ValueError, match="backend must be 'local' or 'ray', got 'dask'"):
         train_seeds(cfg, tmp_path / "no", [1], backend="dask")
     assert not (tmp_path / "no").exists()
+
+
+@pytest.mark.parametrize("kind", ["batched", "subproc", "dummy"])
+def test_training_steps_the_vector_env_its_config_names(tmp_path, monkeypatch, kind) -> None:
+    """The model learns on the config's ``vec_env`` kind (what every save sees as the
+    model's env), and by default ``train`` shows SB3's progress bar, without tqdm's
+    warning that its rich bar is experimental."""
+    import warnings
+
+    from stable_baselines3 import PPO
+
+    import rehab_gym.agents.train as training
+
+    saved, learnt = [], []
+    real_save, real_learn = training._save_atomically, PPO.learn
+
+    def save(model, path, **kwargs):  # type: ignore[no-untyped-def]
+        saved.append(type(model.get_env().unwrapped).__name__)
+        return real_save(model, path, **kwargs)
+
+    def learn(self, *args, **kwargs):  # type: ignore[no-untyped-def]
+        learnt.append(kwargs.get("progress_bar"))
+        return real_learn(self, *args, **kwargs)
+
+    monkeypatch.setattr(training, "_save_atomically", save)
+    monkeypatch.setattr(PPO, "learn", learn)
+    data = {**TINY, "total_timesteps": 64, "n_envs": 2, "vec_env": kind}
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        train(TrainConfig.load(write(tmp_path, data)), tmp_path / "run", verbose=0)
+    assert not [w for w in caught if "experimental" in str(w.message)]
+    names = {"batched": "BatchedVecEnv", "subproc": "SubprocVecEnv", "dummy": "DummyVecEnv"}
+    assert saved == [names[kind]] * 2  # the checkpoint at 64 steps, then model.zip
+    assert learnt == [True]
