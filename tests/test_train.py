@@ -868,3 +868,42 @@ def test_training_steps_the_vector_env_its_config_names(tmp_path, monkeypatch, k
     names = {"batched": "BatchedVecEnv", "subproc": "SubprocVecEnv", "dummy": "DummyVecEnv"}
     assert saved == [names[kind]] * 2  # the checkpoint at 64 steps, then model.zip
     assert learnt == [True]
+
+
+@pytest.mark.parametrize(("n_envs", "cores", "task_cpus"), [(2, 3, 2), (4, 3, 3)])
+def test_train_seeds_hands_ray_each_seeds_run_and_the_cpus_it_may_use(
+    tmp_path, monkeypatch, capsys, n_envs, cores, task_cpus
+) -> None:
+    """With ``backend="ray"``, ``train_seeds`` hands ``ray_map`` one run per seed (the
+    config, the folder, the seed and ``resume``), the cluster's address, this machine's
+    cores for a local Ray and, per task, the config's ``n_envs`` CPUs but never more
+    than those cores; each collected result is reported on stderr as a local run's is.
+    (``tests/test_ray_backend.py`` runs it on a real local Ray.)"""
+    import rehab_gym.distributed
+    import rehab_gym.envs.vector
+    from rehab_gym.agents.train import _train_seed, train_seeds
+
+    handed = {}
+
+    def fake_ray_map(fn, items, **kwargs):  # type: ignore[no-untyped-def]
+        handed.update(fn=fn, items=items, **kwargs)
+        results = [{"seed": item[2], "wall_time_s": 1.0} for item in items]
+        for result in results:
+            kwargs["on_result"](result)
+        return results
+
+    monkeypatch.setattr(rehab_gym.distributed, "ray_map", fake_ray_map)
+    monkeypatch.setattr(rehab_gym.envs.vector, "available_cores", lambda: cores)
+    cfg = TrainConfig.load(write(tmp_path, {**TINY, "n_envs": n_envs}))
+    runs = train_seeds(cfg, tmp_path / "out", [8, 3], backend="ray", address="ray://head:10001",
+                       resume=True)  # fmt: skip
+    assert runs == [{"seed": 8, "wall_time_s": 1.0}, {"seed": 3, "wall_time_s": 1.0}]
+    assert handed.pop("fn") is _train_seed and callable(handed.pop("on_result"))
+    assert handed == {
+        "items": [(cfg, tmp_path / "out", 8, True), (cfg, tmp_path / "out", 3, True)],
+        "address": "ray://head:10001", "num_cpus": cores, "task_cpus": task_cpus,
+    }  # fmt: skip
+    assert capsys.readouterr().err.splitlines() == [
+        "rehab_gym: seed 8 trained (1/2, 1 s)",
+        "rehab_gym: seed 3 trained (2/2, 1 s)",
+    ]
