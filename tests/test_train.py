@@ -798,13 +798,21 @@ def test_the_training_env_learns_its_statistics_and_the_evaluation_env_only_read
         venv.close()
 
 
-def test_train_seeds_runs_each_seed_in_its_own_folder_in_the_order_given(tmp_path, capsys) -> None:
-    """``train_seeds`` (the local backend): one run per seed, in ``seed_<s>``, each with
-    its own seed; the records in the order of the seeds, a line on stderr as each ends
-    and nothing on stdout (not even the evaluations' lines); ``resume`` reaches every
-    run, and without it a run starts afresh; bad seeds or a backend it does not know are
-    refused before anything runs."""
+def test_train_seeds_runs_each_seed_in_its_own_folder_in_the_order_given(
+    tmp_path, capsys, monkeypatch
+) -> None:
+    """``train_seeds`` (the local backend, which never starts Ray): one run per seed, in
+    ``seed_<s>``, each with its own seed; the records in the order of the seeds, a line
+    on stderr as each ends and nothing on stdout (not even the evaluations' lines);
+    ``resume`` reaches every run, and without it a run starts afresh; bad seeds or a
+    backend it does not know are refused before anything runs."""
+    import rehab_gym.distributed
     from rehab_gym.agents.train import train_seeds
+
+    def no_ray(*args, **kwargs):  # type: ignore[no-untyped-def]
+        raise AssertionError("the local backend handed its runs to Ray")
+
+    monkeypatch.setattr(rehab_gym.distributed, "ray_map", no_ray)
 
     cfg = TrainConfig.load(write(tmp_path, {**TINY, "total_timesteps": 64, "eval_freq": 64}))
     out = tmp_path / "seeds"
