@@ -652,7 +652,8 @@ def test_the_training_record_says_what_ran(tmp_path, monkeypatch, capsys) -> Non
     validation sessions per evaluation, the best evaluation's mean (read back from the
     evaluation record), the wall time (within the call's own), the command and SB3's
     version. With 2 environments the checkpoints and evaluations fall every
-    ``checkpoint_freq`` and ``eval_freq`` decisions over both, not per environment. The
+    ``checkpoint_freq`` and ``eval_freq`` decisions over both, not per environment, in
+    whole steps of both (65 decisions: every 32 steps, 64 decisions). The
     config's policy arguments reach the model; ``verbose=1`` prints SB3's evaluation
     lines and nothing of the model's own log; the worker processes are stopped."""
     import multiprocessing
@@ -666,7 +667,7 @@ def test_the_training_record_says_what_ran(tmp_path, monkeypatch, capsys) -> Non
 
     monkeypatch.setattr(sys, "argv", ["rehab-gym", "train", "--config", "cfg.yaml"])
     data = {**TINY, "name": "record-check", "env_id": "RehabCircle-v1", "n_envs": 2,
-            "seed": 7, "eval_freq": 64, "checkpoint_freq": 64, "vec_env": "subproc",
+            "seed": 7, "eval_freq": 65, "checkpoint_freq": 65, "vec_env": "subproc",
             "policy_kwargs": {"net_arch": [8]}}  # fmt: skip
     cfg = TrainConfig.load(write(tmp_path, data))
     out = tmp_path / "runs" / "record"  # a folder whose parent does not exist yet
@@ -915,3 +916,23 @@ def test_train_seeds_hands_ray_each_seeds_run_and_the_cpus_it_may_use(
         "rehab_gym: seed 8 trained (1/2, 1 s)",
         "rehab_gym: seed 3 trained (2/2, 1 s)",
     ]
+
+
+def test_a_fresh_run_into_a_used_folder_forgets_the_old_runs_best(tmp_path) -> None:
+    """Without ``resume``, a run into a folder that holds an earlier run's best model
+    and evaluation record starts its own: its first evaluation is its best so far,
+    whatever the old record says, and the record holds only its own evaluations."""
+    import numpy as np
+
+    data = {**TINY, "total_timesteps": 64, "eval_freq": 32, "eval_at_start": True}
+    cfg = TrainConfig.load(write(tmp_path, data))
+    out = tmp_path / "run"
+    train(cfg, out, progress_bar=False, verbose=0)
+    (out / "best" / "best.json").write_text(json.dumps({"timesteps": 0, "mean_reward": 1e9}))
+    cfg.eval_at_start = False
+    info = train(cfg, out, progress_bar=False, verbose=0)
+    assert info["resumed_from"] is None
+    assert info["best_validation_reward"] is not None and info["best_validation_reward"] < 0
+    best = json.loads((out / "best" / "best.json").read_text())
+    assert best["mean_reward"] == info["best_validation_reward"]
+    assert np.load(out / "eval" / "evaluations.npz")["timesteps"].tolist() == [32, 64]
