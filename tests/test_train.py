@@ -849,7 +849,7 @@ def test_train_seeds_runs_each_seed_in_its_own_folder_in_the_order_given(
 def test_training_steps_the_vector_env_its_config_names(tmp_path, monkeypatch, kind) -> None:
     """The model learns on the config's ``vec_env`` kind (what every save sees as the
     model's env), and by default ``train`` shows SB3's progress bar, without tqdm's
-    warning that its rich bar is experimental."""
+    warning that its rich bar is experimental (and with every other warning)."""
     import warnings
 
     from stable_baselines3 import PPO
@@ -865,6 +865,7 @@ def test_training_steps_the_vector_env_its_config_names(tmp_path, monkeypatch, k
 
     def learn(self, *args, **kwargs):  # type: ignore[no-untyped-def]
         learnt.append(kwargs.get("progress_bar"))
+        warnings.warn("a warning of the run itself", UserWarning, stacklevel=1)
         return real_learn(self, *args, **kwargs)
 
     monkeypatch.setattr(training, "_save_atomically", save)
@@ -874,6 +875,8 @@ def test_training_steps_the_vector_env_its_config_names(tmp_path, monkeypatch, k
         warnings.simplefilter("always")
         train(TrainConfig.load(write(tmp_path, data)), tmp_path / "run", verbose=0)
     assert not [w for w in caught if "experimental" in str(w.message)]
+    # and every other warning is still shown
+    assert [str(w.message) for w in caught].count("a warning of the run itself") == 1
     names = {"batched": "BatchedVecEnv", "subproc": "SubprocVecEnv", "dummy": "DummyVecEnv"}
     assert saved == [names[kind]] * 2  # the checkpoint at 64 steps, then model.zip
     assert learnt == [True]
