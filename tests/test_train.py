@@ -921,10 +921,13 @@ def test_train_seeds_hands_ray_each_seeds_run_and_the_cpus_it_may_use(
     ]
 
 
-def test_a_fresh_run_into_a_used_folder_forgets_the_old_runs_best(tmp_path) -> None:
+def test_a_fresh_run_into_a_used_folder_forgets_the_old_runs_best(tmp_path, monkeypatch) -> None:
     """Without ``resume``, a run into a folder that holds an earlier run's best model
     and evaluation record starts its own: its first evaluation is its best so far,
-    whatever the old record says, and the record holds only its own evaluations."""
+    whatever the old record says, and the record holds only its own evaluations. (A run
+    with no command line, as in an embedded interpreter, records no command.)"""
+    import sys
+
     import numpy as np
 
     data = {**TINY, "total_timesteps": 64, "eval_freq": 32, "eval_at_start": True}
@@ -933,8 +936,9 @@ def test_a_fresh_run_into_a_used_folder_forgets_the_old_runs_best(tmp_path) -> N
     train(cfg, out, progress_bar=False, verbose=0)
     (out / "best" / "best.json").write_text(json.dumps({"timesteps": 0, "mean_reward": 1e9}))
     cfg.eval_at_start = False
+    monkeypatch.setattr(sys, "argv", [])
     info = train(cfg, out, progress_bar=False, verbose=0)
-    assert info["resumed_from"] is None
+    assert info["resumed_from"] is None and info["command"] is None
     assert info["best_validation_reward"] is not None and info["best_validation_reward"] < 0
     best = json.loads((out / "best" / "best.json").read_text())
     assert best["mean_reward"] == info["best_validation_reward"]
