@@ -11,11 +11,15 @@ has observation normalisation (``VecNormalize``), checkpoints, TensorBoard logs 
 progress bar. The output folder holds ``model.zip``,
 ``model_vecnormalize.pkl``, ``best/`` (with ``best.json``: the step and reward of the
 best model), ``checkpoints/``, ``eval/evaluations.npz``, the config and
-``training.json`` (time taken, steps, command, versions).
+``training.json`` (time taken, steps, command, versions), and ``run_config.json`` (the
+settings the run started with).
 
 Every model, statistics file and record is written atomically, so a run killed at any
 moment resumes (``--resume``) from its latest complete checkpoint, keeping its
-evaluations up to that step and its best model until a better one is found.
+evaluations up to that step and its best model until a better one is found. A resume
+may train for longer or run its environments another way (``vec_env``); any other
+change of the config is refused (:func:`check_resume`), since the checkpoint's model,
+statistics and evaluations belong to the run's own settings.
 """
 
 from __future__ import annotations
@@ -27,7 +31,7 @@ import sys
 import time
 import warnings
 import zipfile
-from dataclasses import replace
+from dataclasses import asdict, replace
 from pathlib import Path
 from typing import Any
 
@@ -39,6 +43,11 @@ from rehab_gym.io_utils import atomic_open, atomic_write_text
 
 #: the algorithms that learn from a replay buffer
 OFF_POLICY = ("sac", "td3", "tqc")
+#: the settings a run was started with, in its folder (what ``--resume`` checks)
+RUN_CONFIG = "run_config.json"
+#: the config keys a resumed run may change: how long it trains, and how its
+#: environments run (every kind plays the same transitions)
+RESUMABLE_CHANGES = ("total_timesteps", "vec_env")
 
 
 def env_class(env_id: str):  # type: ignore[no-untyped-def]
@@ -309,6 +318,48 @@ def _atomic_checkpoints(every: int, folder: Path, normalize: bool):  # type: ign
     return AtomicCheckpoint(every, str(folder), name_prefix="model", save_vecnormalize=normalize)
 
 
+def _settings(cfg: TrainConfig) -> dict[str, Any]:
+    """The config as its JSON record has it (tuples as lists)."""
+    return dict(json.loads(json.dumps(asdict(cfg))))
+
+
+def _said(value: Any) -> str:
+    """A setting as a message shows it: its JSON, keys sorted."""
+    return json.dumps(value, sort_keys=True)
+
+
+def check_resume(cfg: TrainConfig, out: Path) -> None:
+    """Refuse to resume the run in ``out`` with a config that would train another model
+    from its checkpoints: any key but :data:`RESUMABLE_CHANGES` different from the run's
+    own (its :data:`RUN_CONFIG`). A folder from before that record is checked by its
+    checkpoints: statistics beside them mean a normalised run. Nothing to resume (no
+    checkpoint) passes: the run starts afresh."""
+    if not checkpoints(out):
+        return
+    record = out / RUN_CONFIG
+    if not record.exists():
+        if not cfg.normalize and any(_stats_of(c).exists() for c in checkpoints(out)):
+            raise ValueError(
+                f"cannot resume the run in {out}: its checkpoints have normalisation "
+                "statistics and this config has normalize: false; resume with the run's "
+                "own config, or train into another folder"
+            )
+        return
+    ran, now = json.loads(record.read_text("utf-8")), _settings(cfg)
+    differ = [
+        k for k in sorted(set(ran) | set(now))
+        if k not in RESUMABLE_CHANGES and ran.get(k) != now.get(k)
+    ]  # fmt: skip
+    if differ:
+        said = "; ".join(f"{k}: {_said(ran.get(k))} there, {_said(now.get(k))} here"
+                         for k in differ)  # fmt: skip
+        raise ValueError(
+            f"cannot resume the run in {out} with another config ({said}); resume with "
+            f"its own settings ({record}; only {' and '.join(RESUMABLE_CHANGES)} may "
+            "change), or train into another folder"
+        )
+
+
 def train(
     cfg: TrainConfig,
     out: Path,
@@ -325,6 +376,8 @@ def train(
 
     algo_cls = algorithm_class(cfg.algo)
     out.mkdir(parents=True, exist_ok=True)
+    if resume:
+        check_resume(cfg, out)
     venv = _vec_env(cfg, cfg.train_patients, cfg.n_envs, cfg.seed, True, cfg.vec_env)
     evaluation_env = eval_env(cfg)
     ckpt = latest_checkpoint(out, need_stats=cfg.normalize) if resume else None
@@ -344,6 +397,7 @@ def train(
             model.set_env(venv)
         done_steps = model.num_timesteps
     else:
+        atomic_write_text(out / RUN_CONFIG, json.dumps(_settings(cfg), indent=1))
         model = algo_cls(
             policy_name(cfg.algo),
             venv,

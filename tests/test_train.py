@@ -943,3 +943,90 @@ def test_a_fresh_run_into_a_used_folder_forgets_the_old_runs_best(tmp_path, monk
     best = json.loads((out / "best" / "best.json").read_text())
     assert best["mean_reward"] == info["best_validation_reward"]
     assert np.load(out / "eval" / "evaluations.npz")["timesteps"].tolist() == [32, 64]
+
+
+def test_a_resume_with_another_config_is_refused_and_the_run_is_kept(tmp_path, capsys) -> None:
+    """A checkpoint belongs to the settings its run started with (``run_config.json``):
+    resuming it with any other key changed is refused with the keys and both values
+    named, the run's files untouched; only the length and ``vec_env`` may change. A
+    folder written before the record is checked by its checkpoints' statistics. The CLI
+    refuses before it copies the config over the run's own."""
+    from dataclasses import replace
+
+    from rehab_gym.agents.train import RUN_CONFIG, check_resume
+
+    cfg = TrainConfig.load(write(tmp_path, {**TINY, "total_timesteps": 64}))
+    out = tmp_path / "run"
+    train(cfg, out, progress_bar=False, verbose=0)
+    record = json.loads((out / RUN_CONFIG).read_text())
+    assert record["normalize"] is True and record["total_timesteps"] == 64
+    assert record["hyperparameters"] == TINY["hyperparameters"] and record["seed"] == 0
+    before = {p: p.read_bytes() for p in out.rglob("*") if p.is_file()}
+    for change, said in [
+        ({"normalize": False}, "normalize: true there, false here"),
+        ({"frame_stack": 2}, "frame_stack: 1 there, 2 here"),
+        ({"seed": 3}, "seed: 0 there, 3 here"),
+        ({"hyperparameters": {**TINY["hyperparameters"], "n_epochs": 2}},
+         'hyperparameters: {"batch_size": 32, "n_epochs": 1, "n_steps": 32} there, '
+         '{"batch_size": 32, "n_epochs": 2, "n_steps": 32} here'),
+    ]:  # fmt: skip
+        with pytest.raises(ValueError) as err:
+            train(replace(cfg, total_timesteps=96, **change), out, resume=True,
+                  progress_bar=False, verbose=0)  # fmt: skip
+        assert str(err.value) == (
+            f"cannot resume the run in {out} with another config ({said}); resume with its "
+            f"own settings ({out / RUN_CONFIG}; only total_timesteps and vec_env may "
+            "change), or train into another folder"
+        )
+    both = replace(cfg, normalize=False, frame_stack=2)
+    with pytest.raises(ValueError, match="frame_stack: 1 there, 2 here; normalize: true there"):
+        check_resume(both, out)
+    assert {p: p.read_bytes() for p in out.rglob("*") if p.is_file()} == before
+    # nothing to resume in another folder: any config starts afresh there
+    check_resume(both, tmp_path / "elsewhere")
+
+    # the CLI: one line, status 2, and the run's config.yaml as it was
+    (out / "config.yaml").write_text("the run's own\n")
+    other = write(tmp_path, {**TINY, "total_timesteps": 96, "normalize": False})
+    capsys.readouterr()
+    code = main(["train", "--config", other, "--out", str(out), "--resume", "--no-progress"])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and "normalize: true there, false here" in err
+    assert (out / "config.yaml").read_text() == "the run's own\n"
+    seeds = tmp_path / "seeds"
+    (seeds / "seed_4").mkdir(parents=True)
+    for p in out.iterdir():  # the same run as seed 4 of a --seeds folder
+        dest = seeds / "seed_4" / p.name
+        dest.write_bytes(p.read_bytes()) if p.is_file() else __import__("shutil").copytree(p, dest)
+    json_record = json.loads((seeds / "seed_4" / RUN_CONFIG).read_text())
+    (seeds / "seed_4" / RUN_CONFIG).write_text(json.dumps({**json_record, "seed": 4}))
+    code = main(["train", "--config", other, "--out", str(seeds), "--seeds", "4", "--resume"])
+    assert code == 2 and f"the run in {seeds / 'seed_4'}" in capsys.readouterr().err
+    assert not (seeds / "config.yaml").exists()
+    same = write(tmp_path, {**TINY, "total_timesteps": 96})  # its own, seed 4 put in
+    code = main(["train", "--config", same, "--out", str(seeds), "--seeds", "4", "--resume",
+                 "--json"])  # fmt: skip
+    assert code == 0, capsys.readouterr().err
+    assert json.loads(capsys.readouterr().out)["runs"][0]["resumed_from"].endswith(
+        "model_64_steps.zip"
+    )
+
+    # a longer run, its environments another way: resumed
+    info = train(replace(cfg, total_timesteps=96, vec_env="dummy"), out, resume=True,
+                 progress_bar=False, verbose=0)  # fmt: skip
+    assert info["resumed_from"].endswith("model_64_steps.zip") and info["total_timesteps"] == 96
+    assert json.loads((out / RUN_CONFIG).read_text()) == record  # the run's, still
+
+    # a folder from before the record: its statistics say it was normalised
+    (out / RUN_CONFIG).unlink()
+    with pytest.raises(ValueError) as err:
+        check_resume(replace(cfg, normalize=False), out)
+    assert str(err.value) == (
+        f"cannot resume the run in {out}: its checkpoints have normalisation statistics "
+        "and this config has normalize: false; resume with the run's own config, or train "
+        "into another folder"
+    )
+    check_resume(replace(cfg, frame_stack=2), out)  # nothing else to check it by
+    for stats in out.glob("checkpoints/*vecnormalize*"):
+        stats.unlink()
+    check_resume(replace(cfg, normalize=False), out)

@@ -3,8 +3,9 @@
 Trains on the `train` patients, evaluates periodically on `validation`, normalises
 observations, writes checkpoints, TensorBoard logs and the final model with its
 normalisation statistics to --out (default models/<name>). --resume continues from the
-latest checkpoint after an interruption. --seeds 0,1,2 trains once per seed into
---out/seed_<s>, one after the other or, with --backend ray, as Ray tasks.
+latest checkpoint after an interruption, with the run's own config. --seeds 0,1,2
+trains once per seed into --out/seed_<s>, one after the other or, with --backend ray, as
+Ray tasks.
 """
 
 from __future__ import annotations
@@ -22,7 +23,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--config", type=Path, required=True, metavar="YAML")
     p.add_argument("--out", type=Path, metavar="DIR", help="default: models/<config name>")
     p.add_argument("--timesteps", type=int, metavar="N", help="override total_timesteps")
-    p.add_argument("--resume", action="store_true", help="continue from the latest checkpoint")
+    p.add_argument(
+        "--resume", action="store_true",
+        help="continue from the latest checkpoint, with the run's own config (only "
+        "--timesteps / total_timesteps and --vec-env may differ)",
+    )  # fmt: skip
     p.add_argument(
         "--vec-env", choices=("batched", "subproc", "dummy"),
         help="override the config's vec_env: how the n_envs environments run",
@@ -47,9 +52,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     import shutil
+    from dataclasses import replace
 
     from rehab_gym.agents.config import TrainConfig
-    from rehab_gym.agents.train import train, train_seeds
+    from rehab_gym.agents.train import check_resume, train, train_seeds
 
     seeds = _seeds(args.seeds)
     if args.backend == "ray" and seeds is None:
@@ -69,6 +75,12 @@ def run(args: argparse.Namespace) -> int:
     if args.vec_env is not None:
         cfg.vec_env = args.vec_env
     out = args.out or Path("models") / cfg.name
+    if args.resume:  # before the config's copy replaces the run's own
+        folders = [(cfg, out)] if seeds is None else [
+            (replace(cfg, seed=s), out / f"seed_{s}") for s in seeds
+        ]  # fmt: skip
+        for c, folder in folders:
+            check_resume(c, folder)
     out.mkdir(parents=True, exist_ok=True)
     shutil.copy(args.config, out / "config.yaml")
     if seeds is None:
