@@ -333,11 +333,24 @@ def test_a_record_cut_short_while_saving_leaves_the_one_before(tmp_path, monkeyp
     assert record["timesteps"].tolist() == [32] and record["results"].shape == (1, 8)
 
 
-def test_training_keeps_the_best_models_statistics_and_no_spurious_warning(tmp_path) -> None:
+def test_training_keeps_the_best_models_statistics_and_no_spurious_warning(
+    tmp_path, monkeypatch
+) -> None:
     """The best model is saved with its VecNormalize statistics under the name loading
     looks for; SB3's warning that the (batched) training env and the evaluation's
-    DummyVecEnv differ in type is not shown (the same transitions, tests/test_vector_env)."""
+    DummyVecEnv differ in type is not shown (the same transitions, tests/test_vector_env),
+    and any other warning of the evaluation's start is."""
     import warnings
+
+    from stable_baselines3.common.callbacks import EvalCallback
+
+    real_init = EvalCallback._init_callback
+
+    def init(self):  # type: ignore[no-untyped-def]
+        warnings.warn("another warning at the evaluation's start", UserWarning, stacklevel=1)
+        return real_init(self)
+
+    monkeypatch.setattr(EvalCallback, "_init_callback", init)
 
     cfg = TrainConfig.load(write(tmp_path, {**TINY, "total_timesteps": 64, "eval_freq": 32}))
     train(cfg, tmp_path / "run", progress_bar=False, verbose=0)
@@ -348,6 +361,7 @@ def test_training_keeps_the_best_models_statistics_and_no_spurious_warning(tmp_p
         warnings.simplefilter("always")
         train(bare, tmp_path / "bare", progress_bar=False, verbose=0)
     assert not [w for w in caught if "Training and eval env are not of the same" in str(w.message)]
+    assert [str(w.message) for w in caught].count("another warning at the evaluation's start") == 1
     best = tmp_path / "run" / "best"
     assert (best / "best_model.zip").exists() and (best / "best_model_vecnormalize.pkl").exists()
     assert json.loads((best / "best.json").read_text())["timesteps"] in (32, 64)
@@ -1030,3 +1044,28 @@ def test_a_resume_with_another_config_is_refused_and_the_run_is_kept(tmp_path, c
     for stats in out.glob("checkpoints/*vecnormalize*"):
         stats.unlink()
     check_resume(replace(cfg, normalize=False), out)
+
+
+def test_frequencies_of_one_decision_and_a_resume_one_decision_short(tmp_path) -> None:
+    """The edges of the step counts: ``checkpoint_freq`` and ``eval_freq`` of 1 save and
+    evaluate after every decision (with ``eval_at_start`` also at 0), each evaluation
+    replaying the same sessions (learning rate 0, no normalisation: equal results); a resume one
+    decision short of ``total_timesteps`` still trains (PPO then collects a whole
+    rollout)."""
+    import numpy as np
+
+    data = {**TINY, "total_timesteps": 32, "eval_freq": 1, "checkpoint_freq": 1,
+            "eval_at_start": True, "normalize": False, "env": {"session_s": 0.5}}  # fmt: skip
+    data["hyperparameters"] = {**TINY["hyperparameters"], "learning_rate": 0.0}
+    cfg = TrainConfig.load(write(tmp_path, data))
+    out = tmp_path / "run"
+    train(cfg, out, progress_bar=False, verbose=0)
+    assert [int(c.stem.split("_")[-2]) for c in checkpoints(out)] == list(range(1, 33))
+    with np.load(out / "eval" / "evaluations.npz") as record:
+        assert record["timesteps"].tolist() == list(range(33))
+        results = record["results"]
+    assert results.shape == (33, 8) and np.ptp(results, axis=0).max() == 0.0
+    assert np.ptp(results[0]) > 0  # eight patients, eight sessions
+    cfg.total_timesteps = 33
+    info = train(cfg, out, resume=True, progress_bar=False, verbose=0)
+    assert info["resumed_from"].endswith("model_32_steps.zip") and info["total_timesteps"] == 64
