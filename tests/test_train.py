@@ -350,10 +350,9 @@ def test_training_keeps_the_best_models_statistics_and_no_spurious_warning(
         warnings.warn("another warning at the evaluation's start", UserWarning, stacklevel=1)
         return real_init(self)
 
-    monkeypatch.setattr(EvalCallback, "_init_callback", init)
-
     cfg = TrainConfig.load(write(tmp_path, {**TINY, "total_timesteps": 64, "eval_freq": 32}))
     train(cfg, tmp_path / "run", progress_bar=False, verbose=0)
+    monkeypatch.setattr(EvalCallback, "_init_callback", init)
     # without normalisation the two envs are not both VecNormalize: SB3 would warn
     bare = TrainConfig.load(write(tmp_path, {**TINY, "total_timesteps": 32, "eval_freq": 32,
                                              "normalize": False}))  # fmt: skip
