@@ -16,7 +16,8 @@ settings the run started with).
 
 Every model, statistics file and record is written atomically, so a run killed at any
 moment resumes (``--resume``) from its latest complete checkpoint, keeping its
-evaluations up to that step and its best model until a better one is found. A resume
+evaluations up to that step and its best model until a better one is found, and, for
+an off-policy algorithm, the replay buffer saved with the newest checkpoint. A resume
 may train for longer or run its environments another way (``vec_env``); any other
 change of the config is refused (:func:`check_resume`), since the checkpoint's model,
 statistics and evaluations belong to the run's own settings.
@@ -255,6 +256,11 @@ def _stats_of(ckpt: Path) -> Path:
     return ckpt.with_name(ckpt.stem.replace("model_", "model_vecnormalize_") + ".pkl")
 
 
+def _buffer_of(ckpt: Path) -> Path:
+    """The replay buffer saved with checkpoint ``ckpt`` (off-policy algorithms)."""
+    return ckpt.with_name(ckpt.stem.replace("model_", "model_replay_buffer_") + ".pkl")
+
+
 def _steps(ckpt: Path) -> int:
     """The step count in a checkpoint's name (``model_<steps>_steps.zip``)."""
     return int(ckpt.stem.split("_")[-2])
@@ -301,10 +307,12 @@ def _save_atomically(model: Any, path: Path, *, with_stats: Path | None = None) 
         model.save(fh)
 
 
-def _atomic_checkpoints(every: int, folder: Path, normalize: bool):  # type: ignore[no-untyped-def]
+def _atomic_checkpoints(every: int, folder: Path, normalize: bool, replay: bool = False):  # type: ignore[no-untyped-def]
     """SB3's ``CheckpointCallback`` (its file names), with every file written atomically
-    and the statistics before the model: a run killed while saving leaves its previous
-    checkpoint as the latest complete one."""
+    and the statistics (and, with ``replay``, the replay buffer) before the model: a run
+    killed while saving leaves its previous checkpoint as the latest complete one. Only
+    the newest checkpoint keeps its replay buffer (a buffer can be far larger than the
+    model); the older ones are removed once the new model is written."""
     from stable_baselines3.common.callbacks import CheckpointCallback
 
     class AtomicCheckpoint(CheckpointCallback):  # type: ignore[misc]
@@ -312,7 +320,14 @@ def _atomic_checkpoints(every: int, folder: Path, normalize: bool):  # type: ign
             if self.n_calls % self.save_freq == 0:
                 path = Path(self._checkpoint_path(extension="zip"))
                 stats = Path(self._checkpoint_path("vecnormalize_", extension="pkl"))
+                buffer = _buffer_of(path)
+                if replay:
+                    with atomic_open(buffer) as fh:
+                        self.model.save_replay_buffer(fh)
                 _save_atomically(self.model, path, with_stats=stats if normalize else None)
+                for old in path.parent.glob("model_replay_buffer_*_steps.pkl"):
+                    if old != buffer:
+                        old.unlink()
             return True
 
     return AtomicCheckpoint(every, str(folder), name_prefix="model", save_vecnormalize=normalize)
@@ -386,6 +401,8 @@ def train(
         str(c) for c in checkpoints(out) if resume and (ckpt is None or _steps(c) > _steps(ckpt))
     ]  # fmt: skip
     done_steps = 0
+    #: whether a resumed off-policy run got its replay buffer back (None otherwise)
+    replay_restored: bool | None = None
     if ckpt is not None:
         model = algo_cls.load(str(ckpt), env=venv, device="cpu")
         stats = _stats_of(ckpt)
@@ -396,6 +413,19 @@ def train(
                 venv = VecFrameStack(venv, cfg.frame_stack)
             model.set_env(venv)
         done_steps = model.num_timesteps
+        if cfg.algo in OFF_POLICY:
+            buffer = _buffer_of(ckpt)
+            replay_restored = buffer.exists()
+            if replay_restored:
+                model.load_replay_buffer(str(buffer))
+            else:
+                warnings.warn(
+                    f"{ckpt} has no replay buffer beside it (a checkpoint older than the "
+                    "newest, or from an earlier release): the run goes on learning from an "
+                    "empty buffer",
+                    UserWarning,
+                    stacklevel=2,
+                )
     else:
         atomic_write_text(out / RUN_CONFIG, json.dumps(_settings(cfg), indent=1))
         model = algo_cls(
@@ -429,7 +459,7 @@ def train(
         verbose=verbose,
     )  # fmt: skip
     callbacks = CallbackList([
-        _atomic_checkpoints(every, out / "checkpoints", cfg.normalize),
+        _atomic_checkpoints(every, out / "checkpoints", cfg.normalize, cfg.algo in OFF_POLICY),
         evaluation,
     ])  # fmt: skip
     remaining = cfg.total_timesteps - done_steps
@@ -465,6 +495,7 @@ def train(
             else None
         ),
         "resumed_from": str(ckpt) if ckpt else None,
+        "replay_buffer_restored": replay_restored,
         "passed_over": passed_over,
         "command": " ".join(["rehab-gym", *sys.argv[1:]]) if sys.argv else None,
         "versions": {"stable_baselines3": sb3.__version__},

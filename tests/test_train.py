@@ -697,7 +697,7 @@ def test_the_training_record_says_what_ran(tmp_path, monkeypatch, capsys) -> Non
         "name": "record-check", "algo": "ppo", "env_id": "RehabCircle-v1", "seed": 7,
         "vec_env": "subproc", "total_timesteps": 128, "validation_sessions": 8,
         "best_validation_reward": pytest.approx(record["results"].mean(axis=1).max()),
-        "resumed_from": None, "passed_over": [],
+        "resumed_from": None, "replay_buffer_restored": None, "passed_over": [],
         "command": "rehab-gym train --config cfg.yaml",
         "versions": {"stable_baselines3": sb3.__version__},
     }  # fmt: skip
@@ -1068,3 +1068,49 @@ def test_frequencies_of_one_decision_and_a_resume_one_decision_short(tmp_path) -
     cfg.total_timesteps = 33
     info = train(cfg, out, resume=True, progress_bar=False, verbose=0)
     assert info["resumed_from"].endswith("model_32_steps.zip") and info["total_timesteps"] == 64
+
+
+def test_a_resumed_off_policy_run_gets_its_replay_buffer_back(tmp_path) -> None:
+    """An off-policy checkpoint saves the replay buffer with the model (only the newest
+    keeps one), and a resume loads it. SB3 stores a step's transition after the step's
+    callbacks, so the 64-step checkpoint's buffer holds 63 and the 128-step one, of the
+    resumed run, 126: the first run's 63, then 63 of its own. A checkpoint without its
+    buffer resumes from an empty one, with a warning and the record saying so."""
+    import pickle
+    import warnings
+
+    import numpy as np
+
+    data = {**TINY, "algo": "sac", "env_id": "RehabCircle-v1", "total_timesteps": 64,
+            "normalize": False, "env": {"session_s": 1.0},
+            "hyperparameters": {"learning_starts": 16, "batch_size": 16,
+                                "buffer_size": 500}}  # fmt: skip
+    cfg = TrainConfig.load(write(tmp_path, data))
+    out = tmp_path / "run"
+    first = train(cfg, out, progress_bar=False, verbose=0)
+    assert first["replay_buffer_restored"] is None
+    folder = out / "checkpoints"
+    with (folder / "model_replay_buffer_64_steps.pkl").open("rb") as fh:
+        kept = pickle.load(fh)
+    assert kept.size() == 63
+    cfg.total_timesteps = 128
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no warning: the buffer is there
+        info = train(cfg, out, resume=True, progress_bar=False, verbose=0)
+    assert info["resumed_from"].endswith("model_64_steps.zip")
+    assert info["replay_buffer_restored"] is True
+    assert sorted(p.name for p in folder.glob("*.pkl")) == ["model_replay_buffer_128_steps.pkl"]
+    with (folder / "model_replay_buffer_128_steps.pkl").open("rb") as fh:
+        buffer = pickle.load(fh)
+    assert buffer.size() == 126
+    np.testing.assert_array_equal(buffer.observations[:63], kept.observations[:63])
+    np.testing.assert_array_equal(buffer.actions[:63], kept.actions[:63])
+
+    (folder / "model_replay_buffer_128_steps.pkl").unlink()
+    cfg.total_timesteps = 192
+    with pytest.warns(UserWarning, match="has no replay buffer beside it .* empty buffer"):
+        again = train(cfg, out, resume=True, progress_bar=False, verbose=0)
+    assert again["resumed_from"].endswith("model_128_steps.zip")
+    assert again["replay_buffer_restored"] is False
+    with (folder / "model_replay_buffer_192_steps.pkl").open("rb") as fh:
+        assert pickle.load(fh).size() == 63
