@@ -28,6 +28,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 import sys
 import time
 import warnings
@@ -256,6 +257,23 @@ def _stats_of(ckpt: Path) -> Path:
     return ckpt.with_name(ckpt.stem.replace("model_", "model_vecnormalize_") + ".pkl")
 
 
+#: a temporary file of :func:`rehab_gym.io_utils.atomic_open`: ``.<name>.<12 hex>.tmp``
+_PARTIAL = re.compile(r"\..+\.[0-9a-f]{12}\.tmp")
+
+
+def _remove_partial_writes(out: Path) -> list[str]:
+    """Remove the temporary files a run killed while saving left in ``out`` (its model,
+    statistics, buffer or record half-written; the complete file beside each is the one
+    before) and return their paths. Other files are kept. Nothing else may be writing
+    to ``out`` meanwhile (a resume of a run that still goes on is not one)."""
+    removed = []
+    for path in sorted(out.rglob(".*.tmp")):
+        if path.is_file() and _PARTIAL.fullmatch(path.name):
+            path.unlink()
+            removed.append(str(path))
+    return removed
+
+
 def _buffer_of(ckpt: Path) -> Path:
     """The replay buffer saved with checkpoint ``ckpt`` (off-policy algorithms)."""
     return ckpt.with_name(ckpt.stem.replace("model_", "model_replay_buffer_") + ".pkl")
@@ -393,6 +411,7 @@ def train(
     out.mkdir(parents=True, exist_ok=True)
     if resume:
         check_resume(cfg, out)
+    removed = _remove_partial_writes(out) if resume else []
     venv = _vec_env(cfg, cfg.train_patients, cfg.n_envs, cfg.seed, True, cfg.vec_env)
     evaluation_env = eval_env(cfg)
     ckpt = latest_checkpoint(out, need_stats=cfg.normalize) if resume else None
@@ -497,6 +516,7 @@ def train(
         "resumed_from": str(ckpt) if ckpt else None,
         "replay_buffer_restored": replay_restored,
         "passed_over": passed_over,
+        "removed_partial_writes": removed,
         "command": " ".join(["rehab-gym", *sys.argv[1:]]) if sys.argv else None,
         "versions": {"stable_baselines3": sb3.__version__},
     }

@@ -698,6 +698,7 @@ def test_the_training_record_says_what_ran(tmp_path, monkeypatch, capsys) -> Non
         "vec_env": "subproc", "total_timesteps": 128, "validation_sessions": 8,
         "best_validation_reward": pytest.approx(record["results"].mean(axis=1).max()),
         "resumed_from": None, "replay_buffer_restored": None, "passed_over": [],
+        "removed_partial_writes": [],
         "command": "rehab-gym train --config cfg.yaml",
         "versions": {"stable_baselines3": sb3.__version__},
     }  # fmt: skip
@@ -1114,3 +1115,26 @@ def test_a_resumed_off_policy_run_gets_its_replay_buffer_back(tmp_path) -> None:
     assert again["replay_buffer_restored"] is False
     with (folder / "model_replay_buffer_192_steps.pkl").open("rb") as fh:
         assert pickle.load(fh).size() == 63
+
+
+def test_a_resume_removes_the_half_written_files_of_a_killed_save(tmp_path) -> None:
+    """A run killed while saving leaves the temporary file of that save (``.<name>.<12
+    hex>.tmp``, beside the complete file it was to replace). A resume removes those,
+    wherever in the run's folder, and lists them in its record; every other file stays."""
+    cfg = TrainConfig.load(write(tmp_path, {**TINY, "total_timesteps": 64}))
+    out = tmp_path / "run"
+    train(cfg, out, progress_bar=False, verbose=0)
+    partial = [
+        out / "checkpoints" / ".model_128_steps.zip.0123456789ab.tmp",
+        out / "checkpoints" / ".model_vecnormalize_128_steps.pkl.00ff00ff00ff.tmp",
+        out / ".training.json.abcdefabcdef.tmp",
+    ]
+    kept = [out / ".notes.tmp", out / "checkpoints" / "mine.0123456789ab.tmp",
+            out / ".model.zip.0123.tmp", out / ".model.zip.0123456789AB.tmp"]  # fmt: skip
+    for p in partial + kept:
+        p.write_bytes(b"half")
+    cfg.total_timesteps = 96
+    info = train(cfg, out, resume=True, progress_bar=False, verbose=0)
+    assert info["removed_partial_writes"] == sorted(str(p) for p in partial)
+    assert not any(p.exists() for p in partial) and all(p.exists() for p in kept)
+    assert info["resumed_from"].endswith("model_64_steps.zip")
