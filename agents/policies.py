@@ -17,6 +17,7 @@ from numpy.typing import NDArray
 
 import rehab_gym
 from rehab_gym.agents.episodes import as_action_map
+from rehab_gym.wrappers.residual_action import DEFAULT_SCALE, ResidualAction
 
 #: the committed population centre (``rehab-gym population`` regenerates it)
 POPULATION_FILE = Path(rehab_gym.__file__).resolve().parent / "data" / "population.json"
@@ -102,3 +103,12 @@ def load_population(path: Path | None = None) -> dict[str, Any]:
     if "center_m" not in data or len(data["center_m"]) != 3:
         raise ValueError(f"population file {path} has no centre_m of three numbers")
     return data  # type: ignore[no-any-return]
+
+
+def population_residual(env: Any, scale: float = DEFAULT_SCALE) -> ResidualAction:
+    """``env`` with its action an offset from the committed population centre
+    (:class:`~rehab_gym.wrappers.residual_action.ResidualAction` about
+    :func:`load_population`'s centre): the residual of ``configs/ppo_residual_v1.yaml``
+    as a Gymnasium wrapper, for RL Zoo's ``env_wrapper`` key
+    (``configs/rl_zoo/ppo_residual.yml``)."""
+    return ResidualAction(env, load_population()["center_m"], scale)

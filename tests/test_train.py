@@ -489,7 +489,8 @@ CONFIGS = sorted(Path(__file__).parents[1].joinpath("configs").glob("*.yaml"))
 ZOO = sorted(Path(__file__).parents[1].joinpath("configs", "rl_zoo").glob("*.yml"))
 #: RL Zoo's own keys, not arguments of the algorithm
 ZOO_KEYS = {"n_envs", "n_timesteps", "policy", "normalize", "frame_stack", "env_wrapper"}
-ZOO_ALGOS = {"ppo": "ppo", "sac": "sac", "ppo_lstm": "recurrentppo", "tqc": "tqc"}
+ZOO_ALGOS = {"ppo": "ppo", "sac": "sac", "ppo_lstm": "recurrentppo", "tqc": "tqc",
+             "ppo_residual": "ppo"}  # fmt: skip
 
 
 @pytest.mark.parametrize("path", CONFIGS, ids=lambda p: p.name)
@@ -516,9 +517,14 @@ def test_every_rl_zoo_file_names_a_registered_env_and_arguments_of_its_algorithm
     import rehab_gym  # noqa: F401
     from rehab_gym.agents.trained import algorithm_class, policy_name
 
+    from rl_zoo3.utils import get_wrapper_class
+
     algo = ZOO_ALGOS[path.stem]
     for env_id, hyper in yaml.load(path.read_text(), Loader=yaml.UnsafeLoader).items():
         env = gym.make(env_id, session_s=1.0)
+        wrapper = get_wrapper_class(hyper)  # as RL Zoo builds it
+        if wrapper is not None:
+            env = wrapper(env)
         args = {k: v for k, v in hyper.items() if k not in ZOO_KEYS}
         if isinstance(args.get("train_freq"), list):  # as RL Zoo's ExperimentManager does
             args["train_freq"] = tuple(args["train_freq"])
@@ -1138,3 +1144,39 @@ def test_a_resume_removes_the_half_written_files_of_a_killed_save(tmp_path) -> N
     assert info["removed_partial_writes"] == sorted(str(p) for p in partial)
     assert not any(p.exists() for p in partial) and all(p.exists() for p in kept)
     assert info["resumed_from"].endswith("model_64_steps.zip")
+
+
+def test_the_rl_zoo_residual_file_is_the_residual_config() -> None:
+    """``configs/rl_zoo/ppo_residual.yml`` trains what ``configs/ppo_residual_v1.yaml``
+    trains: the same hyperparameters, policy, environments and history, and its wrapper
+    (built as RL Zoo builds it) maps an action of 0 to the population centre's circle
+    and 1 to the scale's offset, as the config's residual does."""
+    import gymnasium as gym
+    import numpy as np
+    from rl_zoo3.utils import get_wrapper_class
+
+    import rehab_gym  # noqa: F401
+    from rehab_gym.agents.policies import PopulationCircle
+
+    root = Path(__file__).parents[1] / "configs"
+    zoo = yaml.load((root / "rl_zoo" / "ppo_residual.yml").read_text(), Loader=yaml.UnsafeLoader)
+    cfg = TrainConfig.load(root / "ppo_residual_v1.yaml")
+    hyper = zoo[cfg.env_id]
+    assert {k: v for k, v in hyper.items() if k not in ZOO_KEYS} == {
+        **cfg.hyperparameters,
+        "policy_kwargs": hyper["policy_kwargs"],
+    }
+    assert eval(hyper["policy_kwargs"]) == cfg.policy_kwargs
+    assert (hyper["n_envs"], hyper["n_timesteps"], hyper["frame_stack"], hyper["normalize"]) == (
+        cfg.n_envs, cfg.total_timesteps, cfg.frame_stack, cfg.normalize
+    )  # fmt: skip
+    assert cfg.residual_center == "population"
+    assert hyper["env_wrapper"] == [
+        {"rehab_gym.agents.policies.population_residual": {"scale": cfg.residual_scale}}
+    ]
+    env = get_wrapper_class(hyper)(gym.make(cfg.env_id, session_s=1.0))
+    population = PopulationCircle(env)
+    obs, _ = env.reset(seed=0)
+    np.testing.assert_allclose(env.action(np.zeros(3)), population.predict(obs)[0], atol=1e-6)
+    step = env.action(np.array([0.25, 0.0, 0.0])) - env.action(np.zeros(3))
+    assert step[0] == pytest.approx(0.25 * cfg.residual_scale) and not step[1:].any()
