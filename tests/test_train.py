@@ -513,11 +513,10 @@ def test_every_committed_config_builds_its_model(path) -> None:
 @pytest.mark.parametrize("path", ZOO, ids=lambda p: p.name)
 def test_every_rl_zoo_file_names_a_registered_env_and_arguments_of_its_algorithm(path) -> None:
     import gymnasium as gym
+    from rl_zoo3.utils import get_wrapper_class
 
     import rehab_gym  # noqa: F401
     from rehab_gym.agents.trained import algorithm_class, policy_name
-
-    from rl_zoo3.utils import get_wrapper_class
 
     algo = ZOO_ALGOS[path.stem]
     for env_id, hyper in yaml.load(path.read_text(), Loader=yaml.UnsafeLoader).items():
