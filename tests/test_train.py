@@ -643,22 +643,23 @@ def test_an_off_policy_frame_stack_trains_and_plays_as_its_wrappers_in_their_ord
     stores VecNormalize's original observations, so those must be stacked: the other
     order failed at the first step with a shape error); the loaded policy normalises
     its own stack with those statistics and acts as the model on
-    VecNormalize(VecFrameStack(...)), across an episode's end."""
+    VecNormalize(VecFrameStack(...)), across an episode's end. A stack of 2, the
+    least that stacks, orders them so too."""
     from stable_baselines3.common.vec_env import DummyVecEnv, VecFrameStack, VecNormalize
 
     from rehab_gym.agents.trained import TrainedPolicy
     from rehab_gym.envs.rehab_circle_v1 import RehabCircleV1Env
 
     data = {**TINY, "algo": "tqc", "env_id": "RehabCircle-v1", "total_timesteps": 64,
-            "frame_stack": 3, "env": {"session_s": 1.0},
+            "frame_stack": 2, "env": {"session_s": 1.0},
             "hyperparameters": {"learning_starts": 16, "batch_size": 16,
                                 "buffer_size": 200}}  # fmt: skip
     train(TrainConfig.load(write(tmp_path, data)), tmp_path / "run", progress_bar=False)
     policy = TrainedPolicy.load("tqc", tmp_path / "run" / "model.zip")
-    assert policy.obs_rms.mean.shape == (3 * 23,) and policy.frame_stack(23) == 3
+    assert policy.obs_rms.mean.shape == (2 * 23,) and policy.frame_stack(23) == 2
     mine = RehabCircleV1Env(patients="validation-001", session_s=1.0)
     stack = VecFrameStack(
-        DummyVecEnv([lambda: RehabCircleV1Env(patients="validation-001", session_s=1.0)]), 3
+        DummyVecEnv([lambda: RehabCircleV1Env(patients="validation-001", session_s=1.0)]), 2
     )
     theirs = VecNormalize.load(str(tmp_path / "run" / "model_vecnormalize.pkl"), stack)
     theirs.training, theirs.norm_reward = False, False
@@ -695,6 +696,8 @@ def test_the_training_record_says_what_ran(tmp_path, monkeypatch, capsys) -> Non
     assert multiprocessing.active_children() == []
     record = np.load(out / "eval" / "evaluations.npz")
     assert record["timesteps"].tolist() == [64, 128] and record["results"].shape == (2, 8)
+    # the validation sessions are the config's: 2 s, 20 decisions each
+    assert record["ep_lengths"].tolist() == [[20] * 8] * 2
     assert [c.name for c in checkpoints(out)] == ["model_64_steps.zip", "model_128_steps.zip"]
     wall = info.pop("wall_time_s")
     assert 0 < wall < elapsed
@@ -1179,3 +1182,25 @@ def test_the_rl_zoo_residual_file_is_the_residual_config() -> None:
     np.testing.assert_allclose(env.action(np.zeros(3)), population.predict(obs)[0], atol=1e-6)
     step = env.action(np.array([0.25, 0.0, 0.0])) - env.action(np.zeros(3))
     assert step[0] == pytest.approx(0.25 * cfg.residual_scale) and not step[1:].any()
+
+
+def test_one_environment_runs_in_this_process_whatever_the_kind() -> None:
+    """``vec_env: subproc`` with a single environment gives SB3's ``DummyVecEnv``: one
+    session gains nothing from a worker process, which would only add its pipes."""
+    import multiprocessing
+
+    from rehab_gym.agents.train import _vec_env
+
+    cfg = TrainConfig(name="one", algo="ppo", total_timesteps=32, n_envs=1, vec_env="subproc",
+                      env={"session_s": 1.0})  # fmt: skip
+    venv = _vec_env(cfg, "train", 1, 0, True, "subproc")
+    try:
+        assert type(venv.unwrapped).__name__ == "DummyVecEnv"
+        assert multiprocessing.active_children() == []
+    finally:
+        venv.close()
+    two = _vec_env(cfg, "train", 2, 0, True, "subproc")
+    try:
+        assert type(two.unwrapped).__name__ == "SubprocVecEnv"
+    finally:
+        two.close()
