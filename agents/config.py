@@ -73,7 +73,9 @@ class TrainConfig:
     #: the policy's action is an offset from this circle's centre
     #: (:mod:`rehab_gym.wrappers.residual_action`): ``population`` (the ``train``
     #: population's least-effort centre, ``rehab_gym/data/population.json``), a centre
-    #: ``[x, y, z]`` in m, or ``null`` (no residual: the action is the centre itself)
+    #: ``[x, y, z]`` in m, ``probe`` (the probe policy plays each session's opening and
+    #: the offset is from the centre it then holds: :mod:`rehab_gym.agents.probe_residual`)
+    #: or ``null`` (no residual: the action is the centre itself)
     residual_center: str | list[float] | None = None
     #: how far an action of 1 moves from ``residual_center``, in normalised action units
     residual_scale: float = DEFAULT_SCALE
@@ -138,14 +140,23 @@ class TrainConfig:
                     f"min_visits, got {self.visit_summary!r}"
                 ) from None
         rc = self.residual_center
-        if rc is not None and rc != "population":
+        if rc is not None and rc not in ("population", "probe"):
             ok = isinstance(rc, list) and len(rc) == 3
             ok = ok and all(isinstance(v, int | float) and not isinstance(v, bool) for v in rc)
             if not ok:
                 raise ValueError(
-                    "config key 'residual_center' must be 'population', a centre [x, y, z] "
-                    f"in m, or null, got {rc!r}"
+                    "config key 'residual_center' must be 'population', 'probe', a centre "
+                    f"[x, y, z] in m, or null, got {rc!r}"
                 )
+        if rc == "probe" and self.visit_summary is not False:
+            raise ValueError(
+                "config key 'residual_center': 'probe' does not combine with a visit_summary"
+            )
+        if rc == "probe" and self.env_id != "RehabCircle-v1":
+            raise ValueError(
+                "config key 'residual_center': 'probe' needs env_id RehabCircle-v1 (the probe "
+                f"model's environment), got {self.env_id!r}"
+            )
         rs = self.residual_scale
         if isinstance(rs, bool) or not isinstance(rs, int | float) or not 0 < rs < float("inf"):
             raise ValueError(f"config key 'residual_scale' must be a positive number, got {rs!r}")
@@ -170,10 +181,17 @@ class TrainConfig:
             spec = spec.get("cells", CELLS)
         return CELLS if spec is True else check_cells(spec)
 
+    @property
+    def probe_lead_in(self) -> bool:
+        """Whether the probe policy opens each session and the offsets are from its
+        centre (``residual_center: probe``)."""
+        return self.residual_center == "probe"
+
     def residual_center_m(self) -> list[float] | None:
-        """The residual's reference centre in m (``population`` read from its file), or
-        ``None`` without a residual."""
-        if self.residual_center is None:
+        """The residual's fixed reference centre in m (``population`` read from its
+        file), or ``None`` without one (no residual, or the probe's, which each session
+        finds)."""
+        if self.residual_center is None or self.probe_lead_in:
             return None
         if self.residual_center == "population":
             from rehab_gym.agents.policies import load_population

@@ -111,6 +111,10 @@ def _wrap(cfg: TrainConfig, venv: Any, training: bool) -> Any:
     center = cfg.residual_center_m()
     if center is not None:
         venv = VecResidualAction(venv, ResidualMap.of_circle(venv, center, cfg.residual_scale))
+    if cfg.probe_lead_in:
+        from rehab_gym.agents.probe_residual import VecProbeLeadIn
+
+        venv = VecProbeLeadIn(venv, cfg.residual_scale)
     if cfg.visit_cells is not None:
         venv = VecVisitSummary(venv, cfg.visit_cells, cfg.visit_min_visits)
     outside = normalize_outside_stack(cfg)
@@ -468,6 +472,8 @@ def train(
         residual = _residual_of(venv)
         model.residual_reference = None if residual is None else residual.reference.tolist()
         model.residual_scale = None if residual is None else residual.scale
+        # and the probe's opening, which the loaded model plays again
+        model.probe_lead_in_scale = cfg.residual_scale if cfg.probe_lead_in else None
     every = max(1, cfg.checkpoint_freq // cfg.n_envs)
     validation_sessions = cfg.eval_sessions_per_patient * evaluation_env.num_envs
     evaluation = _same_sessions_evaluation(

@@ -78,12 +78,25 @@ class TrainedPolicy:
         self._held: EpisodeStates[_Held] | None = None
         #: the residual map the model was trained with (``residual_center`` in its
         #: config, saved with the model): applied to every action it decides
+        #: the probe policy's opening (:mod:`rehab_gym.agents.probe_residual`), for a
+        #: model trained with ``residual_center: probe`` (built by :meth:`for_env`)
+        self._lead_in: Any = None
         reference = getattr(model, "residual_reference", None)
         self.residual = (
             None
             if reference is None
             else ResidualMap(reference, float(getattr(model, "residual_scale", DEFAULT_SCALE)))
         )
+
+    def _lead_in_for(self, env: Any) -> None:
+        """The probe's opening the model was trained with (``residual_center: probe``),
+        for ``env``; nothing for another model."""
+        scale = getattr(self.model, "probe_lead_in_scale", None)
+        if scale is None:
+            return
+        from rehab_gym.agents.probe_residual import ProbeLeadIn
+
+        self._lead_in = ProbeLeadIn(env, float(scale))
 
     def for_env(self, env: Any) -> TrainedPolicy:
         """Set this policy to play in ``env`` (bare, wrapped or vectorised, either
@@ -107,6 +120,11 @@ class TrainedPolicy:
                 f"not a whole number of this environment's {as_action_map(env).decision_s} s"
             )
         self.hold = hold
+        self._lead_in_for(env)
+        if hold > 1 and self._lead_in is not None:
+            raise ValueError(
+                f"{self.name} opens with the probe policy: play it at its own decisions"
+            )
         if hold > 1:
             fields = _obs_fields(env)
             self._averaged = np.array(
@@ -121,12 +139,21 @@ class TrainedPolicy:
         visit summary) the model takes side by side."""
         if self.visit_cells is not None:
             obs_dim += 2 * math.prod(self.visit_cells) + 4
+        if self._opens_with_probe:
+            from rehab_gym.agents.probe_residual import N_EXTRA
+
+            obs_dim += N_EXTRA
         dim = int(self.model.observation_space.shape[0])
         if dim % obs_dim:
             raise ValueError(
                 f"{self.name} takes observations of {dim} entries, not a stack of {obs_dim}"
             )
         return dim // obs_dim
+
+    @property
+    def _opens_with_probe(self) -> bool:
+        """Whether the model was trained with ``residual_center: probe``."""
+        return getattr(self.model, "probe_lead_in_scale", None) is not None
 
     @property
     def obs_rms(self) -> Any:
@@ -164,6 +191,13 @@ class TrainedPolicy:
             if self.visit_cells is None
             else self._with_visits(raw, episode_start)
         )
+        if self._opens_with_probe:
+            if self._lead_in is None:
+                raise ValueError(
+                    f"{self.name} opens each session with the probe policy: set it to its "
+                    "environment first (for_env(env))"
+                )
+            obs = self._lead_in.observe(raw, episode_start)
         rms = self.obs_rms
         # statistics of the stacked observations: VecNormalize(VecFrameStack(env)), as
         # off-policy training orders them; otherwise VecFrameStack(VecNormalize(env))
@@ -177,6 +211,8 @@ class TrainedPolicy:
         actions, state = self.model.predict(obs, state, episode_start, deterministic)
         if self.residual is not None:
             actions = self.residual(actions)
+        if self._lead_in is not None:
+            actions = self._lead_in.act(actions)
         self._remember(actions)
         return actions, state
 

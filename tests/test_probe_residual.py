@@ -1,0 +1,128 @@
+"""The probe policy's opening as a residual agent's reference (``residual_center: probe``)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import yaml
+from stable_baselines3.common.vec_env import DummyVecEnv, VecFrameStack, VecNormalize
+
+from rehab_gym.agents.config import TrainConfig
+from rehab_gym.agents.probe import ProbeAndVerify
+from rehab_gym.agents.probe_residual import N_EXTRA, ProbeLeadIn, VecProbeLeadIn
+from rehab_gym.agents.train import train
+from rehab_gym.agents.trained import TrainedPolicy
+from rehab_gym.envs.rehab_circle_v1 import RehabCircleV1Env
+
+PATIENTS = ("train-000", "train-003")
+SESSION_S = 15.0  # the probe policy holds its centre after 9-12 s
+
+
+def _venv():
+    return DummyVecEnv(
+        [lambda p=p: RehabCircleV1Env(patients=p, session_s=SESSION_S) for p in PATIENTS]
+    )
+
+
+def test_with_no_offset_the_sessions_are_the_probe_policys() -> None:
+    """An agent whose actions are all 0 plays, session for session, what the probe
+    policy plays on its own; the appended entries are the hold flag, 0 until the probe
+    policy holds its final centre and 1 from then, and its action. After the hold an
+    action of 1 moves by the scale from that centre (clipped to the range)."""
+    venv = VecProbeLeadIn(_venv(), scale=0.5)
+    venv.seed(3)
+    obs = venv.reset()
+    assert venv.observation_space.shape == (23 + N_EXTRA,) == obs.shape[1:]
+    singles = [RehabCircleV1Env(patients=p, session_s=SESSION_S) for p in PATIENTS]
+    probes = [ProbeAndVerify(e) for e in singles]
+    own = [e.reset(seed=3 + i)[0] for i, e in enumerate(singles)]
+    held_at = [None, None]
+    for k in range(125):
+        expected = [probes[i].predict(own[i])[0] for i in range(2)]
+        np.testing.assert_array_equal(obs[:, -3:], np.stack(expected))
+        for i in range(2):
+            assert obs[i, -4] == float(probes[i].last_episode.phase == "hold")
+            if obs[i, -4] and held_at[i] is None:
+                held_at[i] = k
+        np.testing.assert_array_equal(venv.lead_in.act(np.zeros((2, 3))), np.stack(expected))
+        venv.step_async(np.zeros((2, 3), np.float32))
+        obs, _, _, _ = venv.step_wait()
+        own = [singles[i].step(expected[i])[0] for i in range(2)]
+        np.testing.assert_array_equal(obs[:, :-N_EXTRA], np.stack(own))
+    assert all(h is not None and 60 < h < 125 for h in held_at), held_at
+    lead = obs[:, -3:]
+    moved = venv.lead_in.act(np.array([[1.0, 0.0, -3.0], [0.2, 0.0, 0.0]]))
+    np.testing.assert_allclose(moved[:, 0], np.clip(lead[:, 0] + [0.5, 0.1], -1, 1), atol=1e-6)
+    np.testing.assert_allclose(moved[:, 1], lead[:, 1], atol=1e-6)
+    np.testing.assert_allclose(moved[0, 2], np.clip(lead[0, 2] - 0.5, -1, 1), atol=1e-6)
+    venv.close()
+
+
+def test_before_the_hold_the_agents_action_is_not_used_and_bad_calls_are_refused() -> None:
+    env = RehabCircleV1Env(patients="train-000", session_s=SESSION_S)
+    lead = ProbeLeadIn(env)
+    obs, _ = env.reset(seed=0)
+    out = lead.observe(obs)
+    assert out.shape == (23 + N_EXTRA,) and out[-4] == 0.0
+    np.testing.assert_array_equal(lead.act(np.ones(3)), out[-3:])
+    with pytest.raises(ValueError, match=r"actions of shape \(1, 3\) expected"):
+        lead.act(np.ones((2, 3)))
+    with pytest.raises(ValueError, match="residual scale must be a positive number"):
+        ProbeLeadIn(env, scale=0.0)
+
+
+def test_the_config_key_and_what_it_refuses(tmp_path) -> None:
+    base = {"name": "p", "algo": "ppo", "total_timesteps": 64, "env_id": "RehabCircle-v1",
+            "residual_center": "probe"}  # fmt: skip
+    assert TrainConfig(**base).probe_lead_in and TrainConfig(**base).residual_center_m() is None
+    with pytest.raises(ValueError, match="'probe' needs env_id RehabCircle-v1"):
+        TrainConfig(**{**base, "env_id": "RehabCircle-v0"})
+    with pytest.raises(ValueError, match="'probe' does not combine with a visit_summary"):
+        TrainConfig(**{**base, "visit_summary": True})
+    with pytest.raises(ValueError, match="'population', 'probe', a centre"):
+        TrainConfig(**{**base, "residual_center": "oracle"})
+
+
+def test_a_trained_agent_replays_the_opening_and_acts_as_its_model_on_the_wrappers(
+    tmp_path,
+) -> None:
+    """Trained with ``residual_center: probe`` (and a stack of 2), the loaded agent on a
+    bare env takes, step for step across an episode's end, the env actions its model
+    takes through ``VecFrameStack(VecNormalize(VecProbeLeadIn(...)))``; before
+    ``for_env`` it refuses to play."""
+    data = {"name": "lead", "algo": "ppo", "env_id": "RehabCircle-v1", "total_timesteps": 64,
+            "n_envs": 1, "eval_freq": 10_000, "checkpoint_freq": 64, "frame_stack": 2,
+            "residual_center": "probe", "residual_scale": 0.5, "env": {"session_s": SESSION_S},
+            "hyperparameters": {"n_steps": 32, "batch_size": 32, "n_epochs": 1}}  # fmt: skip
+    path = tmp_path / "cfg.yaml"
+    path.write_text(yaml.safe_dump(data))
+    train(TrainConfig.load(path), tmp_path / "run", progress_bar=False, verbose=0)
+    policy = TrainedPolicy.load("ppo", tmp_path / "run" / "model.zip")
+    mine = RehabCircleV1Env(patients="validation-001", session_s=SESSION_S)
+    obs, _ = mine.reset(seed=4)
+    with pytest.raises(ValueError, match="opens each session with the probe policy"):
+        policy.predict(obs)
+    policy.for_env(mine)
+    assert policy.frame_stack(23) == 2
+    inner = VecProbeLeadIn(
+        DummyVecEnv([lambda: RehabCircleV1Env(patients="validation-001", session_s=SESSION_S)]),
+        scale=0.5,
+    )
+    theirs = VecNormalize.load(str(tmp_path / "run" / "model_vecnormalize.pkl"), inner)
+    theirs.training, theirs.norm_reward = False, False
+    theirs = VecFrameStack(theirs, 2)
+    theirs.seed(4)
+    stacked = theirs.reset()
+    start, differ = True, 0
+    for _ in range(160):  # past the hold, and into the second session
+        a_mine, _ = policy.predict(obs, None, np.array([start]))
+        a_model, _ = policy.model.predict(stacked, deterministic=True)
+        a_env = inner.lead_in.act(a_model)
+        np.testing.assert_array_equal(a_mine, a_env[0])
+        differ += int(not np.allclose(a_env[0], inner.lead_in._lead[0]))
+        obs, _, terminated, truncated, _ = mine.step(a_mine)
+        stacked, _, _, _ = theirs.step(a_model)
+        start = terminated or truncated
+        if start:
+            obs, _ = mine.reset()
+    assert differ > 0  # after the hold the model's offsets are applied
