@@ -596,6 +596,15 @@ def test_a_visit_summary_trains_and_plays_as_the_gymnasium_wrapper_gives_it(tmp_
     policy = TrainedPolicy.load("ppo", tmp_path / "run" / "model.zip")
     assert policy.visit_cells == (2, 2, 2) and policy.model.num_timesteps == 128
     assert policy.visit_min_visits == 2
+    from rehab_gym.agents.train import _vec_env, eval_env
+    from rehab_gym.agents.vec_env import VecVisitSummary
+
+    for venv in (_vec_env(cfg, "train", 2, 0, True, "batched"), eval_env(cfg)):
+        inner = venv  # the training and the evaluation sessions summarise alike
+        while not isinstance(inner, VecVisitSummary):
+            inner = inner.venv
+        assert inner.memory.min_visits == 2 and inner.memory.cells == (2, 2, 2)
+        venv.close()
     assert policy.model.observation_space.shape == (23 + 2 * 8 + 4,)
     assert policy.obs_rms.mean.shape == (23 + 2 * 8 + 4,) and policy.frame_stack(23) == 1
 
