@@ -806,7 +806,7 @@ def test_the_training_env_learns_its_statistics_and_the_evaluation_env_only_read
     """With ``normalize``, the training env's observation statistics grow with every
     step and its rewards are scaled; the evaluation env, given the training env's
     statistics as SB3's ``EvalCallback`` gives them, keeps them as they are and hands on
-    the sessions' own rewards."""
+    the sessions' own rewards. Both clip a normalised entry at 10."""
     import numpy as np
     from stable_baselines3.common.vec_env import sync_envs_normalization
 
@@ -827,6 +827,10 @@ def test_the_training_env_learns_its_statistics_and_the_evaluation_env_only_read
             assert np.all(raw < 0)  # every session's reward is a cost
             assert np.array_equal(rewards, raw) is not learns
         assert (venv.obs_rms.count > count) is learns
+        # a normalised entry is clipped at 10 of its standard deviations, as SB3 and
+        # RL Zoo clip them (README, the visit summary's first visits)
+        far = venv.normalize_obs(venv.obs_rms.mean + 1e6 * np.sqrt(venv.obs_rms.var + 1.0))
+        assert far.max() == 10.0 and venv.normalize_obs(-far * 1e6).min() == -10.0
         venv.close()
 
 
