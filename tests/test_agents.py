@@ -295,3 +295,35 @@ def _round_trip(model_path, tmp_path, algo="ppo", obs_dim=24, action_dim=4) -> N
         policy.trained_decision_s,
     )
     assert policy.obs_rms is not None  # the normalisation statistics came with it
+
+
+def test_the_committed_probe_residual_agents_replay_the_probe_policys_opening() -> None:
+    """Each seed's model keeps the probe's opening at the config's scale and plays only
+    after ``for_env``; a seed kept untrained (``best.json`` at step 0) plays the probe
+    policy's session within a millimetre (its offsets are the initial network's small
+    output), a session that ends past the probe policy's hold."""
+    import json
+    from pathlib import Path
+
+    from rehab_gym.agents.evaluate import run_episode
+    from rehab_gym.agents.probe import ProbeAndVerify
+    from rehab_gym.agents.trained import TrainedPolicy
+    from rehab_gym.envs.rehab_circle_v1 import RehabCircleV1Env
+
+    folder = Path(__file__).resolve().parents[1] / "models" / "ppo_probe_residual_rehab_circle_v1"
+    seeds = sorted(folder.glob("seed_*/best/best_model.zip"))
+    assert len(seeds) >= 3, f"{folder}: fewer than 3 seeds"
+    env = RehabCircleV1Env(patients="validation-002", session_s=15.0)
+    probe, _ = run_episode(env, ProbeAndVerify(env), 3)
+    untrained = 0
+    for model_path in seeds:
+        policy = TrainedPolicy.load("ppo", model_path)
+        assert policy.model.probe_lead_in_scale == 1.0 and policy.residual is None
+        with pytest.raises(ValueError, match="opens each session with the probe policy"):
+            policy.predict(np.zeros(23, np.float32))
+        if json.loads(model_path.with_name("best.json").read_text())["timesteps"] == 0:
+            untrained += 1
+            played, _ = run_episode(env, policy.for_env(env), 3)
+            gap = np.abs(np.subtract(played.final_center_m, probe.final_center_m)).max()
+            assert 0 < gap < 1e-3, gap
+    assert untrained == 2
