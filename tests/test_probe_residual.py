@@ -126,3 +126,68 @@ def test_a_trained_agent_replays_the_opening_and_acts_as_its_model_on_the_wrappe
         if start:
             obs, _ = mine.reset()
     assert differ > 0  # after the hold the model's offsets are applied
+
+
+def test_the_observation_space_the_probe_model_and_the_clip_of_large_actions() -> None:
+    """The 4 entries' bounds are the flag's [0, 1] and the action's [-1, 1], and every
+    observation lies in the space; a probe model passed in is the one played (here the
+    committed model with another population centre, where the probe then starts); an
+    agent's action beyond 1 moves by the scale only, as 1 does."""
+    import copy
+
+    from rehab_gym.agents.probe import load_probe_model
+
+    venv = VecProbeLeadIn(_venv(), scale=0.5)
+    space = venv.observation_space
+    np.testing.assert_array_equal(space.low[-4:], [0, -1, -1, -1])
+    np.testing.assert_array_equal(space.high[-4:], [1, 1, 1, 1])
+    assert space.dtype == np.float32 and space.shape == (27,)
+    venv.seed(1)
+    obs = venv.reset()
+    assert all(space.contains(row) for row in obs)
+    for _ in range(140):
+        venv.step_async(np.zeros((2, 3), np.float32))
+        obs, _, _, _ = venv.step_wait()
+    assert all(space.contains(row) for row in obs) and obs[:, -4].all()
+    lead = obs[:, -3:]
+    j = int(np.argmin(lead[0]))
+    assert lead[0, j] < 0.5  # so that an unclipped 3 would move farther
+    big = np.zeros((2, 3))
+    big[0, j] = 3.0
+    np.testing.assert_allclose(venv.lead_in.act(big)[0, j], lead[0, j] + 0.5, atol=1e-6)
+    venv.close()
+
+    model = copy.deepcopy(load_probe_model())
+    model["population_center_m"] = [0.01, -0.02, 0.0]
+    other = VecProbeLeadIn(_venv(), model=model)
+    start = other.reset()
+    amap = RehabCircleV1Env(patients="train-000", session_s=SESSION_S).action_map
+    for row in start:
+        np.testing.assert_allclose(amap.to_circle(row[-3:])[0], [0.01, -0.02, 0.0], atol=1e-7)
+    other.close()
+
+
+def test_before_any_observation_no_action_is_mapped_and_an_episode_end_keeps_its_own() -> None:
+    """``act`` before ``observe`` is refused (no lead yet); a session's end hands SB3 the
+    ending episode's last observation with that episode's entries (float32, as every
+    observation), and the next session starts the probe afresh."""
+    env = RehabCircleV1Env(patients="train-000", session_s=2.0)
+    with pytest.raises(ValueError, match=r"actions of shape \(0, 0\) expected after the last"):
+        ProbeLeadIn(env).act(np.zeros(3))
+    venv = VecProbeLeadIn(
+        DummyVecEnv([lambda: RehabCircleV1Env(patients="train-000", session_s=2.0)])
+    )
+    obs = venv.reset()
+    for step in range(20):
+        before = obs[0, -4:].copy()
+        venv.step_async(np.zeros((1, 3), np.float32))
+        obs, _, dones, infos = venv.step_wait()
+        if dones[0]:
+            break
+    assert step == 19 and dones[0]
+    last = infos[0]["terminal_observation"]
+    assert last.dtype == np.float32 and last.shape == (27,)
+    assert last[-4] == 0.0  # a 2 s session ends before the probe does
+    np.testing.assert_array_equal(last[-3:], before[-3:])  # the probe's own centre
+    assert obs[0, 22] == 0.0 and obs.dtype == np.float32  # the next session, at time 0
+    venv.close()
