@@ -177,14 +177,13 @@ def test_before_any_observation_no_action_is_mapped_and_an_episode_end_keeps_its
     venv = VecProbeLeadIn(
         DummyVecEnv([lambda: RehabCircleV1Env(patients="train-000", session_s=2.0)])
     )
-    obs = venv.reset()
-    for step in range(20):
+    obs, steps, dones = venv.reset(), 0, [False]
+    while not dones[0] and steps < 25:
         before = obs[0, -4:].copy()
         venv.step_async(np.zeros((1, 3), np.float32))
         obs, _, dones, infos = venv.step_wait()
-        if dones[0]:
-            break
-    assert step == 19 and dones[0]
+        steps += 1
+    assert steps == 20 and dones[0]
     last = infos[0]["terminal_observation"]
     assert last.dtype == np.float32 and last.shape == (27,)
     assert last[-4] == 0.0  # a 2 s session ends before the probe does
