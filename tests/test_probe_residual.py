@@ -190,3 +190,15 @@ def test_before_any_observation_no_action_is_mapped_and_an_episode_end_keeps_its
     np.testing.assert_array_equal(last[-3:], before[-3:])  # the probe's own centre
     assert obs[0, 22] == 0.0 and obs.dtype == np.float32  # the next session, at time 0
     venv.close()
+
+
+def test_the_map_after_the_hold_clips_at_both_ends_of_the_range() -> None:
+    """``clip(lead + scale * clip(a, -1, 1), -1, 1)`` once held, ``lead`` before, in
+    float32, on a lead set by hand: with scale 2 an offset leaves the range either way."""
+    env = RehabCircleV1Env(patients="train-000", session_s=2.0)
+    lead = ProbeLeadIn(env, scale=2.0)
+    lead._lead = np.array([[0.5, -0.5, 0.0], [0.5, -0.5, 0.0]], np.float32)
+    lead._held = np.array([True, False])
+    out = lead.act(np.array([[-1.0, 1.0, 0.25], [-1.0, 1.0, 0.25]]))
+    assert out.dtype == np.float32
+    np.testing.assert_array_equal(out, [[-1.0, 1.0, 0.5], [0.5, -0.5, 0.0]])
