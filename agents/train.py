@@ -33,7 +33,7 @@ import sys
 import time
 import warnings
 import zipfile
-from dataclasses import asdict, replace
+from dataclasses import MISSING, asdict, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -360,6 +360,18 @@ def _settings(cfg: TrainConfig) -> dict[str, Any]:
     return dict(json.loads(json.dumps(asdict(cfg))))
 
 
+def _defaults() -> dict[str, Any]:
+    """The config keys that have defaults, at their defaults (as their JSON record has
+    them)."""
+    out: dict[str, Any] = {}
+    for f in fields(TrainConfig):
+        if f.default is not MISSING:
+            out[f.name] = f.default
+        elif f.default_factory is not MISSING:
+            out[f.name] = f.default_factory()
+    return dict(json.loads(json.dumps(out)))
+
+
 def _said(value: Any) -> str:
     """A setting as a message shows it: its JSON, keys sorted."""
     return json.dumps(value, sort_keys=True)
@@ -368,8 +380,9 @@ def _said(value: Any) -> str:
 def check_resume(cfg: TrainConfig, out: Path) -> None:
     """Refuse to resume the run in ``out`` with a config that would train another model
     from its checkpoints: any key but :data:`RESUMABLE_CHANGES` different from the run's
-    own (its :data:`RUN_CONFIG`). A folder from before that record is checked by its
-    checkpoints: statistics beside them mean a normalised run. Nothing to resume (no
+    own (its :data:`RUN_CONFIG`; a key the record lacks, from a run started before the
+    key existed, counts at its default). A folder from before that record is checked
+    by its checkpoints: statistics beside them mean a normalised run. Nothing to resume (no
     checkpoint) passes: the run starts afresh."""
     if not checkpoints(out):
         return
@@ -382,7 +395,9 @@ def check_resume(cfg: TrainConfig, out: Path) -> None:
                 "own config, or train into another folder"
             )
         return
-    ran, now = json.loads(record.read_text("utf-8")), _settings(cfg)
+    # a key the record lacks (a run started before the key existed) ran at its default
+    ran = {**_defaults(), **json.loads(record.read_text("utf-8"))}
+    now = _settings(cfg)
     differ = [
         k for k in sorted(set(ran) | set(now))
         if k not in RESUMABLE_CHANGES and ran.get(k) != now.get(k)

@@ -1062,6 +1062,14 @@ def test_a_resume_with_another_config_is_refused_and_the_run_is_kept(tmp_path, c
         "into another folder"
     )
     check_resume(replace(cfg, frame_stack=2), out)  # nothing else to check it by
+    # a record without a key (a run started before the key existed) ran at its default
+    (out / RUN_CONFIG).write_text(
+        json.dumps({k: v for k, v in record.items() if k != "frame_stack"})
+    )
+    check_resume(cfg, out)
+    with pytest.raises(ValueError, match="frame_stack: 1 there, 2 here"):
+        check_resume(replace(cfg, frame_stack=2), out)
+    (out / RUN_CONFIG).unlink()
     for stats in out.glob("checkpoints/*vecnormalize*"):
         stats.unlink()
     check_resume(replace(cfg, normalize=False), out)
