@@ -140,6 +140,11 @@ class EpisodicPolicy(Generic[S]):
         return (actions[0] if single else actions), state
 
     @property
+    def episode_states(self) -> list[S]:
+        """Each environment's current episode state, in the order of the last batch."""
+        return list(self._episodes.states)
+
+    @property
     def last_episode(self) -> S | None:
         """The most recent episode's state (first environment)."""
         states = self._episodes.states

@@ -75,7 +75,7 @@ class ProbeLeadIn:
         rows = np.atleast_2d(obs)
         lead, _ = self.probe.predict(rows, episode_start=episode_start)
         self._lead = np.atleast_2d(np.asarray(lead, dtype=np.float32))
-        self._held = np.array([ep.phase == "hold" for ep in self.probe._episodes.states])
+        self._held = np.array([ep.phase == "hold" for ep in self.probe.episode_states])
         out = np.c_[rows, self._held.astype(np.float32), self._lead].astype(np.float32)
         return out[0] if single else out
 
