@@ -200,7 +200,10 @@ def test_a_residual_agent_trains_and_plays_as_it_was_trained(tmp_path) -> None:
 @pytest.mark.parametrize(
     ("change", "message"),
     [
-        ({"residual_center": "pop"}, "config key 'residual_center' must be 'population', a centre"),
+        (
+            {"residual_center": "pop"},
+            "config key 'residual_center' must be 'population', 'probe', a centre",
+        ),
         ({"residual_center": [0.0, 0.0]}, "config key 'residual_center' must be"),
         ({"residual_center": [0.0, True, 0.0]}, "config key 'residual_center' must be"),
         ({"residual_scale": 0}, "config key 'residual_scale' must be a positive number, got 0"),
