@@ -34,7 +34,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvObs, VecEnvStepReturn
 
 from rehab_gym.agents.probe import ProbeAndVerify
-from rehab_gym.wrappers.residual_action import DEFAULT_SCALE, ResidualMap
+from rehab_gym.wrappers.residual_action import DEFAULT_SCALE, check_scale, offset_action
 
 #: entries appended to each observation: the hold flag, then the probe policy's action
 N_EXTRA = 4
@@ -61,8 +61,7 @@ class ProbeLeadIn:
         self, env_or_map: Any, scale: float = DEFAULT_SCALE, model: dict[str, Any] | None = None
     ) -> None:
         self.probe = ProbeAndVerify(env_or_map, model=model)
-        ResidualMap(np.zeros(1), scale)  # the scale's checks
-        self.scale = float(scale)
+        self.scale = check_scale(scale)
         self._lead = np.zeros((0, 0), np.float32)
         self._held = np.zeros(0, bool)
 
@@ -81,15 +80,14 @@ class ProbeLeadIn:
 
     def act(self, action: Any) -> NDArray[np.float32]:
         """The env's actions for the agent's (one, or a batch) after :meth:`observe`."""
-        a = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
-        single = a.ndim == 1
-        a = np.atleast_2d(a)
+        single = np.ndim(action) == 1
+        a = np.atleast_2d(action)
         if a.shape != self._lead.shape:
             raise ValueError(
                 f"actions of shape {self._lead.shape} expected after the last observation, "
                 f"got {a.shape}"
             )
-        offset = np.clip(self._lead + self.scale * a, -1.0, 1.0)
+        offset = offset_action(self._lead, self.scale, a)
         out = np.where(self._held[:, None], offset, self._lead).astype(np.float32)
         return out[0] if single else out
 

@@ -347,9 +347,10 @@ def _atomic_checkpoints(every: int, folder: Path, normalize: bool, replay: bool 
                     with atomic_open(buffer) as fh:
                         self.model.save_replay_buffer(fh)
                 _save_atomically(self.model, path, with_stats=stats if normalize else None)
-                for old in path.parent.glob("model_replay_buffer_*_steps.pkl"):
-                    if old != buffer:
-                        old.unlink()
+                if replay:  # the older checkpoints' buffers, now that this one is whole
+                    for old in path.parent.glob("model_replay_buffer_*_steps.pkl"):
+                        if old != buffer:
+                            old.unlink()
             return True
 
     return AtomicCheckpoint(every, str(folder), name_prefix="model", save_vecnormalize=normalize)
@@ -547,12 +548,16 @@ def train(
     return info
 
 
+def seed_run(cfg: TrainConfig, out: Path, seed: int) -> tuple[TrainConfig, Path]:
+    """The config and folder of seed ``seed``'s run of ``cfg`` in ``out``
+    (:func:`train_seeds`): ``cfg`` with its seed replaced, in ``out/seed_<seed>``."""
+    return replace(cfg, seed=seed), out / f"seed_{seed}"
+
+
 def _train_seed(args: tuple[TrainConfig, Path, int, bool]) -> dict[str, Any]:
     """One seed's run, in its own folder (a Ray task when the backend is Ray)."""
     cfg, out, seed, resume = args
-    return train(
-        replace(cfg, seed=seed), out / f"seed_{seed}", resume=resume, progress_bar=False, verbose=0
-    )
+    return train(*seed_run(cfg, out, seed), resume=resume, progress_bar=False, verbose=0)
 
 
 def train_seeds(

@@ -76,27 +76,20 @@ class TrainedPolicy:
         self.hold = 1
         self._averaged: NDArray[np.intp] = np.zeros(0, np.intp)
         self._held: EpisodeStates[_Held] | None = None
+        #: the scale of the probe policy's opening (:mod:`rehab_gym.agents.probe_residual`)
+        #: for a model trained with ``residual_center: probe``, else ``None``; the
+        #: opening itself is built for an env by :meth:`for_env`
+        scale = getattr(model, "probe_lead_in_scale", None)
+        self.lead_in_scale = None if scale is None else float(scale)
+        self._lead_in: Any = None
         #: the residual map the model was trained with (``residual_center`` in its
         #: config, saved with the model): applied to every action it decides
-        #: the probe policy's opening (:mod:`rehab_gym.agents.probe_residual`), for a
-        #: model trained with ``residual_center: probe`` (built by :meth:`for_env`)
-        self._lead_in: Any = None
         reference = getattr(model, "residual_reference", None)
         self.residual = (
             None
             if reference is None
             else ResidualMap(reference, float(getattr(model, "residual_scale", DEFAULT_SCALE)))
         )
-
-    def _lead_in_for(self, env: Any) -> None:
-        """The probe's opening the model was trained with (``residual_center: probe``),
-        for ``env``; nothing for another model."""
-        scale = getattr(self.model, "probe_lead_in_scale", None)
-        if scale is None:
-            return
-        from rehab_gym.agents.probe_residual import ProbeLeadIn
-
-        self._lead_in = ProbeLeadIn(env, float(scale))
 
     def for_env(self, env: Any) -> TrainedPolicy:
         """Set this policy to play in ``env`` (bare, wrapped or vectorised, either
@@ -120,7 +113,10 @@ class TrainedPolicy:
                 f"not a whole number of this environment's {as_action_map(env).decision_s} s"
             )
         self.hold = hold
-        self._lead_in_for(env)
+        if self.lead_in_scale is not None:
+            from rehab_gym.agents.probe_residual import ProbeLeadIn
+
+            self._lead_in = ProbeLeadIn(env, self.lead_in_scale)
         if hold > 1 and self._lead_in is not None:
             raise ValueError(
                 f"{self.name} opens with the probe policy: play it at its own decisions"
@@ -139,7 +135,7 @@ class TrainedPolicy:
         visit summary) the model takes side by side."""
         if self.visit_cells is not None:
             obs_dim += 2 * math.prod(self.visit_cells) + 4
-        if self._opens_with_probe:
+        if self.lead_in_scale is not None:
             from rehab_gym.agents.probe_residual import N_EXTRA
 
             obs_dim += N_EXTRA
@@ -149,11 +145,6 @@ class TrainedPolicy:
                 f"{self.name} takes observations of {dim} entries, not a stack of {obs_dim}"
             )
         return dim // obs_dim
-
-    @property
-    def _opens_with_probe(self) -> bool:
-        """Whether the model was trained with ``residual_center: probe``."""
-        return getattr(self.model, "probe_lead_in_scale", None) is not None
 
     @property
     def obs_rms(self) -> Any:
@@ -191,7 +182,7 @@ class TrainedPolicy:
             if self.visit_cells is None
             else self._with_visits(raw, episode_start)
         )
-        if self._opens_with_probe:
+        if self.lead_in_scale is not None:
             if self._lead_in is None:
                 raise ValueError(
                     f"{self.name} opens each session with the probe policy: set it to its "

@@ -52,10 +52,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     import shutil
-    from dataclasses import replace
 
     from rehab_gym.agents.config import TrainConfig
-    from rehab_gym.agents.train import check_resume, train, train_seeds
+    from rehab_gym.agents.train import check_resume, seed_run, train, train_seeds
 
     seeds = _seeds(args.seeds)
     if args.backend == "ray" and seeds is None:
@@ -76,11 +75,9 @@ def run(args: argparse.Namespace) -> int:
         cfg.vec_env = args.vec_env
     out = args.out or Path("models") / cfg.name
     if args.resume:  # before the config's copy replaces the run's own
-        folders = [(cfg, out)] if seeds is None else [
-            (replace(cfg, seed=s), out / f"seed_{s}") for s in seeds
-        ]  # fmt: skip
-        for c, folder in folders:
-            check_resume(c, folder)
+        runs = [(cfg, out)] if seeds is None else [seed_run(cfg, out, s) for s in seeds]
+        for run_cfg, folder in runs:
+            check_resume(run_cfg, folder)
     out.mkdir(parents=True, exist_ok=True)
     shutil.copy(args.config, out / "config.yaml")
     if seeds is None:
@@ -98,7 +95,7 @@ def run(args: argparse.Namespace) -> int:
         cfg, out, seeds, backend=args.backend, address=args.address, resume=args.resume
     )
     for seed, info in zip(seeds, runs, strict=True):
-        info["out"] = str(out / f"seed_{seed}")
+        info["out"] = str(seed_run(cfg, out, seed)[1])
     if args.json:
         emit_json({"backend": args.backend, "runs": runs})
     else:

@@ -29,10 +29,26 @@ import gymnasium as gym
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["DEFAULT_SCALE", "ResidualAction", "ResidualMap"]
+__all__ = ["DEFAULT_SCALE", "ResidualAction", "ResidualMap", "check_scale", "offset_action"]
 
 #: the default scale: from any reference, the whole action range stays reachable
 DEFAULT_SCALE = 2.0
+
+
+def check_scale(scale: Any) -> float:
+    """``scale`` as a float, or ``ValueError`` unless it is a positive finite number."""
+    if isinstance(scale, bool) or not isinstance(scale, int | float) or not scale > 0:
+        raise ValueError(f"the residual scale must be a positive number, got {scale!r}")
+    if not np.isfinite(scale):
+        raise ValueError(f"the residual scale must be finite, got {scale!r}")
+    return float(scale)
+
+
+def offset_action(reference: Any, scale: float, action: Any) -> NDArray[np.float32]:
+    """``clip(reference + scale * clip(action, -1, 1), -1, 1)`` in float32, the map of
+    the module docstring (``reference`` one action, or one a row of a batch)."""
+    a = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
+    return np.clip(reference + scale * a, -1.0, 1.0).astype(np.float32)
 
 
 class ResidualMap:
@@ -51,12 +67,8 @@ class ResidualMap:
             raise ValueError(
                 f"the reference action must be a vector of entries in [-1, 1], got {reference!r}"
             )
-        if isinstance(scale, bool) or not isinstance(scale, int | float) or not scale > 0:
-            raise ValueError(f"the residual scale must be a positive number, got {scale!r}")
-        if not np.isfinite(scale):
-            raise ValueError(f"the residual scale must be finite, got {scale!r}")
+        self.scale = check_scale(scale)
         self.reference = ref
-        self.scale = float(scale)
 
     @classmethod
     def of_circle(cls, env: Any, center: Any, scale: float = DEFAULT_SCALE) -> ResidualMap:
@@ -83,12 +95,12 @@ class ResidualMap:
 
     def __call__(self, action: Any) -> NDArray[np.float32]:
         """The env's action(s) for the policy's ``action`` (one, or a batch (n, dim))."""
-        a = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
-        if a.shape[-1:] != self.reference.shape:
+        shape = np.shape(action)
+        if shape[-1:] != self.reference.shape:
             raise ValueError(
-                f"actions of {self.reference.size} entries expected, got shape {a.shape}"
+                f"actions of {self.reference.size} entries expected, got shape {shape}"
             )
-        return np.clip(self.reference + self.scale * a, -1.0, 1.0).astype(np.float32)
+        return offset_action(self.reference, self.scale, action)
 
     def __repr__(self) -> str:
         return f"ResidualMap(reference={self.reference.tolist()}, scale={self.scale})"
