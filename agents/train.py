@@ -12,7 +12,8 @@ progress bar. The output folder holds ``model.zip``,
 ``model_vecnormalize.pkl``, ``best/`` (with ``best.json``: the step and reward of the
 best model), ``checkpoints/``, ``eval/evaluations.npz``, the config and
 ``training.json`` (time taken, steps, command, versions), and ``run_config.json`` (the
-settings the run started with).
+settings the run started with). A fresh run in a folder that holds an earlier run
+moves that run's checkpoints to ``checkpoints.previous-N/`` first.
 
 Every model, statistics file and record is written atomically, so a run killed at any
 moment resumes (``--resume``) from its latest complete checkpoint, keeping its
@@ -378,6 +379,22 @@ def _said(value: Any) -> str:
     return json.dumps(value, sort_keys=True)
 
 
+def _move_earlier_checkpoints(out: Path) -> str | None:
+    """Before a fresh run (not a resume) in ``out``: the checkpoints an earlier run left
+    there moved to ``checkpoints.previous-N`` (the first N free), so that a later
+    ``--resume`` finds only this run's, and none of the earlier run's is lost. The
+    folder moved to (``None`` if there was nothing to move)."""
+    folder = out / "checkpoints"
+    if not folder.is_dir() or not any(folder.iterdir()):
+        return None
+    n = 1
+    while (out / f"checkpoints.previous-{n}").exists():
+        n += 1
+    target = out / f"checkpoints.previous-{n}"
+    folder.rename(target)
+    return str(target)
+
+
 def check_resume(cfg: TrainConfig, out: Path) -> None:
     """Refuse to resume the run in ``out`` with a config that would train another model
     from its checkpoints: any key but :data:`RESUMABLE_CHANGES` different from the run's
@@ -432,6 +449,14 @@ def train(
     if resume:
         check_resume(cfg, out)
     removed = _remove_partial_writes(out) if resume else []
+    previous = None if resume else _move_earlier_checkpoints(out)
+    if previous is not None and verbose:
+        print(
+            f"rehab_gym: a fresh run in {out}: the earlier run's checkpoints moved to "
+            f"{previous} (--resume continues a run instead)",
+            file=sys.stderr,
+            flush=True,
+        )
     venv = _vec_env(cfg, cfg.train_patients, cfg.n_envs, cfg.seed, True, cfg.vec_env)
     evaluation_env = eval_env(cfg)
     ckpt = latest_checkpoint(out, need_stats=cfg.normalize) if resume else None
@@ -539,6 +564,7 @@ def train(
         "replay_buffer_restored": replay_restored,
         "passed_over": passed_over,
         "removed_partial_writes": removed,
+        "previous_checkpoints": previous,
         "command": " ".join(["rehab-gym", *sys.argv[1:]]) if sys.argv else None,
         "versions": {"stable_baselines3": sb3.__version__},
     }

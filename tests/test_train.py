@@ -224,6 +224,33 @@ def test_tiny_training_checkpoints_and_resumes(tmp_path, frame_stack) -> None:
     # without resume, a run into the same folder starts again from its first step
     third = train(cfg, out, progress_bar=False)
     assert third["resumed_from"] is None and third["total_timesteps"] == 128
+    assert third["previous_checkpoints"] == str(out / "checkpoints.previous-1")
+
+
+def test_a_fresh_run_in_a_used_folder_moves_the_earlier_checkpoints_aside(tmp_path, capsys) -> None:
+    """A fresh run (no resume) where an earlier, longer run left checkpoints: those move
+    to ``checkpoints.previous-1`` (then ``-2``), whole, and a later resume continues the
+    new run from its own latest checkpoint, not from the earlier run's higher step."""
+    out = tmp_path / "run"
+    long = TrainConfig.load(write(tmp_path, {**TINY, "total_timesteps": 128}))
+    train(long, out, progress_bar=False, verbose=0)
+    earlier = sorted(p.name for p in (out / "checkpoints").iterdir())
+    assert "model_128_steps.zip" in earlier
+    short = TrainConfig.load(write(tmp_path, {**TINY, "total_timesteps": 64}))
+    info = train(short, out, progress_bar=False, verbose=1)
+    moved = out / "checkpoints.previous-1"
+    assert info["previous_checkpoints"] == str(moved)
+    assert sorted(p.name for p in moved.iterdir()) == earlier
+    assert [c.name for c in checkpoints(out)] == ["model_64_steps.zip"]
+    err = capsys.readouterr().err
+    assert f"the earlier run's checkpoints moved to {moved}" in err
+    short.total_timesteps = 96
+    resumed = train(short, out, resume=True, progress_bar=False, verbose=0)
+    assert resumed["resumed_from"] == str(out / "checkpoints" / "model_64_steps.zip")
+    assert resumed["previous_checkpoints"] is None and resumed["total_timesteps"] == 96
+    again = train(short, out, progress_bar=False, verbose=0)
+    assert again["previous_checkpoints"] == str(out / "checkpoints.previous-2")
+    assert sorted(p.name for p in moved.iterdir()) == earlier  # the first move kept
 
 
 def test_a_save_cut_short_leaves_the_file_as_it_was(tmp_path) -> None:
@@ -715,7 +742,7 @@ def test_the_training_record_says_what_ran(tmp_path, monkeypatch, capsys) -> Non
         "vec_env": "subproc", "total_timesteps": 128, "validation_sessions": 8,
         "best_validation_reward": pytest.approx(record["results"].mean(axis=1).max()),
         "resumed_from": None, "replay_buffer_restored": None, "passed_over": [],
-        "removed_partial_writes": [],
+        "removed_partial_writes": [], "previous_checkpoints": None,
         "command": "rehab-gym train --config cfg.yaml",
         "versions": {"stable_baselines3": sb3.__version__},
     }  # fmt: skip
