@@ -32,6 +32,7 @@ from __future__ import annotations
 import re
 from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
+from itertools import cycle
 from pathlib import Path
 from typing import Any
 
@@ -151,7 +152,9 @@ def performance_profile_figure(
     with _global_seed(0):
         profiles, cis = rly.create_performance_profile(dict(scores), taus, reps=reps)
     fig, ax = plt.subplots(figsize=(7, 4.2))
-    colors = dict(zip(scores, plt.rcParams["axes.prop_cycle"].by_key()["color"], strict=False))
+    # the colour cycle's colours in turn, round again past its end (more methods than colours)
+    palette = cycle(plt.rcParams["axes.prop_cycle"].by_key()["color"])
+    colors = dict(zip(scores, palette, strict=False))
     plot_utils.plot_performance_profiles(
         profiles, taus, performance_profile_cis=cis, colors=colors,
         xlabel=r"gap_closed $\tau$", ylabel=r"fraction of runs x patients with gap_closed > $\tau$",
