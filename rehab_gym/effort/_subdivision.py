@@ -117,7 +117,9 @@ def gradient_roots(
         q: the polynomial in box-scaled coordinates.
         min_width: boxes narrower than this are left unresolved.
         max_boxes: most boxes examined in all; beyond it every remaining box is unresolved.
-        max_newton: most unresolved boxes from whose centres Newton's method is run.
+        max_newton: most unresolved boxes from whose centres Newton's method is run
+            (up to 8 per region, at least one: with more regions than ``max_newton``
+            every region still gets its one start).
     """
     d = q.ndim
     grads = [q.derivative(j).coefficients for j in range(d)]

@@ -114,7 +114,11 @@ class CriticalPointSearch:
 
 
 def _roots_1d(q: NestedPolynomial) -> tuple[NDArray, bool]:
-    """Real roots of ``q'`` in ``[-1, 1]`` (companion eigenvalues, Newton-polished)."""
+    """Real roots of ``q'`` in ``[-1, 1]`` (companion eigenvalues, Newton-polished), those
+    within 1e-6 outside a face put on it: Newton brings a multiple root only to about the
+    square root of the rounding error (1e-8 for a double one), so a double root on a face
+    ends up just outside it. Whether a point so placed is critical is the caller's
+    gradient test, made at the face."""
     dq = np.trim_zeros(q.derivative(0).coefficients, "b")
     if dq.size == 0 or not np.any(dq):
         return np.empty((0, 1)), False  # constant: every point is critical
@@ -123,7 +127,7 @@ def _roots_1d(q: NestedPolynomial) -> tuple[NDArray, bool]:
     roots = np.polynomial.polynomial.polyroots(dq)
     real = roots.real[np.abs(roots.imag) <= 1e-6 * np.maximum(1.0, np.abs(roots))]
     near = real[np.abs(real) <= 1.0 + 1e-6]
-    return _subdivision.newton(q, near.reshape(-1, 1)), True
+    return np.clip(_subdivision.newton(q, near.reshape(-1, 1)), -1.0, 1.0), True
 
 
 def _sup(coefficients: NDArray) -> float:
@@ -138,8 +142,8 @@ def _deduplicate(
 ) -> NDArray[np.intp]:
     """Indices to report: one per certified root, one per unresolved region.
 
-    Certified roots closer than 1e-7 (box-scaled) are one root. Points from unresolved
-    regions within 1e-7 of a certified root are dropped; of the rest, each region
+    Certified roots at most 1e-7 apart (box-scaled, per axis) are one root. Points from
+    unresolved regions within 1e-7 of a certified root are dropped; of the rest, each region
     (``labels``) is reported once, by its point of least gradient.
     """
     cert = np.flatnonzero(certified)
@@ -178,7 +182,8 @@ def search_critical_points(
         gradient_rtol: accept a point when ``max |grad|`` (in box-scaled coordinates
             ``u = (x - center) / half_width``) is below this times the gradient's bound on
             the box; points from unresolved boxes must also be Newton-converged (one more
-            step below 1e-4, loose because degenerate points are located only roughly).
+            step of at most 1e-4, loose because degenerate points are located only
+            roughly).
         degenerate_rtol: ``rtol`` of :func:`classify_hessian`, applied to the box-scaled
             Hessian with :func:`hessian_uncertainty` as ``atol``.
         min_width: smallest box side (box-scaled, of 2) before a box is left unresolved.
