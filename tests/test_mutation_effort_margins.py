@@ -346,9 +346,15 @@ def test_an_exact_critical_point_is_accepted_whatever_the_gradient_tolerance() -
 def test_a_critical_point_exactly_1e_10_beyond_the_face_is_put_on_it() -> None:
     """q'(u) = u - (1 + 1e-10) on [-1, 1]: the zero lies exactly at the search's rounding
     allowance of 1e-10 beyond the face (within it, inclusive: "within 1e-10 count as on
-    the box"), so it is listed, on the face. Kills ``search_critical_points`` 159."""
-    [p] = search_critical_points(_with_derivative([-(1.0 + 1e-10), 1.0]), -1.0, 1.0).points
-    assert p.point[0] == 1.0
+    the box"), so it is listed, on the face, by both methods. The subdivision's certified
+    root is exactly 1 + 1e-10 (checked), where the search's own face test decides
+    (the 1-D companion roots are put on the face before it). Kills
+    ``search_critical_points`` 159."""
+    q = _with_derivative([-(1.0 + 1e-10), 1.0])
+    assert _subdivision.gradient_roots(q).certified.tolist() == [[1.0 + 1e-10]]
+    for method in ("subdivision", "companion_roots"):
+        [p] = search_critical_points(q, -1.0, 1.0, method=method).points
+        assert p.point[0] == 1.0
 
 
 def test_newton_stalled_where_the_gradient_does_not_vanish_is_no_critical_point() -> None:
@@ -414,6 +420,17 @@ def test_a_root_exactly_1e_6_beyond_the_face_is_passed_on_for_polishing() -> Non
     u, complete = _roots_1d(q)
     assert complete
     np.testing.assert_array_equal(u, [[1.0]])
+    assert search_critical_points(q, -1.0, 1.0).points == ()
+
+
+def test_a_double_root_beyond_the_allowance_outside_the_face_is_no_critical_point() -> None:
+    """q'(u) = (u - f)^2 with f = 1 + 2e-6: the critical point lies outside [-1, 1], beyond
+    the 1e-6 within which a companion root is put on the face, so none is listed, though
+    the gradient at the face (4e-12) would pass the gradient test there. Kills
+    ``_roots_1d`` 42, 43 (roots kept up to 2 + 1e-6 or 2.000001 from the centre)."""
+    f = 1.0 + 2e-6
+    q = _with_derivative([f * f, -2.0 * f, 1.0])
+    assert float(np.max(np.abs(q.gradient(np.array([[1.0]]))))) < 1e-11
     assert search_critical_points(q, -1.0, 1.0).points == ()
 
 
