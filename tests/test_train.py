@@ -227,6 +227,30 @@ def test_tiny_training_checkpoints_and_resumes(tmp_path, frame_stack) -> None:
     assert third["previous_checkpoints"] == str(out / "checkpoints.previous-1")
 
 
+def test_the_earlier_checkpoints_move_to_the_first_free_previous_folder(tmp_path) -> None:
+    """Only a ``checkpoints/`` that holds something moves, whole, to
+    ``checkpoints.previous-N`` with the first N not taken (1, then 2, then past a taken
+    4 to 3 and then 5); the folder it went to is returned as a string, ``None`` when
+    nothing moved."""
+    from rehab_gym.agents.train import _move_earlier_checkpoints
+
+    out = tmp_path / "run"
+    assert _move_earlier_checkpoints(out) is None  # no folder at all
+    (out / "checkpoints").mkdir(parents=True)
+    assert _move_earlier_checkpoints(out) is None  # an empty one stays
+    assert sorted(p.name for p in out.iterdir()) == ["checkpoints"]
+    (out / "checkpoints.previous-4").mkdir()  # taken by hand
+    for n in (1, 2, 3, 5):
+        (out / "checkpoints").mkdir(exist_ok=True)
+        (out / "checkpoints" / f"model_{n}_steps.zip").write_bytes(b"run %d" % n)
+        moved = _move_earlier_checkpoints(out)
+        assert isinstance(moved, str) and moved == str(out / f"checkpoints.previous-{n}")
+        assert not (out / "checkpoints").exists()
+        kept = out / f"checkpoints.previous-{n}" / f"model_{n}_steps.zip"
+        assert kept.read_bytes() == b"run %d" % n
+    assert list((out / "checkpoints.previous-4").iterdir()) == []
+
+
 def test_a_fresh_run_in_a_used_folder_moves_the_earlier_checkpoints_aside(tmp_path, capsys) -> None:
     """A fresh run (no resume) where an earlier, longer run left checkpoints: those move
     to ``checkpoints.previous-1`` (then ``-2``), whole, and a later resume continues the
