@@ -66,7 +66,9 @@ class BayesianOptimization(DwellingPolicy):
         budget: dwells in all, the origin's included (at least ``initial + 2``).
         initial: dwells of the fixed design after the origin's (at most 2).
         settle_s, dwell_s: see :class:`~rehab_gym.agents.dwelling.DwellingPolicy`.
-        seed: seeds the hyperparameter fit's restarts (results are deterministic).
+        seed: seeds the hyperparameter fit's restarts (results are deterministic): the
+            fit after n dwells draws from torch's generator seeded with ``seed + n``,
+            inside ``torch.random.fork_rng``, so the caller's stream is left as it was.
     """
 
     name = "BayesianOptimization"
