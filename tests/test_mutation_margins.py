@@ -179,7 +179,7 @@ def test_the_baselines_assessment_at_its_tolerance_ends_on_its_whole_decisions()
     assert not np.array_equal(held, upper)
 
 
-def test_each_gp_fit_of_bo_draws_from_its_own_seeded_stream() -> None:
+def test_each_gp_fit_of_bo_draws_from_its_own_seeded_stream(monkeypatch) -> None:  # type: ignore[no-untyped-def]
     """BO's ``seed`` seeds the hyperparameter fit's restarts: the fit after n dwells draws
     from torch's generator seeded with ``seed + n``, inside ``torch.random.fork_rng`` so
     the caller's stream is left as it was (`_model` 14, ``seed - n``, would seed 2 and 1
@@ -200,11 +200,9 @@ def test_each_gp_fit_of_bo_draws_from_its_own_seeded_stream() -> None:
     policy = BayesianOptimization(env, budget=4, initial=2, seed=5)
     torch.manual_seed(123)
     before = torch.random.get_rng_state()
-    torch.manual_seed = spy  # type: ignore[assignment]
-    try:
-        play(env, policy)
-    finally:
-        torch.manual_seed = real  # type: ignore[assignment]
+    monkeypatch.setattr(torch, "manual_seed", spy)
+    play(env, policy)
+    monkeypatch.undo()
     assert len(policy.last_episode.dwells) == 4
     assert seeds == [5 + 3, 5 + 4]  # the fits after 3 dwells (next centre) and 4 (final)
     assert torch.equal(torch.random.get_rng_state(), before)
