@@ -514,3 +514,37 @@ def test_an_unresolved_point_whose_next_newton_step_is_exactly_1e_4_is_listed(mo
     assert abs(point.point[0]) < 0.01 and not listed.complete
     monkeypatch.setattr(_subdivision, "gradient_roots", with_steps(np.nextafter(1e-4, 1.0)))
     assert search_critical_points(q, -1.0, 1.0, method="subdivision", max_boxes=3).points == ()
+
+
+# -- the default box budget -----------------------------------------------------------------
+
+
+def _slanted_line(a: float, c: float) -> NestedPolynomial:
+    """q(u, v) = (u + a v - c)^2 / 2: its critical points fill the line u + a v = c, so the
+    boxes along it are never certified or excluded and the search runs into its budget."""
+    k = np.zeros((3, 3))
+    k[2, 0], k[1, 1], k[0, 2] = 0.5, a, 0.5 * a * a
+    k[1, 0], k[0, 1], k[0, 0] = -c, -a * c, 0.5 * c * c
+    return NestedPolynomial(k)
+
+
+@pytest.mark.slow
+def test_the_default_box_budget_is_200_000() -> None:
+    """``max_boxes`` defaults to 200 000 in ``gradient_roots`` and in
+    ``search_critical_points``: the search stops once the boxes examined plus twice those
+    left to bisect exceed it. On a slanted line of critical points whose search reaches
+    exactly 200 001 after a round (a and c found by a scan), the default stops there, as
+    ``max_boxes=200_000`` does, and ``max_boxes=200_001`` goes a round further. Kills
+    ``gradient_roots`` 2 and ``search_critical_points`` 6 (default 200 001). The count
+    rests on many exclusion decisions; where another platform's rounding moves it off the
+    edge, the test says so and skips."""
+    q = _slanted_line(0.23403149850123459, 0.10002213243977932)
+    at = _subdivision.gradient_roots(q, max_boxes=200_000)
+    if at.n_boxes + 2 * at.n_unresolved_boxes != 200_001:
+        pytest.skip("this platform's rounding moves the search off the budget's edge")
+    assert _subdivision.gradient_roots(q).n_boxes == at.n_boxes
+    assert _subdivision.gradient_roots(q, max_boxes=200_001).n_boxes > at.n_boxes
+    searched = search_critical_points(q, [-1.0, -1.0], [1.0, 1.0])
+    assert searched.n_boxes == at.n_boxes and not searched.complete
+    wider = search_critical_points(q, [-1.0, -1.0], [1.0, 1.0], max_boxes=200_001)
+    assert wider.n_boxes > at.n_boxes
