@@ -11,6 +11,8 @@ the guard is for.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from numpy.typing import NDArray
@@ -252,6 +254,115 @@ def test_a_box_whose_krawczyk_image_misses_it_is_excluded_at_once() -> None:
     roots = _subdivision.gradient_roots(q)
     assert roots.n_boxes == 1
     assert roots.certified.shape == (0, 2) and roots.n_unresolved_boxes == 0
+
+
+# -- the Krawczyk tests and the a-priori rounding bound at exact ties ----------------------
+#
+# The inequalities are evaluated in floating point, so their ties are found here by stepping
+# through neighbouring floats, at run time, on an independent account of the quantities the
+# search compares: the first box's inflated radius, K(X)'s centre and radius by hand, and
+# the rounding bound's documented values (``_rounding_factor``: 16 eps (n + 1) 3^n, n the
+# coefficient array's total degree, times the sum of its absolute coefficients). No constant
+# of this machine's rounding is written down, and Y = H(m)^+ is exact in both examples (1 in
+# 1-D; in 2-D an integer inverse, computed in closed form), so no LAPACK rounding enters.
+
+_EPS = float(np.finfo(float).eps)
+_RAD = 0.5 * 2.0 * (1.0 + 0.01)  # the first box [-1, 1], inflated by 1 %, in each axis
+
+
+def _rounding_bound(total_degree: int) -> float:
+    """The documented a-priori relative rounding bound, 16 eps (n + 1) 3^n, by hand."""
+    return {0: 16.0, 1: 96.0, 2: 432.0, 3: 1728.0}[total_degree] * _EPS
+
+
+def _step_to_tie(f, x: float, target: float) -> float:  # type: ignore[no-untyped-def]
+    """The float nearest ``x`` at which the increasing ``f`` equals ``target`` exactly."""
+    for _ in range(1000):
+        value = f(x)
+        if value == target:
+            return x
+        x = math.nextafter(x, -math.inf if value > target else math.inf)
+    raise AssertionError(f"no float near {x!r} lands exactly on {target!r}")
+
+
+def test_krawczyk_inclusion_is_strict_at_an_exact_tie() -> None:
+    """q'(u) = c + u on the first box: H = 1, Y = 1, so K(X) = -c + [-k, k], with
+    k = (16 eps) * 1.01 + (96 eps) |c| (the Hessian's rounding bound times the radius, and
+    the gradient's at m = 0). The box is certified only when |c| + k < 1.01 (1 - 1e-9): at
+    the float c where the two sides are equal it is bisected (3 boxes, the root -c just
+    beyond the halves' inflated copies), one float below it is certified in the first round
+    (1 box, the root -c). Kills ``gradient_roots`` 186 (``<=``) and the rounding bound's
+    constants (``_rounding_factor`` 5, 7, 9-13): a larger bound fails the float below, a
+    smaller one the tie."""
+    edge = _RAD * (1.0 - 1e-9)
+
+    def left(c: float) -> float:
+        h_rad = 0.0 + _rounding_bound(0) * 1.0  # q'' = [1]: total degree 0, sum |c| = 1
+        g_rad = _rounding_bound(1) * abs(c)  # q' = [c, 1] at |m| = 0
+        return abs(c) + (h_rad * _RAD + 1.0 * g_rad)
+
+    tie = _step_to_tie(left, edge, edge)
+    inside = math.nextafter(tie, 0.0)
+    assert left(inside) < edge
+    at_tie = _subdivision.gradient_roots(_with_derivative([tie, 1.0]))
+    assert at_tie.n_boxes == 3 and at_tie.certified.shape == (0, 1)
+    below = _subdivision.gradient_roots(_with_derivative([inside, 1.0]))
+    assert below.n_boxes == 1
+    np.testing.assert_allclose(below.certified, [[-inside]], rtol=0, atol=1e-15)
+
+
+def _closed_form_inverse(h: NDArray) -> NDArray:
+    """Batched 2 x 2 inverse by the adjugate: exact for the integer matrices used here."""
+    a, b, c, d = h[..., 0, 0], h[..., 0, 1], h[..., 1, 0], h[..., 1, 1]
+    adj = np.stack([np.stack([d, -b], -1), np.stack([-c, a], -1)], -2)
+    return adj / (a * d - b * c)[..., None, None]
+
+
+def test_krawczyk_exclusion_is_strict_at_an_exact_tie(monkeypatch) -> None:
+    """q = u^2 + u v + v^2 / 2 + (2t - 1/4) u + t v: H = [[2, 1], [1, 1]], Y = [[1, -1],
+    [-1, 2]], the zero (1/4 - t, -1/4) and K(X) = Y g(0) + [-k, k] with k = |Y| (slack of H)
+    X's radius + |Y| (slack of g(0)). For t near 1.26 each gradient component vanishes in the
+    box (the Bernstein test keeps it), and the first component of K misses it when
+    t - 1/4 > k_1 + 1.01 (1 + 1e-9). At the float t where the two sides are equal the box is
+    kept (3 boxes); one float beyond it is excluded in the first round (1 box). The inverse
+    Y is computed in closed form (exact here) in place of LAPACK's. Kills
+    ``gradient_roots`` 199 (``>=``)."""
+    monkeypatch.setattr(np.linalg, "pinv", _closed_form_inverse)
+    y = np.array([[1.0, -1.0], [-1.0, 2.0]])
+    # the Hessian's entries' coefficient arrays have shapes (1, 3), (2, 2), (3, 1): total
+    # degree 2, sums 2, 1, 1; the gradient's have shapes (2, 3) and (3, 2): total degree 3
+    h_slack = _rounding_bound(2) * np.array([[2.0, 1.0], [1.0, 1.0]])
+    rad = np.array([_RAD, _RAD])
+
+    def sides(t: float) -> tuple[float, float]:
+        g0 = np.array([2.0 * t - 0.25, t])
+        # as the search sums them: the products of |Y| (1 or 2) are exact, those with the
+        # radius are not, so that sum is taken by the same einsum the search uses
+        a = (np.abs(y) @ h_slack)[None]
+        k = np.einsum("bij,bj->bi", a, rad[None])[0] + np.abs(y) @ (
+            _rounding_bound(3) * np.abs(g0)
+        )
+        return float(abs(y[0] @ g0)), float(k[0] + _RAD * (1.0 + 1e-9))
+
+    def q_of(t: float) -> NestedPolynomial:
+        c = np.zeros((3, 3))
+        c[2, 0], c[1, 1], c[0, 2], c[1, 0], c[0, 1] = 1.0, 1.0, 0.5, 2.0 * t - 0.25, t
+        return NestedPolynomial(c)
+
+    # the left side is t - 1/4 exactly (a difference of floats of one binade); step t until
+    # it equals the right side, which moves by far less than a float of t meanwhile
+    t = _step_to_tie(lambda s: sides(s)[0] - sides(s)[1], 0.25 + sides(1.26)[1], 0.0)
+    assert sides(t)[0] == sides(t)[1]
+    beyond = math.nextafter(t, math.inf)
+    assert sides(beyond)[0] > sides(beyond)[1]
+    for s in (t, beyond):  # each component vanishes on the box's edge u = -1: kept by Bernstein
+        g = q_of(s).gradient(np.array([[-1.0, 2.25 - 2.0 * s], [-1.0, 1.0 - s]]))
+        assert abs(g[0, 0]) < 1e-12 and abs(g[1, 1]) < 1e-12
+        assert -1.0 < 2.25 - 2.0 * s < 1.0 and -1.0 < 1.0 - s < 1.0
+    assert _subdivision.gradient_roots(q_of(t)).n_boxes == 3
+    excluded = _subdivision.gradient_roots(q_of(beyond))
+    assert excluded.n_boxes == 1 and excluded.n_unresolved_boxes == 0
+    assert excluded.certified.shape == (0, 2)
 
 
 class _Faulty(NestedPolynomial):

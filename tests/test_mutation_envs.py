@@ -111,7 +111,9 @@ def test_decision_and_session_lengths() -> None:
     assert env.max_decisions == 1  # decision_s may equal session_s
     with pytest.raises(ValueError, match=r"decision_s 0\.2 exceeds session_s 0\.1"):
         RehabCircleV1Env(patients="default", session_s=0.1, decision_s=0.2)
-    with pytest.raises(ValueError, match=r"decision_s must be a multiple of 0\.005 s, got 0\.0125"):
+    with pytest.raises(
+        ValueError, match=r"decision_s must be a positive multiple of 0\.005 s, got 0\.0125"
+    ):
         RehabCircleV1Env(patients="default", decision_s=0.0125)
     RehabCircleV1Env(patients="default", decision_s=0.3)  # 0.3 / 0.005 = 59.99999999999999
 

@@ -24,15 +24,40 @@ def _decisions_until_the_end(env: RehabCircleV1Env) -> tuple[int, dict]:
     raise AssertionError("the session did not end")
 
 
-def test_a_session_ends_after_its_max_episode_steps() -> None:
+def test_a_session_ends_after_exactly_its_max_episode_steps_even_at_a_tie_of_the_clock() -> None:
     """A session of ``session_s`` lasts ``ceil(session_s / decision_s - 1e-9)`` decisions
-    (``max_decisions``, the registration's ``max_episode_steps``), a last decision that
-    runs past the session's end included; the environment ends it there itself."""
-    for length, decisions in ((0.2, 2), (0.25, 3), (0.3, 3), (0.1, 1)):
+    (``max_decisions``, the registration's ``max_episode_steps``), and the environment
+    ends it there itself. The hard case: a session 1e-9 s longer than two decisions'
+    physics clock (MuJoCo's accumulated ``data.time``), where a clock-based end with a
+    1e-9 s tolerance stopped after 2 decisions while ``max_decisions`` said 3
+    (`_finish_step` 13, `>` for `>=`, now gone with the clock)."""
+    env = RehabCircleV1Env(session_s=0.2)
+    n, info = _decisions_until_the_end(env)
+    assert (n, env.max_decisions, info["truncation_reason"]) == (2, 2, "session_end")
+    clock = env.session.time
+    session_s = clock + 1e-9
+    while session_s - 1e-9 != clock:  # land exactly on the old tolerance's edge
+        session_s = math.nextafter(session_s, math.inf if session_s - 1e-9 < clock else 0.0)
+    tied = RehabCircleV1Env(session_s=session_s)
+    assert tied.max_decisions == math.ceil(session_s / 0.1 - 1e-9) == 3
+    n, info = _decisions_until_the_end(tied)
+    assert (n, info["truncation_reason"]) == (3, "session_end")
+    for length, decisions in ((0.25, 3), (0.3, 3), (0.1, 1)):
         env = RehabCircleV1Env(session_s=length)
-        n, info = _decisions_until_the_end(env)
-        assert n == env.max_decisions == decisions
-        assert info["truncation_reason"] == "session_end"
+        assert _decisions_until_the_end(env)[0] == env.max_decisions == decisions
+
+
+@pytest.mark.parametrize("decision_s", [1e-12, 4.9e-12, 0.002, 0.0049])
+def test_a_decision_shorter_than_one_control_tick_is_refused(decision_s: float) -> None:
+    """A decision is a whole number of 5 ms ticks, at least one: 1e-12 s is within 1e-9
+    of zero ticks and was accepted, giving decisions that run no physics and a session
+    that never ends. Once zero ticks are refused, the tolerance's own edge (`_init_common`
+    31, `>=` for `>`) is out of reach: a tick count of at least 0.5 differs from its
+    nearest integer by a multiple of 2**-53, and 1e-9 is not one."""
+    with pytest.raises(ValueError, match=r"multiple of 0\.005 s"):
+        RehabCircleV1Env(decision_s=decision_s)
+    assert not ((1e-9) / 2.0**-53).is_integer()
+    assert RehabCircleV1Env(decision_s=0.005, session_s=0.01).ticks_per_decision == 1
 
 
 # -- episodes, the dwelling cycle, the paper's baseline, BO ------------------------------

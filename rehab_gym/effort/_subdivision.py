@@ -99,7 +99,10 @@ def newton(q: NestedPolynomial, starts: NDArray[np.float64], iterations: int = 8
 
 
 def _rounding_factor(coefficients: NDArray) -> float:
-    """Generous a-priori bound of the relative rounding error of our polynomial kernels."""
+    """Generous a-priori bound of the relative rounding error of our polynomial kernels:
+    ``16 eps (n + 1) 3^n``, with ``n`` the total degree of the coefficient array (the sum of
+    its degrees per axis). The search widens an enclosure by it times the sum of the
+    absolute coefficients, and ``g(m)`` by it times ``|grad q|(|m|)``."""
     total = int(sum(n - 1 for n in coefficients.shape))
     return 16.0 * _EPS * (total + 1) * 3.0**total
 

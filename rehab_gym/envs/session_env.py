@@ -161,8 +161,10 @@ class TherapySessionEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             ):
                 raise ValueError(f"{name} must be a positive number, got {value!r}")
         ticks = decision_s / 0.005
-        if abs(ticks - round(ticks)) > 1e-9:
-            raise ValueError(f"decision_s must be a multiple of 0.005 s, got {decision_s}")
+        # a whole number of 5 ms control ticks, at least one (a shorter decision would run
+        # no physics at all and the session would never end)
+        if round(ticks) < 1 or abs(ticks - round(ticks)) > 1e-9:
+            raise ValueError(f"decision_s must be a positive multiple of 0.005 s, got {decision_s}")
         if decision_s > session_s:
             raise ValueError(f"decision_s {decision_s} exceeds session_s {session_s}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -336,7 +338,9 @@ class TherapySessionEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         """Score the interval: ``step``'s five returns."""
         assert self.session is not None
         obs, reward, info = self._score(summary, reason, t0)
-        if "truncation_reason" not in info and self.session.time >= self.session_s - 1e-9:
+        # the session ends after its whole number of decisions, counted, not read off the
+        # accumulated physics time, so it ends exactly where ``max_episode_steps`` says
+        if "truncation_reason" not in info and self._n_decisions >= self.max_decisions:
             info["truncation_reason"] = SESSION_END
         truncated = "truncation_reason" in info
         return obs, reward, False, truncated, info
