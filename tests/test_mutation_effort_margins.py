@@ -339,9 +339,7 @@ def test_krawczyk_exclusion_is_strict_at_an_exact_tie(monkeypatch) -> None:
         # as the search sums them: the products of |Y| (1 or 2) are exact, those with the
         # radius are not, so that sum is taken by the same einsum the search uses
         a = (np.abs(y) @ h_slack)[None]
-        k = np.einsum("bij,bj->bi", a, rad[None])[0] + np.abs(y) @ (
-            _rounding_bound(3) * np.abs(g0)
-        )
+        k = np.einsum("bij,bj->bi", a, rad[None])[0] + np.abs(y) @ (_rounding_bound(3) * np.abs(g0))
         return float(abs(y[0] @ g0)), float(k[0] + _RAD * (1.0 + 1e-9))
 
     def q_of(t: float) -> NestedPolynomial:
