@@ -347,8 +347,8 @@ def test_krawczyk_exclusion_is_strict_at_an_exact_tie(monkeypatch) -> None:
         c[2, 0], c[1, 1], c[0, 2], c[1, 0], c[0, 1] = 1.0, 1.0, 0.5, 2.0 * t - 0.25, t
         return NestedPolynomial(c)
 
-    # the left side is t - 1/4 exactly (a difference of floats of one binade); step t until
-    # it equals the right side, which moves by far less than a float of t meanwhile
+    # the left side, (2t - 1/4) - t, grows by about a float of t per step of t, the right
+    # side by far less: start where they nearly agree and step t until they are equal
     t = _step_to_tie(lambda s: sides(s)[0] - sides(s)[1], 0.25 + sides(1.26)[1], 0.0)
     assert sides(t)[0] == sides(t)[1]
     beyond = math.nextafter(t, math.inf)
