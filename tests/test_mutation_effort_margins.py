@@ -263,8 +263,9 @@ def test_a_box_whose_krawczyk_image_misses_it_is_excluded_at_once() -> None:
 # search compares: the first box's inflated radius, K(X)'s centre and radius by hand, and
 # the rounding bound's documented values (``_rounding_factor``: 16 eps (n + 1) 3^n, n the
 # coefficient array's total degree, times the sum of its absolute coefficients). No constant
-# of this machine's rounding is written down, and Y = H(m)^+ is exact in both examples (1 in
-# 1-D; in 2-D an integer inverse, computed in closed form), so no LAPACK rounding enters.
+# of this machine's rounding is written down, and Y = H(m)^+ is exact in both examples, computed
+# in closed form in place of LAPACK's pseudo-inverse (1 in 1-D, an integer inverse in 2-D),
+# so no LAPACK rounding enters.
 
 _EPS = float(np.finfo(float).eps)
 _RAD = 0.5 * 2.0 * (1.0 + 0.01)  # the first box [-1, 1], inflated by 1 %, in each axis
@@ -285,15 +286,26 @@ def _step_to_tie(f, x: float, target: float) -> float:  # type: ignore[no-untype
     raise AssertionError(f"no float near {x!r} lands exactly on {target!r}")
 
 
-def test_krawczyk_inclusion_is_strict_at_an_exact_tie() -> None:
-    """q'(u) = c + u on the first box: H = 1, Y = 1, so K(X) = -c + [-k, k], with
-    k = (16 eps) * 1.01 + (96 eps) |c| (the Hessian's rounding bound times the radius, and
-    the gradient's at m = 0). The box is certified only when |c| + k < 1.01 (1 - 1e-9): at
-    the float c where the two sides are equal it is bisected (3 boxes, the root -c just
+def _closed_form_inverse(h: NDArray) -> NDArray:
+    """Batched 1 x 1 or 2 x 2 inverse by the adjugate: exact for the matrices used here."""
+    if h.shape[-1] == 1:
+        return 1.0 / h
+    a, b, c, d = h[..., 0, 0], h[..., 0, 1], h[..., 1, 0], h[..., 1, 1]
+    adj = np.stack([np.stack([d, -b], -1), np.stack([-c, a], -1)], -2)
+    return adj / (a * d - b * c)[..., None, None]
+
+
+def test_krawczyk_inclusion_is_strict_at_an_exact_tie(monkeypatch) -> None:
+    """q'(u) = c + u on the first box: H = 1, Y = 1 (in closed form), so K(X) =
+    -c + [-k, k], with k = (16 eps) * 1.01 + (96 eps) |c| (the Hessian's rounding bound
+    times the radius, and the gradient's at m = 0). The box is certified only when
+    |c| + k < 1.01 (1 - 1e-9): at the float c where the two sides are equal it is
+    bisected (3 boxes, the root -c just
     beyond the halves' inflated copies), one float below it is certified in the first round
     (1 box, the root -c). Kills ``gradient_roots`` 186 (``<=``) and the rounding bound's
     constants (``_rounding_factor`` 5, 7, 9-13): a larger bound fails the float below, a
     smaller one the tie."""
+    monkeypatch.setattr(np.linalg, "pinv", _closed_form_inverse)
     edge = _RAD * (1.0 - 1e-9)
 
     def left(c: float) -> float:
@@ -311,16 +323,9 @@ def test_krawczyk_inclusion_is_strict_at_an_exact_tie() -> None:
     np.testing.assert_allclose(below.certified, [[-inside]], rtol=0, atol=1e-15)
 
 
-def _closed_form_inverse(h: NDArray) -> NDArray:
-    """Batched 2 x 2 inverse by the adjugate: exact for the integer matrices used here."""
-    a, b, c, d = h[..., 0, 0], h[..., 0, 1], h[..., 1, 0], h[..., 1, 1]
-    adj = np.stack([np.stack([d, -b], -1), np.stack([-c, a], -1)], -2)
-    return adj / (a * d - b * c)[..., None, None]
-
-
 def test_krawczyk_exclusion_is_strict_at_an_exact_tie(monkeypatch) -> None:
     """q = u^2 + u v + v^2 / 2 + (2t - 1/4) u + t v: H = [[2, 1], [1, 1]], Y = [[1, -1],
-    [-1, 2]], the zero (1/4 - t, -1/4) and K(X) = Y g(0) + [-k, k] with k = |Y| (slack of H)
+    [-1, 2]], the zero (1/4 - t, -1/4) and K(X) = -Y g(0) + [-k, k] with k = |Y| (slack of H)
     X's radius + |Y| (slack of g(0)). For t near 1.26 each gradient component vanishes in the
     box (the Bernstein test keeps it), and the first component of K misses it when
     t - 1/4 > k_1 + 1.01 (1 + 1e-9). At the float t where the two sides are equal the box is

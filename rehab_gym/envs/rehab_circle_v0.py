@@ -96,8 +96,9 @@ class RehabCircleEnv(TherapySessionEnv):
 
     ## Episode End
     * Termination: never (a session has no failure state).
-    * Truncation: after ``session_s`` seconds of session time
-      (``info["truncation_reason"] == "session_end"``; 600 decisions by default, the
+    * Truncation: after ``ceil(session_s / decision_s - 1e-9)`` decisions, counted (the
+      last may run past ``session_s`` when ``decision_s`` does not divide it;
+      ``info["truncation_reason"] == "session_end"``; 600 decisions by default, the
       registration's ``max_episode_steps``: pass ``max_episode_steps`` to ``gym.make``
       with another ``session_s``), or at once if the physics fails
       (``info["truncation_reason"]`` says why, ``info["failed"]`` is True; observations

@@ -162,7 +162,7 @@ class TherapySessionEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
                 raise ValueError(f"{name} must be a positive number, got {value!r}")
         ticks = decision_s / 0.005
         # a whole number of 5 ms control ticks, at least one (a shorter decision would run
-        # no physics at all and the session would never end)
+        # no physics at all)
         if round(ticks) < 1 or abs(ticks - round(ticks)) > 1e-9:
             raise ValueError(f"decision_s must be a positive multiple of 0.005 s, got {decision_s}")
         if decision_s > session_s:
@@ -281,20 +281,20 @@ class TherapySessionEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     def step(
         self, action: NDArray[np.floating]
     ) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
-        path, t0 = self._begin_step(action)
+        path = self._begin_step(action)
         summary, reason = self._simulate(path)
-        return self._finish_step(summary, reason, t0)
+        return self._finish_step(summary, reason)
 
     # A step in three parts, so that a batch of environments
     # (:class:`rehab_gym.envs.vector.RehabCircleVectorEnv`) runs the middle one, the
     # compiled interval, on threads; run in this order they are ``step`` itself.
-    def _begin_step(self, action: NDArray[np.floating]) -> tuple[Any, float]:
-        """Check ``action`` and plan the interval's path: ``(path, session time)``."""
+    def _begin_step(self, action: NDArray[np.floating]) -> Any:
+        """Check ``action`` and plan the interval's path from the session's time."""
         a = self._check_action(action)
         assert self.session is not None and self.command is not None
         target_center, target_radius = self.action_map.to_circle(a)
         t0 = self.session.time
-        return self.command.plan(target_center, target_radius, t0, self.decision_s, self.omega), t0
+        return self.command.plan(target_center, target_radius, t0, self.decision_s, self.omega)
 
     def _check_action(self, action: NDArray[np.floating]) -> NDArray[np.float64]:
         """``action`` as float64, or the error a step with it raises (nothing changed)."""
@@ -333,11 +333,11 @@ class TherapySessionEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         return summary, reason
 
     def _finish_step(
-        self, summary: IntervalSummary, reason: str | None, t0: float
+        self, summary: IntervalSummary, reason: str | None
     ) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
         """Score the interval: ``step``'s five returns."""
         assert self.session is not None
-        obs, reward, info = self._score(summary, reason, t0)
+        obs, reward, info = self._score(summary, reason)
         # the session ends after its whole number of decisions, counted, not read off the
         # accumulated physics time, so it ends exactly where ``max_episode_steps`` says
         if "truncation_reason" not in info and self._n_decisions >= self.max_decisions:
@@ -345,7 +345,7 @@ class TherapySessionEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         truncated = "truncation_reason" in info
         return obs, reward, False, truncated, info
 
-    def _score(self, summary: IntervalSummary, reason: str | None, t0: float):  # type: ignore[no-untyped-def]
+    def _score(self, summary: IntervalSummary, reason: str | None):  # type: ignore[no-untyped-def]
         assert self.command is not None and self.session is not None
         faults = self._interval_faults if self.faults is not None else None
         decision = self._n_decisions
@@ -371,8 +371,9 @@ class TherapySessionEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             reason = "non-finite reward"
         if reason is None:
             self._worst_step_cost = max(self._worst_step_cost, -reward)
-        else:  # the session ends here: charge every step it cut short
-            left = math.ceil((self.session_s - t0) / self.decision_s - 1e-9)
+        else:  # the session ends here: charge every step it cut short (this one included,
+            # counted as the session's end is, not read off the physics clock)
+            left = self.max_decisions - decision
             reward = -failure_cost(
                 self.reward_weights, self._worst_step_cost, left, self.REWARD_TERMS
             )

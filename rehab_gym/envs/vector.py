@@ -146,16 +146,15 @@ class RehabCircleVectorEnv(gym.vector.VectorEnv):  # type: ignore[misc]
         envs = [self.envs[i] for i in idx]
         for env, a in zip(envs, actions, strict=True):
             env._check_action(a)  # raises before anything has changed
-        begun = [env._begin_step(a) for env, a in zip(envs, actions, strict=True)]
-        paths = [path for path, _ in begun]
+        paths = [env._begin_step(a) for env, a in zip(envs, actions, strict=True)]
         if self.threads == 1 or len(envs) < 2:
             ran = [env._simulate(path) for env, path in zip(envs, paths, strict=True)]
         else:  # all intervals start together (measured faster than starting each as
             # soon as it is planned: the planning then competes with them for the GIL)
             ran = list(self._executor().map(lambda env, path: env._simulate(path), envs, paths))
         out = []
-        for i, env, (_, t0), (summary, reason) in zip(idx, envs, begun, ran, strict=True):
-            obs, reward, terminated, truncated, info = env._finish_step(summary, reason, t0)
+        for i, env, (summary, reason) in zip(idx, envs, ran, strict=True):
+            obs, reward, terminated, truncated, info = env._finish_step(summary, reason)
             self._elapsed[i] += 1
             if self.max_episode_steps is not None and self._elapsed[i] >= self.max_episode_steps:
                 truncated = True
