@@ -5,6 +5,7 @@ docs/mutation.md)."""
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -50,26 +51,33 @@ def test_a_session_ends_after_exactly_its_max_episode_steps_even_at_a_tie_of_the
         assert _decisions_until_the_end(env)[0] == env.max_decisions == decisions
 
 
-def _lag_the_clock(env: RehabCircleV1Env, lag_s: float) -> None:
-    """Set MuJoCo's accumulated clock ``lag_s`` behind the decisions it has run, as the
-    rounding of ``data.time += timestep`` leaves it in long sessions: 600 000 steps of
-    1 ms add up to 600 s - 7.3e-9 s (checked here), past the old end's 1e-9 s tolerance."""
+@functools.cache
+def _clock_lag_of_a_600_s_session() -> float:
+    """How far MuJoCo's accumulated clock (``data.time += timestep``) falls behind in a
+    600 s session: 600 000 steps of 1 ms add up to 600 s - 7.3e-9 s, past the old end's
+    1e-9 s tolerance."""
     total = 0.0
     for _ in range(600_000):
         total += 0.001
-    assert 600.0 - total > 7e-9
+    return 600.0 - total
+
+
+def _lagging_session(lag_s: float) -> RehabCircleV1Env:
+    """A 0.3 s session, reset, with its physics clock ``lag_s`` behind its decisions."""
+    env = RehabCircleV1Env(session_s=0.3)
+    env.reset(seed=0)
     env.session.data.time -= lag_s
+    return env
 
 
 def test_a_long_session_ends_on_its_count_of_decisions_whatever_the_clock_says() -> None:
-    """With the physics clock behind by the 7.3e-9 s a 600 s session accumulates, a
-    session still ends after exactly ``max_decisions`` decisions. The old end, read off
-    the clock with a 1e-9 s tolerance, ran one decision more: 6001 of a 600 s session's
-    6000 (``max_episode_steps``)."""
-    env = RehabCircleV1Env(session_s=0.3)
-    env.reset(seed=0)
+    """With the physics clock behind by the lag a 600 s session accumulates, a session
+    still ends after exactly ``max_decisions`` decisions. The old end, read off the clock
+    with a 1e-9 s tolerance, ran one decision more: 6001 of a 600 s session's 6000
+    (``max_episode_steps``)."""
+    assert _clock_lag_of_a_600_s_session() > 7e-9
+    env = _lagging_session(_clock_lag_of_a_600_s_session())
     action = np.zeros(env.action_space.shape, dtype=np.float32)
-    _lag_the_clock(env, 7.3e-9)
     ends = []
     for _ in range(5):  # bounded: the session has 3 decisions
         *_, truncated, info = env.step(action)
@@ -83,25 +91,14 @@ def test_a_failure_is_charged_the_decisions_left_by_count_whatever_the_clock_say
     monkeypatch,
 ) -> None:  # type: ignore[no-untyped-def]
     """A failure in the last decision of a session cuts short only that decision, so its
-    charge is the same whether or not the physics clock lags (by the 7.3e-9 s of a 600 s
+    charge is the same whether or not the physics clock lags (by the lag of a 600 s
     session). The old count of the decisions left, read off the clock, charged two."""
-    from rehab_gym.session import CoupledSession, UnstableSimulation
+    from tests.test_failures import _fail_at
 
     def last_failed(lag_s: float) -> tuple[float, dict]:
-        original = CoupledSession.run_interval
-        calls = {"n": 0}
-
-        def run_interval(self, *args, **kwargs):  # type: ignore[no-untyped-def]
-            calls["n"] += 1
-            if calls["n"] == 3:
-                raise UnstableSimulation.near(self.time)
-            return original(self, *args, **kwargs)
-
-        monkeypatch.setattr(CoupledSession, "run_interval", run_interval)
-        env = RehabCircleV1Env(session_s=0.3)
-        env.reset(seed=0)
+        _fail_at(monkeypatch, 3)
+        env = _lagging_session(lag_s)
         action = np.zeros(env.action_space.shape, dtype=np.float32)
-        _lag_the_clock(env, lag_s)
         for _ in range(3):
             _, reward, *_, info = env.step(action)
         monkeypatch.undo()
@@ -109,7 +106,7 @@ def test_a_failure_is_charged_the_decisions_left_by_count_whatever_the_clock_say
 
     on_time, info = last_failed(0.0)
     assert info["failed"]
-    lagging, info = last_failed(7.3e-9)
+    lagging, info = last_failed(_clock_lag_of_a_600_s_session())
     assert info["failed"] and "UnstableSimulation" in info["truncation_reason"]
     assert lagging == pytest.approx(on_time, rel=1e-6)
 
