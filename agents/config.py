@@ -25,6 +25,8 @@ RENAMED = {
 }
 #: the values of the config key ``vec_env``
 VEC_ENVS = ("batched", "subproc", "dummy")
+#: the values of the config key ``reward``
+REWARDS = ("observed", "ground_truth")
 
 #: environment keyword arguments a config may set, with their types
 ENV_KEYS: dict[str, type | tuple[type, ...]] = {
@@ -79,6 +81,12 @@ class TrainConfig:
     residual_center: str | list[float] | None = None
     #: how far an action of 1 moves from ``residual_center``, in normalised action units
     residual_scale: float = DEFAULT_SCALE
+    #: what the agent learns from: ``observed`` (the environment's reward, what a real
+    #: system measures) or ``ground_truth`` (each patient's effort gap, known only in
+    #: simulation: :mod:`rehab_gym.agents.ground_truth_reward`; the map's effort at the
+    #: commanded centre in training, the interval's ground-truth effort in the
+    #: validation sessions that choose the model). The observation is the same either way.
+    reward: str = "observed"
     env: dict[str, Any] = field(default_factory=dict)
     hyperparameters: dict[str, Any] = field(default_factory=dict)
     policy_kwargs: dict[str, Any] = field(default_factory=dict)
@@ -91,6 +99,15 @@ class TrainConfig:
         if self.vec_env not in VEC_ENVS:
             raise ValueError(
                 f"config key 'vec_env': {self.vec_env!r} is not one of {', '.join(VEC_ENVS)}"
+            )
+        if self.reward not in REWARDS:
+            raise ValueError(
+                f"config key 'reward': {self.reward!r} is not one of {', '.join(REWARDS)}"
+            )
+        if self.reward == "ground_truth" and self.env_id != "RehabCircle-v1":
+            raise ValueError(
+                "config key 'reward': 'ground_truth' needs env_id RehabCircle-v1 (its effort "
+                f"maps are of the prescribed circle), got {self.env_id!r}"
             )
         if self.algo not in ALGORITHMS:
             raise ValueError(

@@ -88,7 +88,22 @@ def _vec_env(cfg: TrainConfig, patients: str, n: int, seed: int, training: bool,
     else:
         fns = [_make_env(cfg.env_id, patients, cfg.env, seed, i) for i in range(n)]
         venv = SubprocVecEnv(fns) if n > 1 and kind == "subproc" else DummyVecEnv(fns)
+    if cfg.reward == "ground_truth":
+        from rehab_gym.agents.ground_truth_reward import VecGroundTruthReward
+
+        venv = VecGroundTruthReward(venv, _gaps(cfg, patients), "map")
     return _wrap(cfg, venv, training)
+
+
+def _gaps(cfg: TrainConfig, patients: str) -> dict[str, Any]:
+    """The ground-truth reward's effort maps of ``patients`` (``reward: ground_truth``),
+    at the config's radius and angular speed."""
+    from rehab_gym.agents.ground_truth_reward import patient_gaps
+
+    kw = {k: float(cfg.env[k]) for k in ("omega",) if k in cfg.env}
+    if "prescribed_radius" in cfg.env:
+        kw["radius"] = float(cfg.env["prescribed_radius"])
+    return patient_gaps(patients, **kw)
 
 
 def normalize_outside_stack(cfg: TrainConfig) -> bool:
@@ -145,7 +160,9 @@ def _residual_of(venv: Any) -> Any:
 def eval_env(cfg: TrainConfig):  # type: ignore[no-untyped-def]
     """The evaluation sessions: one environment per ``eval_patients`` patient, in the
     set's order (SB3's ``DummyVecEnv`` of ``Monitor``-wrapped environments; with
-    ``normalize``, a ``VecNormalize`` that neither updates nor normalises rewards)."""
+    ``normalize``, a ``VecNormalize`` that neither updates nor normalises rewards; with
+    ``reward: ground_truth``, each session scored by its intervals' ground-truth effort,
+    :class:`~rehab_gym.agents.ground_truth_reward.VecGroundTruthReward`)."""
     from stable_baselines3.common.monitor import Monitor
     from stable_baselines3.common.vec_env import DummyVecEnv
 
@@ -156,6 +173,10 @@ def eval_env(cfg: TrainConfig):  # type: ignore[no-untyped-def]
     venv = DummyVecEnv(
         [lambda pid=pid: Monitor(cls(patients=pid, **cfg.env)) for pid in ids]  # type: ignore[misc]
     )
+    if cfg.reward == "ground_truth":  # each session scored by its own ground-truth effort
+        from rehab_gym.agents.ground_truth_reward import VecGroundTruthReward
+
+        venv = VecGroundTruthReward(venv, _gaps(cfg, cfg.eval_patients), "session")
     return _wrap(cfg, venv, training=False)
 
 

@@ -1,0 +1,243 @@
+"""A training reward from the simulator's ground truth (``reward: ground_truth``), an addition.
+
+``RehabCircle-v1``'s reward is what a real system observes: N_EMG/MVC and the tracking
+error. Its effort term moves 20 % to 70 % from one 0.1 s interval to the next with the
+phase of the circle, and its scale differs a hundredfold between patients, while the
+effort that adaptation can save is 2 % to 70 % of a patient's. In simulation the ground
+truth is known, so an agent can be trained on it and still act on the observation alone
+(its inputs are unchanged; only the reward it learns from differs). This module's reward
+is each patient's gap to close, in units of that gap:
+
+    ``cost = (E - E_min) / gap + w_tracking * tracking_mm``,
+    ``gap = max(M(0) - E_min, GAP_FLOOR * M(0))``, ``reward = -cost``,
+
+with ``M`` the patient's effort map on :data:`~rehab_gym.oracle.SESSION_ORACLE_GRID`
+(steady circles of the prescribed radius, from the ground-truth table, trilinear between
+its points), ``E_min`` its least value, ``M(0)`` its value at the fixed circle's centre,
+and ``w_tracking`` the environment's own tracking weight. ``E`` is, by ``source``:
+
+* ``"map"`` (training): ``M`` at the interval's commanded centre. It has no phase or
+  EMG noise, so a better centre pays at once.
+* ``"session"`` (model selection): the interval's own ``effort_truth``, so the cost of
+  moving counts too. A session's summed cost is then ``n (E_session - E_min) / gap``
+  plus its tracking: its order between models on the same patients is that of the mean
+  ``gap_closed`` with this gap.
+
+A holding circle at the map's least point is charged its tracking alone; at the fixed
+circle, 1 more a decision (when the gap is above the floor). :data:`GAP_FLOOR` keeps the
+patients with almost nothing to gain (the least gap of the train patients is 1.5 % of
+the fixed circle's effort) from outweighing the rest a hundredfold. A failed interval
+costs, for itself and each decision it cut short, the larger of the session's worst
+completed decision and the map's worst point with a 10 mm tracking error, so breaking
+the simulation never pays here either.
+
+:class:`GroundTruthReward` is the Gymnasium wrapper; :class:`VecGroundTruthReward` the
+same for a stable-baselines3 vector env, which training puts innermost in both its own
+sessions and the validation sessions (the two chains of wrappers must match for SB3 to
+share ``VecNormalize``'s statistics), and which gives ``Monitor``'s record the
+ground-truth return that ``EvalCallback`` ranks by. Only train and validation
+patients are ever scored so; the test patients are not (``TrainConfig`` refuses them).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from numpy.typing import NDArray
+from scipy.interpolate import RegularGridInterpolator
+from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
+from stable_baselines3.common.vec_env.base_vec_env import VecEnvStepReturn
+
+#: the least gap, as a fraction of the fixed circle's effort (module docstring)
+GAP_FLOOR = 0.05
+#: the tracking error a failed interval is charged at least (mm)
+FAILURE_TRACKING_MM = 10.0
+#: the values of ``source``
+SOURCES = ("map", "session")
+
+
+@dataclass(frozen=True)
+class PatientGap:
+    """One patient's effort map as the reward reads it."""
+
+    effort: RegularGridInterpolator
+    least: float
+    gap: float
+    worst: float
+
+    @classmethod
+    def of_entry(cls, entry: dict[str, Any]) -> PatientGap:
+        """From a ground-truth table entry (``grid_axes_m``, ``grid_effort``)."""
+        axes = tuple(np.asarray(a, dtype=float) for a in entry["grid_axes_m"])
+        grid = np.asarray(entry["grid_effort"], dtype=float)
+        effort = RegularGridInterpolator(axes, grid, method="linear")
+        least = float(grid.min())
+        origin = float(effort(np.zeros((1, 3)))[0])
+        return cls(effort, least, max(origin - least, GAP_FLOOR * origin), float(grid.max()))
+
+    def regret(self, effort: float) -> float:
+        """``effort`` above the map's least, in units of the gap."""
+        return (effort - self.least) / self.gap
+
+    def at(self, center: Any, region_lo: Any, region_hi: Any) -> float:
+        """The map's effort at ``center`` (clipped to the region the map spans)."""
+        c = np.clip(np.asarray(center, dtype=float), region_lo, region_hi)
+        return float(self.effort(c[None, :])[0])
+
+
+def patient_gaps(
+    patients: str | list[Any], cache: Path | None = None, *, radius: float = 0.05,
+    omega: float = 10.0,
+) -> dict[str, PatientGap]:  # fmt: skip
+    """Each patient's :class:`PatientGap`, from the ground-truth table ``cache`` (the
+    committed one by default; missing maps are computed and added, as ``compare`` does).
+    ``patients``: a set name or patients; the test set is refused."""
+    from rehab_gym.agents.registry import DEFAULT_ORACLE_CACHE, effort_map_table
+    from rehab_gym.oracle import SESSION_ORACLE_GRID
+    from rehab_gym.physiology.patient import resolve_patients
+
+    if patients == "test":
+        raise ValueError("the test set is held out: no ground-truth reward is built for it")
+    resolved = resolve_patients(patients) if isinstance(patients, str) else list(patients)
+    maps = effort_map_table(
+        resolved, DEFAULT_ORACLE_CACHE if cache is None else cache, grid=SESSION_ORACLE_GRID,
+        refine=False, radius=radius, omega=omega,
+    )  # fmt: skip
+    return {pid: PatientGap.of_entry(entry) for pid, entry in maps.items()}
+
+
+class SessionScorer:
+    """The ground-truth cost of one environment's decisions, session by session.
+
+    Args:
+        gaps: the patients' maps (:func:`patient_gaps`).
+        source: ``"map"`` or ``"session"`` (module docstring).
+        tracking_weight: the tracking term's weight (the environment's).
+        max_decisions: decisions a session has (what a failure is charged for).
+        region: the centre region's corners ``(lo, hi)`` (m).
+    """
+
+    def __init__(
+        self, gaps: dict[str, PatientGap], source: str, tracking_weight: float,
+        max_decisions: int, region: tuple[Any, Any],
+    ) -> None:  # fmt: skip
+        if source not in SOURCES:
+            raise ValueError(f"source must be one of {', '.join(SOURCES)}, got {source!r}")
+        self.gaps = gaps
+        self.source = source
+        self.tracking_weight = float(tracking_weight)
+        self.max_decisions = int(max_decisions)
+        self.lo, self.hi = (np.asarray(v, dtype=float) for v in region)
+        self.start()
+
+    def start(self) -> None:
+        """A new session: no decision made, no cost seen."""
+        self.decisions = 0
+        self.worst = 0.0
+
+    def _gap(self, patient: Any) -> PatientGap:
+        try:
+            return self.gaps[patient]
+        except KeyError:
+            raise ValueError(
+                f"no ground-truth effort map for patient {patient!r}: the ground-truth "
+                f"reward knows {len(self.gaps)} patients (the train and validation sets)"
+            ) from None
+
+    def reward(self, info: dict[str, Any]) -> float:
+        """The reward of the decision ``info`` (the environment's) reports."""
+        gap = self._gap(info["patient"])
+        self.decisions += 1
+        if info["failed"]:  # this decision and the ones it cut short
+            left = self.max_decisions - self.decisions + 1
+            floor = gap.regret(gap.worst) + self.tracking_weight * FAILURE_TRACKING_MM
+            return -max(self.worst, floor) * max(left, 1)
+        if self.source == "map":
+            effort = gap.at(info["center_m"], self.lo, self.hi)
+        else:
+            effort = float(info["effort_truth"])
+        cost = gap.regret(effort) + self.tracking_weight * float(info["tracking_rmse_mm"])
+        self.worst = max(self.worst, cost)
+        return -cost
+
+
+def _scorer(env: Any, gaps: dict[str, PatientGap], source: str) -> SessionScorer:
+    region = env.action_map.region
+    return SessionScorer(
+        gaps, source, env.reward_weights.tracking, env.max_decisions, (region.lo, region.hi)
+    )
+
+
+class GroundTruthReward(gym.Wrapper):  # type: ignore[type-arg]
+    """A ``RehabCircle-v1`` whose reward is the ground-truth cost (module docstring);
+    ``info["observed_reward"]`` keeps the environment's own.
+
+    Args:
+        env: the environment.
+        gaps: the patients' maps (:func:`patient_gaps`).
+        source: ``"map"`` or ``"session"``.
+    """
+
+    def __init__(self, env: gym.Env, gaps: dict[str, PatientGap], source: str = "map") -> None:  # type: ignore[type-arg]
+        super().__init__(env)
+        self.scorer = _scorer(env.unwrapped, gaps, source)
+
+    def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
+        self.scorer.start()
+        return self.env.reset(**kwargs)  # type: ignore[no-any-return]
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        obs, observed, terminated, truncated, info = self.env.step(action)
+        info["observed_reward"] = float(observed)
+        return obs, self.scorer.reward(info), terminated, truncated, info
+
+
+class VecGroundTruthReward(VecEnvWrapper):  # type: ignore[misc]
+    """:class:`GroundTruthReward` for each environment of an SB3 vector env; a finished
+    session's scorer restarts with the next (SB3 resets it in the same step). A
+    finished episode's ``info["episode"]["r"]`` (``Monitor``'s record, which SB3's
+    logger and ``evaluate_policy`` read) becomes its ground-truth return, rounded as
+    ``Monitor`` rounds; ``info["episode"]["observed_r"]`` keeps the environment's.
+
+    Args:
+        venv: ``RehabCircle-v1`` environments (``BatchedVecEnv``, ``DummyVecEnv``, ...).
+        gaps: the patients' maps (:func:`patient_gaps`).
+        source: ``"map"`` or ``"session"``.
+    """
+
+    def __init__(self, venv: VecEnv, gaps: dict[str, PatientGap], source: str = "map") -> None:
+        super().__init__(venv)
+        weights = venv.get_attr("reward_weights")
+        decisions = venv.get_attr("max_decisions")
+        region = venv.get_attr("action_map")[0].region
+        self.scorers = [
+            SessionScorer(gaps, source, w.tracking, n, (region.lo, region.hi))
+            for w, n in zip(weights, decisions, strict=True)
+        ]
+        self._returns = np.zeros(self.num_envs)
+
+    def reset(self) -> Any:
+        for s in self.scorers:
+            s.start()
+        self._returns[:] = 0.0
+        return self.venv.reset()
+
+    def step_wait(self) -> VecEnvStepReturn:
+        obs, observed, dones, infos = self.venv.step_wait()
+        rewards: NDArray[np.float32] = np.empty_like(observed)
+        for i, (scorer, info) in enumerate(zip(self.scorers, infos, strict=True)):
+            info["observed_reward"] = float(observed[i])
+            rewards[i] = scorer.reward(info)
+            self._returns[i] += rewards[i]
+            if dones[i]:
+                episode = info.get("episode")
+                if episode is not None:
+                    episode["observed_r"] = episode["r"]
+                    episode["r"] = round(float(self._returns[i]), 6)
+                scorer.start()
+                self._returns[i] = 0.0
+        return obs, rewards, dones, infos
