@@ -1,11 +1,12 @@
 """A training reward from the simulator's ground truth (``reward: ground_truth``), an addition.
 
 ``RehabCircle-v1``'s reward is what a real system observes: N_EMG/MVC and the tracking
-error. Its effort term moves 20 % to 70 % from one 0.1 s interval to the next with the
-phase of the circle, and its scale differs a hundredfold between patients, while the
-effort that adaptation can save is 2 % to 70 % of a patient's. In simulation the ground
-truth is known, so an agent can be trained on it and still act on the observation alone
-(its inputs are unchanged; only the reward it learns from differs). This module's reward
+error. Held at the fixed circle, its N_EMG term has a standard deviation of 10 % to 17 %
+of its mean from one 0.1 s decision to the next, and 4 % to 5 % over a lap (6 decisions;
+4 patients), while the effort that adaptation can save is 1 % to 71 % of a patient's,
+and differs a thousandfold between patients. In simulation the ground truth is
+known, so an agent can be trained on it and still act on the observation alone (its
+inputs are unchanged; only the reward it learns from differs). This module's reward
 is each patient's gap to close, in units of that gap:
 
     ``cost = (E - E_min) / gap + w_tracking * tracking_mm``,
@@ -25,11 +26,12 @@ and ``w_tracking`` the environment's own tracking weight. ``E`` is, by ``source`
 
 A holding circle at the map's least point is charged its tracking alone; at the fixed
 circle, 1 more a decision (when the gap is above the floor). :data:`GAP_FLOOR` keeps the
-patients with almost nothing to gain (the least gap of the train patients is 1.5 % of
-the fixed circle's effort) from outweighing the rest a hundredfold. A failed interval
-costs, for itself and each decision it cut short, the larger of the session's worst
-completed decision and the map's worst point with a 10 mm tracking error, so breaking
-the simulation never pays here either.
+patients with almost nothing to gain (on the train and validation patients' maps the
+least gap is 1.2 % of ``M(0)``, the largest 71 %; the floor binds on 5 of the 72) from
+outweighing the rest by up to sixtyfold. A failed interval costs, for itself and each
+decision it cut short, the larger of the session's worst completed decision and the
+map's worst point with a 10 mm tracking error, so breaking the simulation never pays
+here either.
 
 :class:`GroundTruthReward` is the Gymnasium wrapper; :class:`VecGroundTruthReward` the
 same for a stable-baselines3 vector env, which training puts innermost in both its own
@@ -52,7 +54,7 @@ from scipy.interpolate import RegularGridInterpolator
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvStepReturn
 
-#: the least gap, as a fraction of the fixed circle's effort (module docstring)
+#: the least gap, as a fraction of the map's effort at the fixed circle (module docstring)
 GAP_FLOOR = 0.05
 #: the tracking error a failed interval is charged at least (mm)
 FAILURE_TRACKING_MM = 10.0

@@ -68,3 +68,22 @@ def test_runs_of_other_session_lengths_are_drawn_per_decision(tmp_path) -> None:
     _evaluations(old, [10], [[-5.0]])  # no ep_lengths recorded
     with pytest.raises(ValueError, match="do not record their sessions' decisions"):
         plot_learning_curve([old, coarse], {}, tmp_path / "c.png", reference_decisions=600)
+
+
+def test_runs_on_the_ground_truth_reward_are_not_drawn_against_the_envs_returns(tmp_path) -> None:
+    """A run of ``reward: ground_truth`` (its ``run_config.json`` says so) has validation
+    returns in gap units: refused beside references or runs on the env's reward, drawn
+    on its own."""
+    gt, env = tmp_path / "gt", tmp_path / "env"
+    _evaluations(gt / "seed_0", [10, 20], [[-150.0], [-140.0]], lengths=600)
+    (gt / "seed_0" / "run_config.json").write_text('{"reward": "ground_truth"}')
+    _evaluations(env, [10, 20], [[-580.0], [-570.0]], lengths=600)
+    (env / "run_config.json").write_text('{"reward": "observed"}')
+    with pytest.raises(ValueError, match="gt: trained on the ground-truth reward"):
+        plot_learning_curve(gt, {"fixed": -586.0}, tmp_path / "a.png")
+    with pytest.raises(ValueError, match="gt: trained on the ground-truth reward"):
+        plot_learning_curve([env, gt], {}, tmp_path / "b.png")
+    alone = plot_learning_curve(gt, {}, tmp_path / "c.png")
+    assert alone["reward"] == "ground_truth" and alone["mean_return"] == [-150.0, -140.0]
+    beside = plot_learning_curve(env, {"fixed": -586.0}, tmp_path / "d.png")
+    assert beside["reward"] == "observed"

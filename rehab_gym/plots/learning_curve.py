@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -36,7 +37,11 @@ def learning_curves(run_dir: Path) -> dict[str, Any]:
     curves: dict[str, dict[str, list[float]]] = {}
     for name, npz in _runs(Path(run_dir)).items():
         data = np.load(npz)
+        record = npz.parents[1] / "run_config.json"
+        settings = json.loads(record.read_text("utf-8")) if record.exists() else {}
         curves[name] = {
+            # what the returns are in: the env's (observed) or the ground-truth reward's
+            "reward": settings.get("reward", "observed"),
             "timesteps": data["timesteps"].tolist(),
             "mean_return": data["results"].mean(axis=1).tolist(),
             "sd_return": data["results"].std(axis=1).tolist(),
@@ -75,6 +80,18 @@ def plot_learning_curve(
     fig, ax = plt.subplots(figsize=(10, 4.5), layout="constrained")
     out: dict[str, Any] = {"curves": {}, "plot": str(path)}
     found = {run_dir.name: learning_curves(run_dir) for run_dir in dirs}
+    rewards = {r["reward"] for c in found.values() for r in c["runs"].values()}
+    ground_truth = sorted(
+        n for n, c in found.items() if any(r["reward"] != "observed" for r in c["runs"].values())
+    )
+    if ground_truth and (len(rewards) > 1 or references):
+        raise ValueError(
+            f"{', '.join(ground_truth)}: trained on the ground-truth reward (reward: "
+            "ground_truth), whose validation returns are in units of each patient's effort "
+            "gap, not on the scale of the env's returns; draw such runs on their own, or "
+            "compare their models with rehab-gym compare"
+        )
+    (out["reward"],) = rewards  # one kind, by the check above
     lengths = {r["decisions"] for c in found.values() for r in c["runs"].values()}
     per_decision = reference_decisions is not None and lengths != {float(reference_decisions)}
     if per_decision and None in lengths:
@@ -115,7 +132,8 @@ def plot_learning_curve(
         ax.set_ylabel(f"mean reward per decision, mean over {patients} sessions")
     else:
         ax.set_xlabel("environment decisions (0.1 s each)")
-        ax.set_ylabel(f"episode return, mean over {patients} sessions")
+        what = "ground-truth return (in gaps)" if ground_truth else "episode return"
+        ax.set_ylabel(f"{what}, mean over {patients} sessions")
     ax.set_title("learning curves: periodic evaluation during training")
     ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     save_figure(fig, path)
