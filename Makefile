@@ -17,8 +17,8 @@ ENV_TESTS := tests/test_env.py tests/test_env_v1.py tests/test_env_properties.py
 LINT_PATHS := rehab_gym agents tests
 # the agent compared: the checkpoint with the best validation return (training keeps it)
 MODEL := models/ppo_rehab_circle/best/best_model.zip
-# the v1 agent compared: the best of the trained seeds by validation return (README)
-V1_MODEL := models/ppo_probe_residual_rehab_circle_v1/seed_2/best/best_model.zip
+# the v1 agent compared: the best trained model by validation gap_closed (README)
+V1_MODEL := models/ppo_probe_residual_gt_rehab_circle_v1/seed_1/best/best_model.zip
 export MUJOCO_GL ?= egl
 
 .PHONY: venv system-deps demo test test-slow test-oldest warm mutation lint format bench clean
