@@ -21,8 +21,9 @@ and ``w_tracking`` the environment's own tracking weight. ``E`` is, by ``source`
   EMG noise, so a better centre pays at once.
 * ``"session"`` (model selection): the interval's own ``effort_truth``, so the cost of
   moving counts too. A session's summed cost is then ``n (E_session - E_min) / gap``
-  plus its tracking: its order between models on the same patients is that of the mean
-  ``gap_closed`` with this gap.
+  plus its tracking term (about 0.05 x 3 mm a decision on the validation patients,
+  much of the sum): between models that track alike it ranks them as the mean
+  ``gap_closed`` with this gap does.
 
 A holding circle at the map's least point is charged its tracking alone; at the fixed
 circle, 1 more a decision (when the gap is above the floor). :data:`GAP_FLOOR` keeps the
@@ -54,10 +55,10 @@ from scipy.interpolate import RegularGridInterpolator
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvStepReturn
 
+from rehab_gym.task.reward import FAILURE_TERM_FLOOR
+
 #: the least gap, as a fraction of the map's effort at the fixed circle (module docstring)
 GAP_FLOOR = 0.05
-#: the tracking error a failed interval is charged at least (mm)
-FAILURE_TRACKING_MM = 10.0
 #: the values of ``source``
 SOURCES = ("map", "session")
 
@@ -97,14 +98,17 @@ def patient_gaps(
 ) -> dict[str, PatientGap]:  # fmt: skip
     """Each patient's :class:`PatientGap`, from the ground-truth table ``cache`` (the
     committed one by default; missing maps are computed and added, as ``compare`` does).
-    ``patients``: a set name or patients; the test set is refused."""
+    ``patients``: a set name, an id or patients; a test patient is refused."""
     from rehab_gym.agents.registry import DEFAULT_ORACLE_CACHE, effort_map_table
     from rehab_gym.oracle import SESSION_ORACLE_GRID
     from rehab_gym.physiology.patient import resolve_patients
 
-    if patients == "test":
-        raise ValueError("the test set is held out: no ground-truth reward is built for it")
     resolved = resolve_patients(patients) if isinstance(patients, str) else list(patients)
+    held_out = {p.patient_id for p in resolve_patients("test")}
+    if any(p.patient_id in held_out for p in resolved):
+        raise ValueError(
+            "the test set is held out: no ground-truth reward is built for a test patient"
+        )
     maps = effort_map_table(
         resolved, DEFAULT_ORACLE_CACHE if cache is None else cache, grid=SESSION_ORACLE_GRID,
         refine=False, radius=radius, omega=omega,
@@ -156,7 +160,7 @@ class SessionScorer:
         self.decisions += 1
         if info["failed"]:  # this decision and the ones it cut short
             left = self.max_decisions - self.decisions + 1
-            floor = gap.regret(gap.worst) + self.tracking_weight * FAILURE_TRACKING_MM
+            floor = gap.regret(gap.worst) + self.tracking_weight * FAILURE_TERM_FLOOR["tracking"]
             return -max(self.worst, floor) * max(left, 1)
         if self.source == "map":
             effort = gap.at(info["center_m"], self.lo, self.hi)
@@ -167,11 +171,13 @@ class SessionScorer:
         return -cost
 
 
-def _scorer(env: Any, gaps: dict[str, PatientGap], source: str) -> SessionScorer:
-    region = env.action_map.region
-    return SessionScorer(
-        gaps, source, env.reward_weights.tracking, env.max_decisions, (region.lo, region.hi)
-    )
+def _scorer(
+    gaps: dict[str, PatientGap], source: str, weights: Any, max_decisions: int, action_map: Any
+) -> SessionScorer:
+    """A :class:`SessionScorer` with an environment's tracking weight, session length and
+    centre region."""
+    region = action_map.region
+    return SessionScorer(gaps, source, weights.tracking, max_decisions, (region.lo, region.hi))
 
 
 class GroundTruthReward(gym.Wrapper):  # type: ignore[type-arg]
@@ -186,7 +192,8 @@ class GroundTruthReward(gym.Wrapper):  # type: ignore[type-arg]
 
     def __init__(self, env: gym.Env, gaps: dict[str, PatientGap], source: str = "map") -> None:  # type: ignore[type-arg]
         super().__init__(env)
-        self.scorer = _scorer(env.unwrapped, gaps, source)
+        u = env.unwrapped
+        self.scorer = _scorer(gaps, source, u.reward_weights, u.max_decisions, u.action_map)
 
     def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
         self.scorer.start()
@@ -213,13 +220,13 @@ class VecGroundTruthReward(VecEnvWrapper):  # type: ignore[misc]
 
     def __init__(self, venv: VecEnv, gaps: dict[str, PatientGap], source: str = "map") -> None:
         super().__init__(venv)
-        weights = venv.get_attr("reward_weights")
-        decisions = venv.get_attr("max_decisions")
-        region = venv.get_attr("action_map")[0].region
         self.scorers = [
-            SessionScorer(gaps, source, w.tracking, n, (region.lo, region.hi))
-            for w, n in zip(weights, decisions, strict=True)
-        ]
+            _scorer(gaps, source, *attrs)
+            for attrs in zip(
+                venv.get_attr("reward_weights"), venv.get_attr("max_decisions"),
+                venv.get_attr("action_map"), strict=True,
+            )
+        ]  # fmt: skip
         self._returns = np.zeros(self.num_envs)
 
     def reset(self) -> Any:
@@ -233,8 +240,9 @@ class VecGroundTruthReward(VecEnvWrapper):  # type: ignore[misc]
         rewards: NDArray[np.float32] = np.empty_like(observed)
         for i, (scorer, info) in enumerate(zip(self.scorers, infos, strict=True)):
             info["observed_reward"] = float(observed[i])
-            rewards[i] = scorer.reward(info)
-            self._returns[i] += rewards[i]
+            reward = scorer.reward(info)
+            rewards[i] = reward
+            self._returns[i] += reward  # in float64, as Monitor sums a single env's
             if dones[i]:
                 episode = info.get("episode")
                 if episode is not None:

@@ -100,10 +100,10 @@ def _gaps(cfg: TrainConfig, patients: str) -> dict[str, Any]:
     at the config's radius and angular speed."""
     from rehab_gym.agents.ground_truth_reward import patient_gaps
 
-    kw = {k: float(cfg.env[k]) for k in ("omega",) if k in cfg.env}
-    if "prescribed_radius" in cfg.env:
-        kw["radius"] = float(cfg.env["prescribed_radius"])
-    return patient_gaps(patients, **kw)
+    return patient_gaps(
+        patients, radius=float(cfg.env.get("prescribed_radius", 0.05)),
+        omega=float(cfg.env.get("omega", 10.0)),
+    )  # fmt: skip
 
 
 def normalize_outside_stack(cfg: TrainConfig) -> bool:

@@ -1,7 +1,7 @@
 # As configs/ppo_probe_residual_gt_v1.yaml (the residual about the probe's choice, learning
 # from the ground truth), with a third of its learning rate and an evaluation every
-# 10 000 decisions: that config's three runs improve on the probe policy by validation in
-# their first 20 000 to 40 000 decisions and then fall.
+# 10 000 decisions: two of that config's three runs improve on the probe policy by
+# validation in their first 20 000 to 40 000 decisions and then fall (the third only falls).
 #   rehab-gym train --config configs/ppo_probe_residual_gt_slow_v1.yaml --seeds 0,1,2
 name: ppo_probe_residual_gt_slow_rehab_circle_v1
 algo: ppo
@@ -27,8 +27,8 @@ hyperparameters:
   n_steps: 300                # per session: 8 x 300 = 2400 decisions an update
   batch_size: 300
   n_epochs: 5
-  learning_rate: 0.00003      # a third of ppo_probe_residual_gt_v1.yaml's, whose runs peak by
-                              # 40 000 decisions and then fall
+  learning_rate: 0.00003      # a third of ppo_probe_residual_gt_v1.yaml's, whose runs peak
+                              # by 40 000 decisions (or at the start) and then fall
   target_kl: 0.02
   gamma: 0.99
   gae_lambda: 0.95

@@ -177,13 +177,80 @@ def test_a_failure_costs_at_least_the_worst_decision_for_every_decision_left(
     assert rewards.sum() < full.sum()  # breaking the session pays less than finishing it
 
 
+def test_a_failure_after_a_costlier_decision_than_the_floor_is_charged_that_decision(
+    monkeypatch, gaps
+) -> None:
+    """The other branch of the charge: with a map whose worst point is its least (a floor
+    of 10 mm of tracking alone), the worst completed decision, a costly corner's, is
+    above the floor, and the failure is charged it for each decision left."""
+    real = gaps[PATIENT]
+    flat = {PATIENT: PatientGap(real.effort, real.least, real.gap, worst=real.least)}
+    env = GroundTruthReward(RehabCircleV1Env(patients=PATIENT, session_s=3.0), flat, "map")
+    _fail_at(monkeypatch, 11)
+    rewards, _, _, info = _hold(env, np.array([0.02, -0.06, -0.02]))
+    assert info["failed"] and len(rewards) == 11
+    worst = -rewards[:10].min()
+    assert worst > W_TRACKING * 10.0  # the worst decision, not the floor, is charged
+    assert rewards[-1] == pytest.approx(-worst * 20, rel=1e-12)
+
+
 def test_unknown_patients_and_the_test_set_are_refused(gaps) -> None:
     env = GroundTruthReward(RehabCircleV1Env(patients="train-000", session_s=1.0), gaps)
     env.reset(seed=0)
     with pytest.raises(ValueError, match="no ground-truth effort map for patient 'train-000'"):
         env.step(np.zeros(3, np.float32))
-    with pytest.raises(ValueError, match="test set is held out"):
-        patient_gaps("test")
+    for held_out in ("test", "test-003", resolve_patients("test-003")):
+        with pytest.raises(ValueError, match="test set is held out"):
+            patient_gaps(held_out)
+
+
+def _gt_config(**kw):  # type: ignore[no-untyped-def]
+    return TrainConfig(
+        name="gt", algo="ppo", total_timesteps=10, env_id="RehabCircle-v1", n_envs=2,
+        normalize=False, reward="ground_truth", env={"session_s": 1.0}, **kw,
+    )  # fmt: skip
+
+
+def test_training_learns_from_the_map_and_validation_ranks_by_the_sessions_effort() -> None:
+    """``reward: ground_truth`` wires the map into the training sessions (batched, the
+    default) and the sessions' own effort into the validation sessions, whose Monitor
+    record (what EvalCallback ranks by) is the ground-truth return; each is held
+    against the Gymnasium wrapper on single environments."""
+    from rehab_gym.agents.train import _vec_env, eval_env
+
+    cfg = _gt_config()
+    train_gaps, val_gaps = patient_gaps("train"), patient_gaps("validation")
+    venv = _vec_env(cfg, "train", 2, 7, True, "batched")
+
+    def single():  # type: ignore[no-untyped-def]
+        env = RehabCircleV1Env(patients="train", session_s=1.0)
+        return GroundTruthReward(env, train_gaps, "map")
+
+    ref = DummyVecEnv([single, single])
+    ref.seed(7)
+    ref.reset()
+    rng = np.random.default_rng(3)
+    for _ in range(25):  # 2 sessions of 10 decisions each, and part of a third
+        action = rng.uniform(-1, 1, (2, 3)).astype(np.float32)
+        _, r, d, info = venv.step(action)
+        _, r_ref, d_ref, info_ref = ref.step(action)
+        np.testing.assert_array_equal(d, d_ref)
+        np.testing.assert_array_equal(r, r_ref)
+        assert [i["patient"] for i in info] == [i["patient"] for i in info_ref]
+    evaluation = eval_env(cfg)
+    evaluation.seed(10_000)
+    evaluation.reset()
+    n = evaluation.num_envs
+    for _ in range(10):
+        _, _, dones, infos = evaluation.step(np.zeros((n, 3), np.float32))
+    assert dones.all()
+    for i, pid in enumerate(p.patient_id for p in resolve_patients("validation")):
+        env = RehabCircleV1Env(patients=pid, session_s=1.0)
+        single = GroundTruthReward(env, val_gaps, "session")
+        single.reset(seed=10_000 + i)
+        total = sum(single.step(np.zeros(3, np.float32))[1] for _ in range(10))
+        assert infos[i]["episode"]["r"] == pytest.approx(total, abs=1e-6)
+        assert infos[i]["episode"]["observed_r"] != pytest.approx(total, rel=1e-3)
 
 
 def test_the_config_key_is_checked() -> None:

@@ -87,3 +87,28 @@ def test_runs_on_the_ground_truth_reward_are_not_drawn_against_the_envs_returns(
     assert alone["reward"] == "ground_truth" and alone["mean_return"] == [-150.0, -140.0]
     beside = plot_learning_curve(env, {"fixed": -586.0}, tmp_path / "d.png")
     assert beside["reward"] == "observed"
+
+
+def test_compare_refuses_a_ground_truth_run_before_any_session(
+    tmp_path, capsys, monkeypatch
+) -> None:
+    """``compare --learning-curve`` always draws the compared policies' returns, so a
+    ground-truth run is refused at once, in one line, before a session runs."""
+    import rehab_gym.agents.compare
+    from rehab_gym.cli import main
+
+    def no_sessions(*args, **kwargs):  # type: ignore[no-untyped-def]
+        raise AssertionError("the comparison ran")
+
+    monkeypatch.setattr(rehab_gym.agents.compare, "compare", no_sessions)
+    gt = tmp_path / "gt"
+    _evaluations(gt / "seed_0", [10], [[-150.0]], lengths=600)
+    (gt / "seed_0" / "run_config.json").write_text('{"reward": "ground_truth"}')
+    code = main([
+        "compare", "--env", "RehabCircle-v1", "--patients", "test", "--policies", "fixed",
+        "--plots", str(tmp_path / "plots"), "--out", str(tmp_path / "c.json"),
+        "--learning-curve", str(gt),
+    ])  # fmt: skip
+    err = capsys.readouterr().err
+    assert code == 2 and "--learning-curve gt: trained on the ground-truth reward" in err
+    assert "Traceback" not in err and not (tmp_path / "c.json").exists()

@@ -164,6 +164,12 @@ def run(args: argparse.Namespace) -> int:
         if importlib.util.find_spec("ray") is None:
             raise ValueError("--backend ray needs Ray: pip install 'rehab_gym[ray]'")
     patients = _patients(args.patients, args.n_patients)
+    if args.learning_curve is not None:  # before the sessions run, not after
+        from rehab_gym.plots.learning_curve import GROUND_TRUTH_REFUSED, ground_truth_runs
+
+        odd = ground_truth_runs(args.learning_curve)
+        if odd:
+            raise ValueError(f"--learning-curve {', '.join(odd)}: {GROUND_TRUTH_REFUSED}")
     if "baseline" in policies and args.session <= 21.0:
         raise ValueError(f"--session {args.session}: the baseline's 21 s assessment needs longer")
     comp = compare(

@@ -30,6 +30,32 @@ def _runs(run_dir: Path) -> dict[str, Path]:
     return {p.name: p / EVALUATIONS for p in seeds}
 
 
+def ground_truth_runs(run_dirs: Path | Sequence[Path]) -> list[str]:
+    """The folders among ``run_dirs`` with a run trained on the ground-truth reward
+    (``reward: ground_truth`` in a ``run_config.json``), whose validation returns are
+    not on the env's scale."""
+    dirs = [Path(run_dirs)] if isinstance(run_dirs, str | Path) else [Path(d) for d in run_dirs]
+    return [
+        d.name for d in dirs if any(_reward_of(npz) == "ground_truth" for npz in _runs(d).values())
+    ]
+
+
+def _reward_of(npz: Path) -> str:
+    """What a run's evaluation returns are in: ``observed`` (the env's reward) or
+    ``ground_truth``, from the ``run_config.json`` beside its ``eval/`` folder."""
+    record = npz.parents[1] / "run_config.json"
+    settings = json.loads(record.read_text("utf-8")) if record.exists() else {}
+    return str(settings.get("reward", "observed"))
+
+
+#: why a ground-truth run is not drawn against the env's returns
+GROUND_TRUTH_REFUSED = (
+    "trained on the ground-truth reward (reward: ground_truth), whose validation returns "
+    "are in units of each patient's effort gap, not on the scale of the env's returns; "
+    "draw such runs on their own, or compare their models with rehab-gym compare"
+)
+
+
 def learning_curves(run_dir: Path) -> dict[str, Any]:
     """A run folder's evaluations: per run (the folder itself, or each seed) the
     evaluation steps and mean returns, and their mean over the runs at the steps every
@@ -37,11 +63,8 @@ def learning_curves(run_dir: Path) -> dict[str, Any]:
     curves: dict[str, dict[str, list[float]]] = {}
     for name, npz in _runs(Path(run_dir)).items():
         data = np.load(npz)
-        record = npz.parents[1] / "run_config.json"
-        settings = json.loads(record.read_text("utf-8")) if record.exists() else {}
         curves[name] = {
-            # what the returns are in: the env's (observed) or the ground-truth reward's
-            "reward": settings.get("reward", "observed"),
+            "reward": _reward_of(npz),
             "timesteps": data["timesteps"].tolist(),
             "mean_return": data["results"].mean(axis=1).tolist(),
             "sd_return": data["results"].std(axis=1).tolist(),
@@ -85,12 +108,7 @@ def plot_learning_curve(
         n for n, c in found.items() if any(r["reward"] != "observed" for r in c["runs"].values())
     )
     if ground_truth and (len(rewards) > 1 or references):
-        raise ValueError(
-            f"{', '.join(ground_truth)}: trained on the ground-truth reward (reward: "
-            "ground_truth), whose validation returns are in units of each patient's effort "
-            "gap, not on the scale of the env's returns; draw such runs on their own, or "
-            "compare their models with rehab-gym compare"
-        )
+        raise ValueError(f"{', '.join(ground_truth)}: {GROUND_TRUTH_REFUSED}")
     (out["reward"],) = rewards  # one kind, by the check above
     lengths = {r["decisions"] for c in found.values() for r in c["runs"].values()}
     per_decision = reference_decisions is not None and lengths != {float(reference_decisions)}
