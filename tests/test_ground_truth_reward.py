@@ -85,6 +85,12 @@ def test_the_gap_is_the_fixed_circles_effort_above_the_maps_least(entry, gaps) -
     assert g.at(point, *[(-1, -1, -1), (1, 1, 1)]) == pytest.approx(
         _by_hand_at(entry, point), rel=1e-12
     )
+    lo, hi = [a[0] for a in entry["grid_axes_m"]], [a[-1] for a in entry["grid_axes_m"]]
+    for outside, edge in (
+        ((-1.0, 0.0, 0.0), (lo[0], 0.0, 0.0)),
+        ((0.0, 1.0, 0.0), (0.0, hi[1], 0.0)),
+    ):
+        assert g.at(outside, lo, hi) == g.at(edge, lo, hi)  # clipped to the region
 
 
 def test_a_session_scored_by_its_own_effort_sums_to_its_gap_closed_complement(entry, gaps) -> None:
@@ -142,7 +148,7 @@ def test_the_vector_form_gives_the_wrappers_rewards_and_monitors_return(gaps, so
     for venv in (single, vec):
         venv.seed(5)
     obs_a, obs_b = single.reset(), vec.reset()
-    ends = 0
+    ends, observed = 0, []
     for _ in range(25):  # 2 sessions of 10 decisions, and part of a third
         action = rng.uniform(-1, 1, (1, 3)).astype(np.float32)
         obs_a, r_a, d_a, i_a = single.step(action)
@@ -153,11 +159,15 @@ def test_the_vector_form_gives_the_wrappers_rewards_and_monitors_return(gaps, so
         # the vector env's rewards are float32 (DummyVecEnv's), the wrapper's float
         assert i_b[0]["observed_reward"] == pytest.approx(i_a[0]["observed_reward"], rel=1e-6)
         assert i_b[0]["observed_reward"] != pytest.approx(float(r_b[0]), rel=1e-3)
+        observed.append(i_a[0]["observed_reward"])
         if d_a[0]:
             ends += 1
-            assert i_b[0]["episode"]["r"] == pytest.approx(i_a[0]["episode"]["r"], abs=2e-6)
-            assert i_b[0]["episode"]["observed_r"] != i_b[0]["episode"]["r"]
+            # both sum the float64 rewards and round them as Monitor does
+            assert i_b[0]["episode"]["r"] == i_a[0]["episode"]["r"]
+            assert i_b[0]["episode"]["observed_r"] == round(sum(observed), 6)
+            observed = []
     assert ends == 2
+    assert VecGroundTruthReward(DummyVecEnv([make(False)]), gaps).scorers[0].source == "map"
 
 
 def test_a_failure_costs_at_least_the_worst_decision_for_every_decision_left(
@@ -192,6 +202,14 @@ def test_a_failure_after_a_costlier_decision_than_the_floor_is_charged_that_deci
     worst = -rewards[:10].min()
     assert worst > W_TRACKING * 10.0  # the worst decision, not the floor, is charged
     assert rewards[-1] == pytest.approx(-worst * 20, rel=1e-12)
+    _fail_at(monkeypatch, 1)  # nothing completed: the floor, for all 30 decisions
+    rewards, _, _, info = _hold(env, np.array([0.02, -0.06, -0.02]))
+    assert info["failed"] and len(rewards) == 1
+    assert rewards[0] == pytest.approx(-W_TRACKING * 10.0 * 30, rel=1e-12)
+    _fail_at(monkeypatch, 30)  # the last decision: charged for itself alone
+    rewards, _, _, info = _hold(env, np.array([0.02, -0.06, -0.02]))
+    assert info["failed"] and len(rewards) == 30
+    assert rewards[-1] == pytest.approx(min(rewards[:-1]), rel=1e-12)
 
 
 def test_unknown_patients_and_the_test_set_are_refused(gaps) -> None:
@@ -200,8 +218,36 @@ def test_unknown_patients_and_the_test_set_are_refused(gaps) -> None:
     with pytest.raises(ValueError, match="no ground-truth effort map for patient 'train-000'"):
         env.step(np.zeros(3, np.float32))
     for held_out in ("test", "test-003", resolve_patients("test-003")):
-        with pytest.raises(ValueError, match="test set is held out"):
+        with pytest.raises(ValueError, match=r"^the test set is held out: no ground-truth "
+                           r"reward is built for a test patient$"):  # fmt: skip
             patient_gaps(held_out)
+    with pytest.raises(ValueError, match=r"^source must be one of map, session, got 'maps'$"):
+        GroundTruthReward(RehabCircleV1Env(patients=PATIENT, session_s=1.0), gaps, "maps")
+
+
+def test_the_maps_come_from_the_table_named_at_the_radius_and_speed_asked(
+    monkeypatch, tmp_path
+) -> None:
+    """``patient_gaps`` reads the given table (the committed one by default) with the
+    session oracle's grid at the caller's radius and angular speed."""
+    import rehab_gym.agents.registry as registry
+
+    seen = []
+    real = registry.effort_map_table
+
+    def spy(patients, cache, **kw):  # type: ignore[no-untyped-def]
+        seen.append((cache, kw))
+        return real(patients, DEFAULT_ORACLE_CACHE, grid=kw["grid"], refine=kw["refine"])
+
+    monkeypatch.setattr(registry, "effort_map_table", spy)
+    patient_gaps(PATIENT, tmp_path / "t.json", radius=0.04, omega=8.0)
+    patient_gaps(PATIENT)
+    assert seen == [
+        (tmp_path / "t.json", {"grid": SESSION_ORACLE_GRID, "refine": False, "radius": 0.04,
+                               "omega": 8.0}),
+        (DEFAULT_ORACLE_CACHE, {"grid": SESSION_ORACLE_GRID, "refine": False, "radius": 0.05,
+                                "omega": 10.0}),
+    ]  # fmt: skip
 
 
 def _gt_config(**kw):  # type: ignore[no-untyped-def]
