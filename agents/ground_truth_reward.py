@@ -39,7 +39,8 @@ same for a stable-baselines3 vector env, which training puts innermost in both i
 sessions and the validation sessions (the two chains of wrappers must match for SB3 to
 share ``VecNormalize``'s statistics), and which gives ``Monitor``'s record the
 ground-truth return that ``EvalCallback`` ranks by. Only train and validation
-patients are ever scored so; the test patients are not (``TrainConfig`` refuses them).
+patients are ever scored so: :func:`patient_gaps` refuses a test patient, and
+``TrainConfig`` the test set.
 """
 
 from __future__ import annotations
