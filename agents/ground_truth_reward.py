@@ -56,6 +56,7 @@ from scipy.interpolate import RegularGridInterpolator
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvStepReturn
 
+from rehab_gym.oracle import PRESCRIBED_OMEGA, PRESCRIBED_RADIUS_M
 from rehab_gym.task.reward import FAILURE_TERM_FLOOR
 
 #: the least gap, as a fraction of the map's effort at the fixed circle (module docstring)
@@ -94,18 +95,18 @@ class PatientGap:
 
 
 def patient_gaps(
-    patients: str | list[Any], cache: Path | None = None, *, radius: float = 0.05,
-    omega: float = 10.0,
+    patients: str | list[Any], cache: Path | None = None, *,
+    radius: float = PRESCRIBED_RADIUS_M, omega: float = PRESCRIBED_OMEGA,
 ) -> dict[str, PatientGap]:  # fmt: skip
     """Each patient's :class:`PatientGap`, from the ground-truth table ``cache`` (the
     committed one by default; missing maps are computed and added, as ``compare`` does).
     ``patients``: a set name, an id or patients; a test patient is refused."""
     from rehab_gym.agents.registry import DEFAULT_ORACLE_CACHE, effort_map_table
     from rehab_gym.oracle import SESSION_ORACLE_GRID
-    from rehab_gym.physiology.patient import resolve_patients
+    from rehab_gym.physiology.patient import patient_set, resolve_patients
 
     resolved = resolve_patients(patients) if isinstance(patients, str) else list(patients)
-    held_out = {p.patient_id for p in resolve_patients("test")}
+    held_out = {p.patient_id for p in patient_set("test")}
     if any(p.patient_id in held_out for p in resolved):
         raise ValueError(
             "the test set is held out: no ground-truth reward is built for a test patient"

@@ -99,10 +99,11 @@ def _gaps(cfg: TrainConfig, patients: str) -> dict[str, Any]:
     """The ground-truth reward's effort maps of ``patients`` (``reward: ground_truth``),
     at the config's radius and angular speed."""
     from rehab_gym.agents.ground_truth_reward import patient_gaps
+    from rehab_gym.oracle import PRESCRIBED_OMEGA, PRESCRIBED_RADIUS_M
 
     return patient_gaps(
-        patients, radius=float(cfg.env.get("prescribed_radius", 0.05)),
-        omega=float(cfg.env.get("omega", 10.0)),
+        patients, radius=float(cfg.env.get("prescribed_radius", PRESCRIBED_RADIUS_M)),
+        omega=float(cfg.env.get("omega", PRESCRIBED_OMEGA)),
     )  # fmt: skip
 
 
