@@ -27,6 +27,26 @@ RENAMED = {
 VEC_ENVS = ("batched", "subproc", "dummy")
 #: the values of the config key ``reward``
 REWARDS = ("observed", "ground_truth")
+#: hyperparameters that may be a schedule, written as RL Zoo writes one: ``lin_<value>``
+#: falls linearly from ``value`` at the start of training to 0 at its end
+SCHEDULED = ("learning_rate", "clip_range")
+#: the prefix of a linear schedule's value
+LINEAR = "lin_"
+
+
+def linear_start(key: str, value: str) -> float:
+    """The start of the linear schedule ``value`` (``lin_<positive number>``) of the
+    hyperparameter ``key``; a clear error for anything else."""
+    try:
+        start = float(value.removeprefix(LINEAR)) if value.startswith(LINEAR) else None
+    except ValueError:
+        start = None
+    if start is None or not 0 < start < float("inf"):
+        raise ValueError(
+            f"config key 'hyperparameters.{key}' must be a positive number or a linear "
+            f"schedule '{LINEAR}<positive number>' (to 0 at the end), got {value!r}"
+        )
+    return start
 
 #: environment keyword arguments a config may set, with their types
 ENV_KEYS: dict[str, type | tuple[type, ...]] = {
@@ -177,6 +197,9 @@ class TrainConfig:
         rs = self.residual_scale
         if isinstance(rs, bool) or not isinstance(rs, int | float) or not 0 < rs < float("inf"):
             raise ValueError(f"config key 'residual_scale' must be a positive number, got {rs!r}")
+        for key in SCHEDULED:
+            if isinstance(self.hyperparameters.get(key), str):
+                linear_start(key, self.hyperparameters[key])
         if isinstance(self.hyperparameters.get("train_freq"), list):
             # YAML has no tuples; SB3 takes (n, "step" | "episode"), as RL Zoo converts it
             self.hyperparameters["train_freq"] = tuple(self.hyperparameters["train_freq"])
@@ -187,6 +210,19 @@ class TrainConfig:
                 )
             if not isinstance(value, ENV_KEYS[key]) or isinstance(value, bool) or value <= 0:
                 raise ValueError(f"config key 'env.{key}' must be a positive number, got {value!r}")
+
+    def algo_hyperparameters(self) -> dict[str, Any]:
+        """The hyperparameters as the algorithm takes them: a ``lin_<value>`` schedule
+        becomes SB3's ``LinearSchedule`` from ``value`` to 0 over the whole run (SB3's
+        progress counts the run's total decisions: a resume to a larger total stretches
+        the rest of it)."""
+        from stable_baselines3.common.utils import LinearSchedule
+
+        out = dict(self.hyperparameters)
+        for key in SCHEDULED:
+            if isinstance(out.get(key), str):
+                out[key] = LinearSchedule(linear_start(key, out[key]), 0.0, 1.0)
+        return out
 
     @property
     def visit_cells(self) -> tuple[int, int, int] | None:

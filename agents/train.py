@@ -522,7 +522,7 @@ def train(
             device="cpu",
             tensorboard_log=str(out / "tensorboard"),
             policy_kwargs=cfg.policy_kwargs or None,
-            **cfg.hyperparameters,
+            **cfg.algo_hyperparameters(),
         )
         # saved with the model (SB3 keeps its attributes), so a loaded agent rebuilds
         # the summary from plain observations (rehab_gym.agents.trained)

@@ -106,6 +106,18 @@ def test_bad_configs_are_refused_before_anything_runs(tmp_path, change, needle) 
             {"visit_summary": {"min_visits": 0}},
             "config key 'visit_summary.min_visits' must be a positive integer, got 0",
         ),
+        *[
+            (
+                {"hyperparameters": {key: bad}},
+                f"config key 'hyperparameters.{key}' must be a positive number or a linear "
+                f"schedule 'lin_<positive number>' (to 0 at the end), got {bad!r}",
+            )
+            for key, bad in [
+                ("learning_rate", "lin_"), ("learning_rate", "lin_-1e-4"),
+                ("learning_rate", "cos_1e-4"), ("clip_range", "lin_0"),
+                ("clip_range", "lin_inf"), ("learning_rate", "1e-4"),
+            ]
+        ],
     ],
 )
 def test_config_errors_name_the_key_the_value_and_the_choices(tmp_path, change, message) -> None:
@@ -201,6 +213,32 @@ def test_training_evaluates_an_unchanged_policy_alike_every_time(tmp_path) -> No
     results = np.load(tmp_path / "run" / "eval" / "evaluations.npz")["results"]
     assert results.shape == (3, 8) and info["validation_sessions"] == 8
     assert (results == results[0]).all()
+
+
+def test_a_linear_schedule_reaches_sb3_and_falls_to_zero_over_the_run(tmp_path) -> None:
+    """``lin_<v>`` (RL Zoo's form) starts at ``v`` and ends at 0 with the run: SB3 sets
+    the optimiser's rate from the schedule before each update, so after the last update
+    of a 128-decision run (its progress left 0) the rate is 0; a constant stays put. The
+    clip range follows the same schedule."""
+    data = {**TINY, "normalize": False}
+    data["hyperparameters"] = {
+        **TINY["hyperparameters"], "learning_rate": "lin_0.002", "clip_range": "lin_0.3"
+    }  # fmt: skip
+    cfg = TrainConfig.load(write(tmp_path, data))
+    assert cfg.hyperparameters["learning_rate"] == "lin_0.002"  # the record keeps the text
+    train(cfg, tmp_path / "run", progress_bar=False)
+    from stable_baselines3 import PPO
+
+    model = PPO.load(str(tmp_path / "run" / "model.zip"), device="cpu")
+    assert model.lr_schedule(1.0) == pytest.approx(0.002)
+    assert model.lr_schedule(0.25) == pytest.approx(0.0005)
+    assert model.clip_range(0.5) == pytest.approx(0.15)
+    assert model.policy.optimizer.param_groups[0]["lr"] == 0.0
+    assert model.num_timesteps == 128
+    data["hyperparameters"]["learning_rate"] = 0.002
+    train(TrainConfig.load(write(tmp_path, data)), tmp_path / "constant", progress_bar=False)
+    constant = PPO.load(str(tmp_path / "constant" / "model.zip"), device="cpu")
+    assert constant.policy.optimizer.param_groups[0]["lr"] == pytest.approx(0.002)
 
 
 @pytest.mark.parametrize("frame_stack", [1, 2])
@@ -556,7 +594,7 @@ def test_every_committed_config_builds_its_model(path) -> None:
     env = env_class(cfg.env_id)(patients="train", session_s=1.0)
     model = algorithm_class(cfg.algo)(
         policy_name(cfg.algo), env, device="cpu", policy_kwargs=cfg.policy_kwargs or None,
-        **cfg.hyperparameters,
+        **cfg.algo_hyperparameters(),
     )  # fmt: skip
     assert model.gamma == cfg.hyperparameters["gamma"]  # unknown keys raised above
 
