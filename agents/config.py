@@ -48,6 +48,7 @@ def linear_start(key: str, value: str) -> float:
         )
     return start
 
+
 #: environment keyword arguments a config may set, with their types
 ENV_KEYS: dict[str, type | tuple[type, ...]] = {
     "session_s": (int, float),

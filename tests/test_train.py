@@ -113,9 +113,12 @@ def test_bad_configs_are_refused_before_anything_runs(tmp_path, change, needle) 
                 f"schedule 'lin_<positive number>' (to 0 at the end), got {bad!r}",
             )
             for key, bad in [
-                ("learning_rate", "lin_"), ("learning_rate", "lin_-1e-4"),
-                ("learning_rate", "cos_1e-4"), ("clip_range", "lin_0"),
-                ("clip_range", "lin_inf"), ("learning_rate", "1e-4"),
+                ("learning_rate", "lin_"),
+                ("learning_rate", "lin_-1e-4"),
+                ("learning_rate", "cos_1e-4"),
+                ("clip_range", "lin_0"),
+                ("clip_range", "lin_inf"),
+                ("learning_rate", "1e-4"),
             ]
         ],
     ],
