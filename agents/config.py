@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
@@ -28,25 +29,52 @@ VEC_ENVS = ("batched", "subproc", "dummy")
 #: the values of the config key ``reward``
 REWARDS = ("observed", "ground_truth")
 #: hyperparameters that may be a schedule, written as RL Zoo writes one: ``lin_<value>``
-#: falls linearly from ``value`` at the start of training to 0 at its end
-SCHEDULED = ("learning_rate", "clip_range")
+#: falls linearly from ``value`` at the start of training to 0 at its end; a constant is
+#: a number, at least 0 for the learning rate and above 0 for the clip ranges (SB3's
+#: ``clip_range_vf`` may also be ``null``: no clipping of the value function)
+SCHEDULED = ("learning_rate", "clip_range", "clip_range_vf")
 #: the prefix of a linear schedule's value
 LINEAR = "lin_"
+#: a linear schedule's value: the prefix, then a plain decimal number
+_LINEAR_FORM = re.compile(r"lin_([0-9]+\.?[0-9]*(?:[eE][+-]?[0-9]+)?|\.[0-9]+(?:[eE][+-]?[0-9]+)?)")
+
+
+def _scheduled_error(key: str, value: Any, hint: str = "") -> ValueError:
+    least = "a number of at least 0" if key == "learning_rate" else "a positive number"
+    return ValueError(
+        f"config key 'hyperparameters.{key}' must be {least} or a linear schedule "
+        f"'{LINEAR}<positive number>' (to 0 at the end), got {value!r}{hint}"
+    )
 
 
 def linear_start(key: str, value: str) -> float:
     """The start of the linear schedule ``value`` (``lin_<positive number>``) of the
     hyperparameter ``key``; a clear error for anything else."""
-    try:
-        start = float(value.removeprefix(LINEAR)) if value.startswith(LINEAR) else None
-    except ValueError:
-        start = None
+    match = _LINEAR_FORM.fullmatch(value)
+    start = float(match.group(1)) if match else None
     if start is None or not 0 < start < float("inf"):
-        raise ValueError(
-            f"config key 'hyperparameters.{key}' must be a positive number or a linear "
-            f"schedule '{LINEAR}<positive number>' (to 0 at the end), got {value!r}"
-        )
+        hint = ""
+        try:
+            float(value)
+            hint = f" (YAML reads {value} as text: write it with a decimal point, e.g. 1.0e-4)"
+        except ValueError:
+            pass
+        raise _scheduled_error(key, value, hint)
     return start
+
+
+def check_scheduled(key: str, value: Any) -> None:
+    """Refuse a value of a scheduled hyperparameter that SB3 would refuse only once the
+    run has started: neither a linear schedule nor a number in range."""
+    if isinstance(value, str):
+        linear_start(key, value)
+        return
+    if value is None and key == "clip_range_vf":
+        return
+    number = isinstance(value, int | float) and not isinstance(value, bool)
+    low_ok = number and (value >= 0 if key == "learning_rate" else value > 0)
+    if not (low_ok and value < float("inf")):
+        raise _scheduled_error(key, value)
 
 
 #: environment keyword arguments a config may set, with their types
@@ -199,8 +227,8 @@ class TrainConfig:
         if isinstance(rs, bool) or not isinstance(rs, int | float) or not 0 < rs < float("inf"):
             raise ValueError(f"config key 'residual_scale' must be a positive number, got {rs!r}")
         for key in SCHEDULED:
-            if isinstance(self.hyperparameters.get(key), str):
-                linear_start(key, self.hyperparameters[key])
+            if key in self.hyperparameters:
+                check_scheduled(key, self.hyperparameters[key])
         if isinstance(self.hyperparameters.get("train_freq"), list):
             # YAML has no tuples; SB3 takes (n, "step" | "episode"), as RL Zoo converts it
             self.hyperparameters["train_freq"] = tuple(self.hyperparameters["train_freq"])
@@ -214,9 +242,11 @@ class TrainConfig:
 
     def algo_hyperparameters(self) -> dict[str, Any]:
         """The hyperparameters as the algorithm takes them: a ``lin_<value>`` schedule
-        becomes SB3's ``LinearSchedule`` from ``value`` to 0 over the whole run (SB3's
-        progress counts the run's total decisions: a resume to a larger total stretches
-        the rest of it)."""
+        becomes SB3's ``LinearSchedule`` from ``value`` to 0 over the whole run. SB3
+        counts progress against the run's total decisions, so its last update, which
+        rounds the total up to whole rollouts, runs at 0; a resume to a larger total
+        raises the rate to where the longer schedule stands, then falls to 0 at the new
+        total."""
         from stable_baselines3.common.utils import LinearSchedule
 
         out = dict(self.hyperparameters)

@@ -1,9 +1,9 @@
 # As configs/ppo_probe_residual_gt_v1.yaml (the residual about the probe's choice, learning
 # from the ground truth), trained only as long as that config's runs improved: 40 000
-# decisions, the learning rate falling linearly from 2e-4 to 0 over them (the same summed
-# step as 40 000 decisions at that config's constant 1e-4), evaluated every 5 000 on two
-# sessions of each validation patient (16), so that the model kept is told apart by more
-# than one session a patient.
+# decisions (40 800: 17 whole updates, the last at rate 0), the learning rate falling
+# linearly from 2e-4 to 0 over them (about the summed step of 40 000 decisions at that
+# config's constant 1e-4), evaluated every 5 000 on two sessions of each validation
+# patient (16), so that the model kept is told apart by more than one session a patient.
 #   rehab-gym train --config configs/ppo_probe_residual_gt_sched_v1.yaml --seeds 0,1,2
 name: ppo_probe_residual_gt_sched_rehab_circle_v1
 algo: ppo

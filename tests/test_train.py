@@ -109,18 +109,31 @@ def test_bad_configs_are_refused_before_anything_runs(tmp_path, change, needle) 
         *[
             (
                 {"hyperparameters": {key: bad}},
-                f"config key 'hyperparameters.{key}' must be a positive number or a linear "
-                f"schedule 'lin_<positive number>' (to 0 at the end), got {bad!r}",
+                f"config key 'hyperparameters.{key}' must be "
+                + ("a number of at least 0" if key == "learning_rate" else "a positive number")
+                + f" or a linear schedule 'lin_<positive number>' (to 0 at the end), got {bad!r}",
             )
             for key, bad in [
                 ("learning_rate", "lin_"),
                 ("learning_rate", "lin_-1e-4"),
+                ("learning_rate", "lin_nan"),
+                ("learning_rate", "lin_1_0"),
                 ("learning_rate", "cos_1e-4"),
+                ("learning_rate", [1e-4]),
+                ("learning_rate", True),
+                ("learning_rate", -0.1),
                 ("clip_range", "lin_0"),
                 ("clip_range", "lin_inf"),
-                ("learning_rate", "1e-4"),
+                ("clip_range", 0.0),
+                ("clip_range_vf", "lin_x"),
             ]
         ],
+        (
+            {"hyperparameters": {"learning_rate": "1e-4"}},
+            "config key 'hyperparameters.learning_rate' must be a number of at least 0 or a "
+            "linear schedule 'lin_<positive number>' (to 0 at the end), got '1e-4' (YAML reads "
+            "1e-4 as text: write it with a decimal point, e.g. 1.0e-4)",
+        ),
     ],
 )
 def test_config_errors_name_the_key_the_value_and_the_choices(tmp_path, change, message) -> None:
@@ -228,8 +241,11 @@ def test_a_linear_schedule_reaches_sb3_and_falls_to_zero_over_the_run(tmp_path) 
         **TINY["hyperparameters"], "learning_rate": "lin_0.002", "clip_range": "lin_0.3"
     }  # fmt: skip
     cfg = TrainConfig.load(write(tmp_path, data))
-    assert cfg.hyperparameters["learning_rate"] == "lin_0.002"  # the record keeps the text
     train(cfg, tmp_path / "run", progress_bar=False)
+    # the config and the run's record keep the text
+    assert cfg.hyperparameters["learning_rate"] == "lin_0.002"
+    settings = json.loads((tmp_path / "run" / "run_config.json").read_text())
+    assert settings["hyperparameters"]["learning_rate"] == "lin_0.002"
     from stable_baselines3 import PPO
 
     model = PPO.load(str(tmp_path / "run" / "model.zip"), device="cpu")
@@ -242,6 +258,16 @@ def test_a_linear_schedule_reaches_sb3_and_falls_to_zero_over_the_run(tmp_path) 
     train(TrainConfig.load(write(tmp_path, data)), tmp_path / "constant", progress_bar=False)
     constant = PPO.load(str(tmp_path / "constant" / "model.zip"), device="cpu")
     assert constant.policy.optimizer.param_groups[0]["lr"] == pytest.approx(0.002)
+    # a resume to a larger total goes on along the longer schedule, to 0 at its end
+    short = {**data, "total_timesteps": 64, "checkpoint_freq": 64}
+    short["hyperparameters"] = {**data["hyperparameters"], "learning_rate": "lin_0.002"}
+    cfg = TrainConfig.load(write(tmp_path, short))
+    train(cfg, tmp_path / "resumed", progress_bar=False)
+    cfg.total_timesteps = 128
+    train(cfg, tmp_path / "resumed", resume=True, progress_bar=False)
+    resumed = PPO.load(str(tmp_path / "resumed" / "model.zip"), device="cpu")
+    assert resumed.num_timesteps == 128 and resumed.lr_schedule(0.5) == pytest.approx(0.001)
+    assert resumed.policy.optimizer.param_groups[0]["lr"] == 0.0
 
 
 @pytest.mark.parametrize("frame_stack", [1, 2])

@@ -1,7 +1,8 @@
 # As configs/ppo_probe_residual_gt_sched_v1.yaml (the residual about the probe's choice,
 # learning from the ground truth for 40 000 decisions, its learning rate falling to 0),
 # with an exploration bonus: PPO's entropy term (ent_coef 0.01) pays the policy for the
-# spread of its gSDE noise, so it keeps trying centres away from its mean as it learns.
+# spread of its gSDE noise, meant to keep it trying centres away from its mean as it
+# learns. Within 40 000 decisions at this rate it barely moves the noise (README).
 #   rehab-gym train --config configs/ppo_probe_residual_gt_explore_v1.yaml --seeds 0,1,2
 name: ppo_probe_residual_gt_explore_rehab_circle_v1
 algo: ppo

@@ -1,7 +1,8 @@
 # RecurrentPPO (an LSTM policy) as the residual about the probe policy's choice, learning
 # from the ground truth: configs/ppo_probe_residual_gt_sched_v1.yaml with the LSTM's
-# memory in place of the frame stack of 8. The LSTM carries the whole session, so the
-# agent can compare every place it has measured, not only the last 0.8 s.
+# memory in place of the frame stack of 8, and one hidden layer of 64. Playing, the LSTM
+# carries the whole session, so the agent can compare every place it has measured, not
+# only the last 0.8 s; in training its gradients reach back one rollout (30 s).
 #   rehab-gym train --config configs/recurrentppo_probe_residual_gt_v1.yaml --seeds 0,1,2
 name: recurrentppo_probe_residual_gt_rehab_circle_v1
 algo: recurrentppo
