@@ -36,7 +36,9 @@ SCHEDULED = ("learning_rate", "clip_range", "clip_range_vf")
 #: the prefix of a linear schedule's value
 LINEAR = "lin_"
 #: a linear schedule's value: the prefix, then a plain decimal number
-_LINEAR_FORM = re.compile(r"lin_([0-9]+\.?[0-9]*(?:[eE][+-]?[0-9]+)?|\.[0-9]+(?:[eE][+-]?[0-9]+)?)")
+_LINEAR_FORM = re.compile(
+    re.escape(LINEAR) + r"([0-9]+\.?[0-9]*(?:[eE][+-]?[0-9]+)?|\.[0-9]+(?:[eE][+-]?[0-9]+)?)"
+)
 
 
 def _scheduled_error(key: str, value: Any, hint: str = "") -> ValueError:
