@@ -7,7 +7,9 @@ patient, the scene, the session loop and its compiled form, the task and the
 environments, the oracle's search) and their data (the paper's numbers, the device's
 MJCF). Python modules are digested as their syntax tree with docstrings removed, so
 editing documentation or comments keeps the caches, and any change to what runs
-invalidates them. No hand-bumped version number is involved.
+invalidates them. No hand-bumped version number is involved. A module within those
+folders that decides no such result (:data:`NOT_DECIDING`: the batched vector env) is
+left out, so that its changes keep the caches.
 """
 
 from __future__ import annotations
@@ -32,6 +34,11 @@ SIMULATOR_SOURCES = {
         "trajectories.py",
     ),
 }  # fmt: skip
+#: files within :data:`SIMULATOR_SOURCES` that decide no ground-truth result, with why
+NOT_DECIDING = {
+    "envs/vector.py": "the batch of environments: the ground truth is searched on single "
+    "environments, and the batch gives their sessions bit for bit (tests/test_vector_env.py)",
+}
 
 
 def _strip_docstrings(tree: ast.AST) -> ast.AST:
@@ -56,12 +63,11 @@ def _digest(path: Path) -> bytes:
     return data
 
 
-@cache
-def simulator_hash(scope: str = "session") -> str:
-    """The first 16 hex digits of the SHA-256 of :data:`SIMULATOR_SOURCES` ``[scope]``."""
+def simulator_files(scope: str = "session") -> list[Path]:
+    """The files :func:`simulator_hash` digests, sorted: :data:`SIMULATOR_SOURCES`
+    ``[scope]`` (folders: their Python, XML and JSON files), less :data:`NOT_DECIDING`."""
     if scope not in SIMULATOR_SOURCES:
         raise ValueError(f"scope must be one of {sorted(SIMULATOR_SOURCES)}, got {scope!r}")
-    h = hashlib.sha256()
     files: list[Path] = []
     for name in SIMULATOR_SOURCES[scope]:
         p = PACKAGE / name
@@ -71,7 +77,15 @@ def simulator_hash(scope: str = "session") -> str:
             )
         else:
             files.append(p)
-    for f in sorted(files):
+    skipped = {PACKAGE / name for name in NOT_DECIDING}
+    return sorted(f for f in files if f not in skipped)
+
+
+@cache
+def simulator_hash(scope: str = "session") -> str:
+    """The first 16 hex digits of the SHA-256 of :func:`simulator_files` ``(scope)``."""
+    h = hashlib.sha256()
+    for f in simulator_files(scope):
         h.update(str(f.relative_to(PACKAGE)).encode())
         h.update(b"\0")
         h.update(_digest(f))

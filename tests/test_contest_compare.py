@@ -177,6 +177,28 @@ def test_the_simulator_hash_ignores_docstrings_and_sees_code(tmp_path) -> None:
     assert _digest(a) != _digest(c)
 
 
+def test_the_session_hash_leaves_out_only_what_decides_no_ground_truth() -> None:
+    """The batched vector env is not digested (its changes keep the caches); the
+    single environments it runs are. That holds while the oracle's search does not use
+    the batch: importing the search and its environment leaves it unloaded."""
+    import subprocess
+    import sys
+
+    from rehab_gym.sources import NOT_DECIDING, PACKAGE, simulator_files
+
+    session = {f.relative_to(PACKAGE).as_posix() for f in simulator_files("session")}
+    assert "envs/vector.py" not in session
+    assert {"envs/session_env.py", "envs/rehab_circle_v1.py", "session.py"} <= session
+    assert all((PACKAGE / name).is_file() for name in NOT_DECIDING)  # no stale name
+    code = (
+        "import sys, rehab_gym, rehab_gym.oracle, rehab_gym.agents.registry, "
+        "rehab_gym.envs.rehab_circle_v1; print(sorted(m for m in sys.modules "
+        "if m.startswith('rehab_gym.envs.vector')))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"
+
+
 def test_the_population_centre_is_the_least_mean_of_the_maps() -> None:
     """A known answer: two maps whose means are least at one grid point."""
     from rehab_gym.oracle import population_center

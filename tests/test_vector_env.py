@@ -114,6 +114,58 @@ def test_threads_do_not_change_the_sessions() -> None:
         _same_infos(i, j)
 
 
+def _record_threads(venv: RehabCircleVectorEnv, monkeypatch, delay_s: float = 0.0) -> dict:
+    """Make each environment's ``_simulate`` note, once its interval has run, the thread
+    that ran it (after ``delay_s`` of sleep first)."""
+    import threading
+    import time
+
+    ran: dict[int, int] = {}
+    for i, env in enumerate(venv.envs):
+
+        def simulate(path, i=i, inner=env._simulate):  # type: ignore[no-untyped-def]
+            time.sleep(delay_s)
+            out = inner(path)
+            ran[i] = threading.get_ident()
+            return out
+
+        monkeypatch.setattr(env, "_simulate", simulate)
+    return ran
+
+
+def test_the_calling_thread_runs_the_first_share_and_one_worker_the_rest(monkeypatch) -> None:
+    """4 environments on 2 threads: 0 and 1 on the thread that steps, 2 and 3 together on
+    one other; 1 thread: all on the calling thread."""
+    import threading
+
+    for threads, expect in ((2, [0, 0, 1, 1]), (1, [0, 0, 0, 0])):
+        venv = RehabCircleVectorEnv(4, env_class=RehabCircleV1Env, threads=threads, **KW)
+        venv.reset(seed=0)
+        ran = _record_threads(venv, monkeypatch)
+        venv.step(np.zeros((4, 3), np.float32))
+        here = threading.get_ident()
+        assert [ran[i] != here for i in range(4)] == [bool(e) for e in expect]
+        assert len({ran[i] for i in range(4)}) == threads
+        venv.close()
+
+
+def test_an_error_in_the_calling_threads_share_waits_for_the_others(monkeypatch) -> None:
+    """No environment is left mid-interval: when the calling thread's share raises, the
+    step still waits for the worker's share before the error reaches the caller."""
+    venv = RehabCircleVectorEnv(2, env_class=RehabCircleV1Env, threads=2, **KW)
+    venv.reset(seed=0)
+    ran = _record_threads(venv, monkeypatch, delay_s=0.3)
+
+    def broken(path):  # type: ignore[no-untyped-def]
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(venv.envs[0], "_simulate", broken)
+    with pytest.raises(KeyboardInterrupt):
+        venv.step(np.zeros((2, 3), np.float32))
+    assert 1 in ran  # the worker's environment had finished its interval
+    venv.close()
+
+
 def test_disabled_autoreset_resets_only_the_masked_environments() -> None:
     venv = RehabCircleVectorEnv(2, env_class=RehabCircleV1Env, autoreset_mode="Disabled",
                                 patients="default", session_s=0.2)  # fmt: skip

@@ -27,7 +27,7 @@ stable-baselines3 drives it through :class:`rehab_gym.agents.vec_env.BatchedVecE
 from __future__ import annotations
 
 import os
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import ThreadPoolExecutor, wait
 from typing import Any
 
 import gymnasium as gym
@@ -62,8 +62,9 @@ class RehabCircleVectorEnv(gym.vector.VectorEnv):  # type: ignore[misc]
         env_class: the single environment (:class:`~rehab_gym.envs.rehab_circle_v0.RehabCircleEnv`
             or :class:`~rehab_gym.envs.rehab_circle_v1.RehabCircleV1Env`); every other
             keyword argument goes to it, the same for every environment.
-        threads: threads that run the intervals (default: the cores available, at most
-            ``num_envs``); 1 runs them one after the other in the calling thread.
+        threads: threads that run the intervals, the calling thread one of them (default:
+            the cores available, at most ``num_envs``); 1 runs them one after the other in
+            the calling thread.
         autoreset_mode: ``"NextStep"``, ``"SameStep"`` or ``"Disabled"`` (or the
             :class:`gymnasium.vector.AutoresetMode`).
         max_episode_steps: truncate an episode after this many steps (``None``: only
@@ -119,7 +120,8 @@ class RehabCircleVectorEnv(gym.vector.VectorEnv):  # type: ignore[misc]
     # -- the batch, environment by environment ---------------------------------------
     def _executor(self) -> ThreadPoolExecutor:
         if self._pool is None:
-            self._pool = ThreadPoolExecutor(self.threads, thread_name_prefix="rehab_gym")
+            # the calling thread runs one share itself
+            self._pool = ThreadPoolExecutor(self.threads - 1, thread_name_prefix="rehab_gym")
         return self._pool
 
     def reset_one(
@@ -147,11 +149,7 @@ class RehabCircleVectorEnv(gym.vector.VectorEnv):  # type: ignore[misc]
         for env, a in zip(envs, actions, strict=True):
             env._check_action(a)  # raises before anything has changed
         paths = [env._begin_step(a) for env, a in zip(envs, actions, strict=True)]
-        if self.threads == 1 or len(envs) < 2:
-            ran = [env._simulate(path) for env, path in zip(envs, paths, strict=True)]
-        else:  # all intervals start together (measured faster than starting each as
-            # soon as it is planned: the planning then competes with them for the GIL)
-            ran = list(self._executor().map(lambda env, path: env._simulate(path), envs, paths))
+        ran = self._run_intervals(envs, paths)
         out = []
         for i, env, (summary, reason) in zip(idx, envs, ran, strict=True):
             obs, reward, terminated, truncated, info = env._finish_step(summary, reason)
@@ -160,6 +158,32 @@ class RehabCircleVectorEnv(gym.vector.VectorEnv):  # type: ignore[misc]
                 truncated = True
             out.append((obs, reward, terminated, truncated, info))
         return out
+
+    def _run_intervals(self, envs: list[TherapySessionEnv], paths: list[Any]) -> list[Any]:
+        """Every environment's interval along its path, in order: the environments in
+        :attr:`threads` contiguous shares, the first run by the calling thread, each other
+        by a worker of the pool. All are planned before any starts (measured faster than
+        starting each as soon as it is planned, when the planning competes with the
+        running ones for the GIL), and the calling thread takes a share rather than wait
+        (measured faster than handing every share to a worker: one thread fewer to wake
+        and to wait for)."""
+        shares = min(self.threads, len(envs))
+        if shares == 1:
+            return _simulate_all(envs, paths)
+        ends = [len(envs) * (k + 1) // shares for k in range(shares)]
+        starts = [0, *ends[:-1]]
+        pool = self._executor()
+        others = [
+            pool.submit(_simulate_all, envs[a:b], paths[a:b])
+            for a, b in zip(starts[1:], ends[1:], strict=True)
+        ]
+        try:
+            ran = _simulate_all(envs[: ends[0]], paths[: ends[0]])
+        finally:  # no environment is left mid-interval, whatever happened here
+            wait(others)
+        for share in others:
+            ran.extend(share.result())
+        return ran
 
     # -- gymnasium's vector API -------------------------------------------------------
     def reset(
@@ -277,6 +301,11 @@ class RehabCircleVectorEnv(gym.vector.VectorEnv):  # type: ignore[misc]
         state = self.__dict__.copy()
         state["_pool"] = None
         return state
+
+
+def _simulate_all(envs: list[TherapySessionEnv], paths: list[Any]) -> list[Any]:
+    """The intervals of ``envs`` along ``paths``, one after the other."""
+    return [env._simulate(path) for env, path in zip(envs, paths, strict=True)]
 
 
 def make_v0(num_envs: int = 1, **kwargs: Any) -> RehabCircleVectorEnv:
