@@ -18,7 +18,9 @@ same as ``rehab-gym bench``'s batched figures), printed, never asserted:
    and scoring. Beside them the same parts of one environment alone.
 
 With ``--pool-only`` it runs the ``rehab-gym`` command that follows (``train ...``) with
-the earlier scheduling instead, for the training figure's comparison.
+the earlier scheduling instead, for the training figure's comparison. Only in this
+process: with ``--backend ray`` or ``--vec-env subproc`` it would not apply, so those
+are refused.
 """
 
 from __future__ import annotations
@@ -41,14 +43,18 @@ STEPS = 100
 
 
 class PoolOnly(RehabCircleVectorEnv):
-    """The earlier scheduling: every interval to a pool of ``threads`` workers."""
+    """The earlier scheduling: every interval to a pool of ``threads`` workers (the
+    batch's own pool, so that ``close`` and copies treat it as theirs)."""
+
+    def _executor(self) -> ThreadPoolExecutor:
+        if self._pool is None:
+            self._pool = ThreadPoolExecutor(self.threads, thread_name_prefix="rehab_gym")
+        return self._pool
 
     def _run_intervals(self, envs: list, paths: list) -> list:  # type: ignore[type-arg]
         if self.threads == 1 or len(envs) < 2:
             return [e._simulate(p) for e, p in zip(envs, paths, strict=True)]
-        if getattr(self, "_all_pool", None) is None:
-            self._all_pool = ThreadPoolExecutor(self.threads)
-        return list(self._all_pool.map(lambda e, p: e._simulate(p), envs, paths))
+        return list(self._executor().map(lambda e, p: e._simulate(p), envs, paths))
 
 
 def _rate_batch(venv: RehabCircleVectorEnv) -> float:
@@ -74,7 +80,16 @@ def scheduling(repeats: int) -> None:
         before = PoolOnly(n, env_class=RehabCircleEnv, autoreset_mode="SameStep", **KW)
         now = RehabCircleVectorEnv(n, env_class=RehabCircleEnv, autoreset_mode="SameStep", **KW)
         _rate_one(one), _rate_batch(before), _rate_batch(now)  # warm
-        runs = [(_rate_one(one), _rate_batch(before), _rate_batch(now)) for _ in range(repeats)]
+        runs = []
+        for k in range(repeats):  # the two schedulings' order alternates against drift
+            alone = _rate_one(one)
+            if k % 2:
+                shares = _rate_batch(now)
+                pool_only = _rate_batch(before)
+            else:
+                pool_only = _rate_batch(before)
+                shares = _rate_batch(now)
+            runs.append((alone, pool_only, shares))
         gain = [c / b for _, b, c in runs]
         print(
             f"N = {n}: one env {statistics.median(r[0] for r in runs):.0f}/s; "
@@ -109,6 +124,7 @@ def parts() -> None:
         for _ in range(3):
             env.reset(seed=0)
             for _ in range(STEPS - 1):
+                loops.clear()
                 t0 = clock()
                 path = env._begin_step(ACTION)
                 t1 = clock()
@@ -126,6 +142,7 @@ def parts() -> None:
         for _ in range(3):
             venv.reset(seed=0)
             for _ in range(STEPS - 1):
+                loops.clear()
                 t0 = clock()
                 for e, a in zip(envs, actions, strict=True):
                     e._check_action(a)
@@ -170,6 +187,9 @@ def main() -> int:
     if args.pool_only is not None:
         from rehab_gym.cli import main as cli
 
+        if {"--backend", "--vec-env"} & {a.split("=")[0] for a in args.pool_only}:
+            parser.error("--pool-only runs here, with the batched env: no --backend, --vec-env")
+        RehabCircleVectorEnv._executor = PoolOnly._executor  # type: ignore[method-assign]
         RehabCircleVectorEnv._run_intervals = PoolOnly._run_intervals  # type: ignore[method-assign]
         return cli(args.pool_only)
     scheduling(args.repeats)

@@ -187,13 +187,25 @@ def test_the_session_hash_leaves_out_only_what_decides_no_ground_truth() -> None
     from rehab_gym.sources import NOT_DECIDING, PACKAGE, simulator_files
 
     session = {f.relative_to(PACKAGE).as_posix() for f in simulator_files("session")}
-    assert "envs/vector.py" not in session
-    assert {"envs/session_env.py", "envs/rehab_circle_v1.py", "session.py"} <= session
+    every = set()  # what the session scope names, found here by globbing
+    for name in ("compiled", "device", "envs", "physiology", "task"):
+        every |= {
+            f.relative_to(PACKAGE).as_posix()
+            for f in (PACKAGE / name).rglob("*")
+            if f.suffix in (".py", ".xml", ".json")
+        }
+    every |= {"data/dhgt_paper.json", "geometry.py", "interval.py", "oracle.py", "paper.py"}
+    every |= {"scene.py", "session.py", "trajectories.py"}
+    assert session == every - {"envs/vector.py"}
     assert all((PACKAGE / name).is_file() for name in NOT_DECIDING)  # no stale name
+    users = (
+        "rehab_gym.oracle", "rehab_gym.agents.registry", "rehab_gym.envs.rehab_circle_v1",
+        "rehab_gym.cli.probe_fit", "rehab_gym.cli.population", "rehab_gym.agents.probe",
+        "rehab_gym.agents.policies", "rehab_gym.agents.evaluate",
+    )  # fmt: skip
     code = (
-        "import sys, rehab_gym, rehab_gym.oracle, rehab_gym.agents.registry, "
-        "rehab_gym.envs.rehab_circle_v1; print(sorted(m for m in sys.modules "
-        "if m.startswith('rehab_gym.envs.vector')))"
+        f"import sys, importlib; [importlib.import_module(m) for m in {users!r}]; "
+        "print(sorted(m for m in sys.modules if m.startswith('rehab_gym.envs.vector')))"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"

@@ -186,7 +186,8 @@ def test_a_batch_defaults_to_one_environment_and_runs_its_intervals_on_threads_t
     try:
         vec.reset(seed=0)
         vec.step(np.zeros((3, 3), np.float32))
-        assert vec._pool is not None and vec._pool._max_workers == 2
+        # the calling thread runs one share, so the pool holds one worker fewer
+        assert vec._pool is not None and vec._pool._max_workers == 1
         names = {t.name for t in vec._pool._threads}
         assert names and all(n.startswith("rehab_gym_") for n in names)
     finally:

@@ -166,6 +166,30 @@ def test_an_error_in_the_calling_threads_share_waits_for_the_others(monkeypatch)
     venv.close()
 
 
+def test_an_error_in_a_workers_share_reaches_the_caller_after_every_share(monkeypatch) -> None:
+    venv = RehabCircleVectorEnv(2, env_class=RehabCircleV1Env, threads=2, **KW)
+    venv.reset(seed=0)
+    ran = _record_threads(venv, monkeypatch, delay_s=0.3)
+
+    def broken(path):  # type: ignore[no-untyped-def]
+        raise RuntimeError("the worker's share failed")
+
+    monkeypatch.setattr(venv.envs[1], "_simulate", broken)
+    with pytest.raises(RuntimeError, match="worker's share"):
+        venv.step(np.zeros((2, 3), np.float32))
+    assert 0 in ran  # the calling thread's environment had finished its interval
+    venv.close()
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_stepping_no_environment_returns_nothing(threads) -> None:
+    venv = RehabCircleVectorEnv(2, env_class=RehabCircleV1Env, threads=threads, **KW)
+    venv.reset(seed=0)
+    assert venv.step_each(np.zeros((0, 3), np.float32), which=[]) == []
+    assert [e.session.time for e in venv.envs] == [0.0, 0.0]
+    venv.close()
+
+
 def test_disabled_autoreset_resets_only_the_masked_environments() -> None:
     venv = RehabCircleVectorEnv(2, env_class=RehabCircleV1Env, autoreset_mode="Disabled",
                                 patients="default", session_s=0.2)  # fmt: skip

@@ -27,7 +27,7 @@ stable-baselines3 drives it through :class:`rehab_gym.agents.vec_env.BatchedVecE
 from __future__ import annotations
 
 import os
-from concurrent.futures import ThreadPoolExecutor, wait
+from concurrent.futures import Future, ThreadPoolExecutor, wait
 from typing import Any
 
 import gymnasium as gym
@@ -168,16 +168,15 @@ class RehabCircleVectorEnv(gym.vector.VectorEnv):  # type: ignore[misc]
         (measured faster than handing every share to a worker: one thread fewer to wake
         and to wait for)."""
         shares = min(self.threads, len(envs))
-        if shares == 1:
+        if shares <= 1:
             return _simulate_all(envs, paths)
         ends = [len(envs) * (k + 1) // shares for k in range(shares)]
         starts = [0, *ends[:-1]]
         pool = self._executor()
-        others = [
-            pool.submit(_simulate_all, envs[a:b], paths[a:b])
-            for a, b in zip(starts[1:], ends[1:], strict=True)
-        ]
+        others: list[Future[list[Any]]] = []
         try:
+            for a, b in zip(starts[1:], ends[1:], strict=True):
+                others.append(pool.submit(_simulate_all, envs[a:b], paths[a:b]))
             ran = _simulate_all(envs[: ends[0]], paths[: ends[0]])
         finally:  # no environment is left mid-interval, whatever happened here
             wait(others)
