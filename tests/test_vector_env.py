@@ -135,17 +135,18 @@ def _record_threads(venv: RehabCircleVectorEnv, monkeypatch, delay_s: float = 0.
 
 def test_the_calling_thread_runs_the_first_share_and_one_worker_the_rest(monkeypatch) -> None:
     """4 environments on 2 threads: 0 and 1 on the thread that steps, 2 and 3 together on
-    one other; 1 thread: all on the calling thread."""
+    one other; 1 thread: all on the calling thread; 5 on 3 threads: shares of 1, 2, 2."""
     import threading
 
-    for threads, expect in ((2, [0, 0, 1, 1]), (1, [0, 0, 0, 0])):
-        venv = RehabCircleVectorEnv(4, env_class=RehabCircleV1Env, threads=threads, **KW)
+    for n, threads, shares in ((4, 2, [0, 0, 1, 1]), (4, 1, [0] * 4), (5, 3, [0, 1, 1, 2, 2])):
+        venv = RehabCircleVectorEnv(n, env_class=RehabCircleV1Env, threads=threads, **KW)
         venv.reset(seed=0)
         ran = _record_threads(venv, monkeypatch)
-        venv.step(np.zeros((4, 3), np.float32))
+        venv.step(np.zeros((n, 3), np.float32))
         here = threading.get_ident()
-        assert [ran[i] != here for i in range(4)] == [bool(e) for e in expect]
-        assert len({ran[i] for i in range(4)}) == threads
+        assert [ran[i] != here for i in range(n)] == [s > 0 for s in shares]
+        for i in range(n):  # the same share on the same thread, another share on another
+            assert [ran[j] == ran[i] for j in range(n)] == [s == shares[i] for s in shares]
         venv.close()
 
 
