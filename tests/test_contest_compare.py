@@ -184,18 +184,20 @@ def test_the_session_hash_leaves_out_only_what_decides_no_ground_truth() -> None
     import subprocess
     import sys
 
-    from rehab_gym.sources import NOT_DECIDING, PACKAGE, simulator_files
+    from rehab_gym.sources import NOT_DECIDING, PACKAGE, SIMULATOR_SOURCES, simulator_files
 
     session = {f.relative_to(PACKAGE).as_posix() for f in simulator_files("session")}
     every = set()  # what the session scope names, found here by globbing
-    for name in ("compiled", "device", "envs", "physiology", "task"):
-        every |= {
-            f.relative_to(PACKAGE).as_posix()
-            for f in (PACKAGE / name).rglob("*")
-            if f.suffix in (".py", ".xml", ".json")
-        }
-    every |= {"data/dhgt_paper.json", "geometry.py", "interval.py", "oracle.py", "paper.py"}
-    every |= {"scene.py", "session.py", "trajectories.py"}
+    for name in SIMULATOR_SOURCES["session"]:
+        if (PACKAGE / name).is_dir():
+            found = (PACKAGE / name).rglob("*")
+            every |= {
+                f.relative_to(PACKAGE).as_posix()
+                for f in found
+                if f.suffix in (".py", ".xml", ".json")
+            }
+        else:
+            every.add(name)
     assert session == every - {"envs/vector.py"}
     assert all((PACKAGE / name).is_file() for name in NOT_DECIDING)  # no stale name
     users = (
