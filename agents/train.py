@@ -160,7 +160,10 @@ def _residual_of(venv: Any) -> Any:
 
 def eval_env(cfg: TrainConfig):  # type: ignore[no-untyped-def]
     """The evaluation sessions: one environment per ``eval_patients`` patient, in the
-    set's order (SB3's ``DummyVecEnv`` of ``Monitor``-wrapped environments; with
+    set's order (with ``vec_env: batched``, a
+    :class:`~rehab_gym.agents.vec_env.BatchedVecEnv` of them, their intervals on threads;
+    otherwise SB3's ``DummyVecEnv`` of ``Monitor``-wrapped environments, the same
+    sessions one after the other; with
     ``normalize``, a ``VecNormalize`` that neither updates nor normalises rewards; with
     ``reward: ground_truth``, each session scored by its intervals' ground-truth effort,
     :class:`~rehab_gym.agents.ground_truth_reward.VecGroundTruthReward`)."""
@@ -171,9 +174,16 @@ def eval_env(cfg: TrainConfig):  # type: ignore[no-untyped-def]
 
     cls = env_class(cfg.env_id)
     ids = [p.patient_id for p in resolve_patients(cfg.eval_patients)]
-    venv = DummyVecEnv(
-        [lambda pid=pid: Monitor(cls(patients=pid, **cfg.env)) for pid in ids]  # type: ignore[misc]
-    )
+    if cfg.vec_env == "batched":  # the same sessions as DummyVecEnv's, on threads
+        from rehab_gym.agents.vec_env import BatchedVecEnv
+        from rehab_gym.envs.vector import RehabCircleVectorEnv
+
+        batch = RehabCircleVectorEnv.of_envs([cls(patients=pid, **cfg.env) for pid in ids])
+        venv = BatchedVecEnv(batch)
+    else:
+        venv = DummyVecEnv(
+            [lambda pid=pid: Monitor(cls(patients=pid, **cfg.env)) for pid in ids]  # type: ignore[misc]
+        )
     if cfg.reward == "ground_truth":  # each session scored by its own ground-truth effort
         from rehab_gym.agents.ground_truth_reward import VecGroundTruthReward
 

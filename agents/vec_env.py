@@ -66,6 +66,11 @@ class BatchedVecEnv(VecEnv):  # type: ignore[misc]
         and ``max_episode_steps`` go to the batch)."""
         return cls(RehabCircleVectorEnv(n_envs, env_class=env_class, **kwargs), monitor)
 
+    @property
+    def envs(self) -> list[Any]:
+        """The environments, in order (as ``DummyVecEnv.envs``, without its wrappers)."""
+        return self.batch.envs
+
     def reset(self) -> VecEnvObs:
         for i in range(self.num_envs):
             self._obs[i], self.reset_infos[i] = self.batch.reset_one(

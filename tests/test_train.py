@@ -218,6 +218,29 @@ def test_every_evaluation_runs_the_same_session_of_every_validation_patient(tmp_
     assert returns[0] == returns[1] and returns[2] != returns[0]
 
 
+def test_the_batched_evaluation_runs_dummyvecenvs_sessions(tmp_path) -> None:
+    """With ``vec_env: batched`` the evaluation's sessions run on threads
+    (``BatchedVecEnv``), and ``evaluate_policy`` gives the very returns and lengths of
+    the same sessions one after the other in ``DummyVecEnv`` (``vec_env: dummy``)."""
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.evaluation import evaluate_policy
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from rehab_gym.agents.train import eval_env, eval_seed
+    from rehab_gym.agents.vec_env import BatchedVecEnv
+
+    runs = {}
+    for kind in ("batched", "dummy"):
+        cfg = TrainConfig.load(write(tmp_path, {**TINY, "vec_env": kind, "normalize": False}))
+        venv = eval_env(cfg)
+        assert isinstance(venv, BatchedVecEnv if kind == "batched" else DummyVecEnv)
+        model = PPO("MlpPolicy", venv, seed=0, device="cpu", n_steps=32, batch_size=32)
+        venv.seed(eval_seed(cfg))
+        runs[kind] = evaluate_policy(model, venv, n_eval_episodes=8, return_episode_rewards=True)
+        venv.close()
+    assert runs["batched"] == runs["dummy"] and len(runs["dummy"][0]) == 8
+
+
 def test_training_evaluates_an_unchanged_policy_alike_every_time(tmp_path) -> None:
     """With learning rate 0 the policy never changes, so evaluations that run the same
     sessions give the same returns: the training's callback re-seeds them."""

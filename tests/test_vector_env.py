@@ -347,3 +347,32 @@ def test_training_on_the_batched_env_learns_exactly_what_dummy_vec_env_learns(tm
         evals[kind] = np.load(tmp_path / kind / "eval" / "evaluations.npz")["results"]
     assert torch.equal(weights["batched"], weights["dummy"])
     assert np.array_equal(evals["batched"], evals["dummy"])
+
+
+def test_a_batch_of_environments_built_already_steps_each_as_itself() -> None:
+    """``of_envs`` batches environments of different settings (one patient each), and
+    every one steps as it does alone; what cannot be a batch is refused by name."""
+    pids = ("validation-000", "validation-003", "validation-005")
+    batch = RehabCircleVectorEnv.of_envs(
+        [RehabCircleV1Env(patients=p, session_s=0.5) for p in pids], threads=2
+    )
+    singles = [RehabCircleV1Env(patients=p, session_s=0.5) for p in pids]
+    assert batch.num_envs == 3 and batch.threads == 2
+    obs, info = batch.reset(seed=4)
+    assert list(info["patient"]) == list(pids)
+    for i, env in enumerate(singles):
+        assert np.array_equal(obs[i], env.reset(seed=4 + i)[0])
+    for a in _actions(batch.action_space, 3):
+        got = batch.step_each(a)
+        for (o, r, *_), env, row in zip(got, singles, a, strict=True):
+            o_ref, r_ref, *_ = env.step(row)
+            assert np.array_equal(o, o_ref) and r == r_ref
+    batch.close()
+    with pytest.raises(ValueError, match="at least one"):
+        RehabCircleVectorEnv.of_envs([])
+    with pytest.raises(TypeError, match="RehabCircle environments"):
+        RehabCircleVectorEnv.of_envs([gym.make("Pendulum-v1")])
+    with pytest.raises(ValueError, match="one class"):
+        RehabCircleVectorEnv.of_envs([RehabCircleEnv(**KW), RehabCircleV1Env(**KW)])
+    with pytest.raises(ValueError, match="threads"):
+        RehabCircleVectorEnv.of_envs([RehabCircleEnv(**KW)], threads=0)

@@ -81,11 +81,59 @@ class RehabCircleVectorEnv(gym.vector.VectorEnv):  # type: ignore[misc]
         max_episode_steps: int | None = None,
         **env_kwargs: Any,
     ) -> None:
-        if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
-            raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+        self._check_settings(num_envs, threads, autoreset_mode, max_episode_steps)
         if threads is None:
             threads = min(num_envs, available_cores())
-        if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
+        self.autoreset_mode = _MODES[getattr(autoreset_mode, "value", autoreset_mode)]
+        self.max_episode_steps = max_episode_steps
+        self._adopt([env_class(**env_kwargs) for _ in range(num_envs)], threads)
+
+    @classmethod
+    def of_envs(
+        cls,
+        envs: list[TherapySessionEnv],
+        *,
+        threads: int | None = None,
+        autoreset_mode: Any = "NextStep",
+        max_episode_steps: int | None = None,
+    ) -> RehabCircleVectorEnv:
+        """A batch of environments built already, each with settings of its own (the
+        training's evaluation: one environment per validation patient). They must be of
+        one class, with the same spaces; ``threads``, ``autoreset_mode`` and
+        ``max_episode_steps`` as for the constructor."""
+        envs = list(envs)
+        if not envs:
+            raise ValueError("of_envs needs at least one environment")
+        first = envs[0]
+        for env in envs:
+            if not isinstance(env, TherapySessionEnv):
+                raise TypeError(
+                    f"of_envs takes RehabCircle environments, got {type(env).__name__}"
+                )
+            if type(env) is not type(first) or (
+                env.observation_space != first.observation_space
+                or env.action_space != first.action_space
+            ):
+                raise ValueError(
+                    "of_envs needs environments of one class with the same observation "
+                    "and action spaces"
+                )
+        batch = cls.__new__(cls)
+        batch._check_settings(len(envs), threads, autoreset_mode, max_episode_steps)
+        batch.autoreset_mode = _MODES[getattr(autoreset_mode, "value", autoreset_mode)]
+        batch.max_episode_steps = max_episode_steps
+        batch._adopt(envs, min(len(envs), available_cores()) if threads is None else threads)
+        return batch
+
+    @staticmethod
+    def _check_settings(
+        num_envs: int, threads: int | None, autoreset_mode: Any, max_episode_steps: int | None
+    ) -> None:
+        if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
+            raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+        if threads is not None and (
+            isinstance(threads, bool) or not isinstance(threads, int) or threads < 1
+        ):
             raise ValueError(f"threads must be a positive integer, got {threads!r}")
         mode = getattr(autoreset_mode, "value", autoreset_mode)
         if mode not in _MODES:
@@ -100,11 +148,13 @@ class RehabCircleVectorEnv(gym.vector.VectorEnv):  # type: ignore[misc]
             raise ValueError(
                 f"max_episode_steps must be None or a positive integer, got {max_episode_steps!r}"
             )
-        self.envs = [env_class(**env_kwargs) for _ in range(num_envs)]
+
+    def _adopt(self, envs: list[TherapySessionEnv], threads: int) -> None:
+        """Take ``envs`` as the batch's environments (its settings checked already)."""
+        num_envs = len(envs)
+        self.envs = envs
         self.num_envs = num_envs
         self.threads = threads
-        self.autoreset_mode = _MODES[mode]
-        self.max_episode_steps = max_episode_steps
         first = self.envs[0]
         self.metadata = {**first.metadata, "autoreset_mode": self.autoreset_mode}
         self.render_mode = first.render_mode
