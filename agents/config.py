@@ -101,7 +101,9 @@ class TrainConfig:
     n_envs: int = 2
     #: how the ``n_envs`` training environments run: ``batched`` (one process, the
     #: intervals on threads: :class:`rehab_gym.agents.vec_env.BatchedVecEnv`),
-    #: ``subproc`` (SB3's ``SubprocVecEnv``) or ``dummy`` (one after the other)
+    #: ``subproc`` (SB3's ``SubprocVecEnv``) or ``dummy`` (one after the other); the
+    #: evaluation's sessions run batched with ``batched``, one after the other otherwise
+    #: (the same sessions and returns either way)
     vec_env: str = "batched"
     seed: int = 0
     train_patients: str = "train"

@@ -95,6 +95,12 @@ UNSTABLE_WARNINGS = (
     mujoco.mjtWarning.mjWARN_BADCTRL,
 )
 
+#: the compiled loop's ``geometry`` when the ticks' muscle gains are prepared already
+#: (:meth:`CoupledSession.run`, and a session without a patient)
+_NO_GEOMETRY = (
+    False, np.zeros(0), np.zeros(0), *(np.zeros(0, np.int64) for _ in range(3)),
+    np.zeros((0, 2)), np.zeros(0), np.zeros((0, 10)), np.zeros((0, 10)),
+)  # fmt: skip
 #: the patient's arguments of the compiled loop for a session without a patient
 _NO_PATIENT = (
     (
@@ -103,16 +109,11 @@ _NO_PATIENT = (
         np.zeros((0, 8)), np.zeros(3), np.zeros(3), np.zeros(8),
     ),
     (np.zeros((1, 3)), np.zeros((1, 3)), np.zeros(1, np.int64)),
+    _NO_GEOMETRY,
 )  # fmt: skip
-#: what :func:`rehab_gym.compiled.interval.prepare_interval` and ``finish_interval`` take
-#: for the patient and the armband of a session without a patient
-_NO_PREPARE = (
-    (0.0,) * 5, 0.0,
-    (np.uint64(0), np.uint64(0), np.zeros(3), np.zeros(8), np.zeros(0),
-     *(np.zeros(8, np.int64) for _ in range(2)), np.zeros(0, np.int64)),
-    np.zeros((0, 2)), np.zeros(0), np.zeros((0, 10)), np.zeros((0, 10)), np.zeros((0, 5, 3)),
-    np.zeros((0, 8)), np.zeros((0, 3)), np.zeros((0, 8, 3)),
-)  # fmt: skip
+#: what :func:`rehab_gym.compiled.interval.prepare_interval` takes for the patient of a
+#: session without a patient
+_NO_PREPARE = ((0.0,) * 5, 0.0, np.zeros((0, 5, 3)))
 #: no sensor faults: the compiled interval's empty stuck counts and packets received
 _NO_STUCK, _NO_RECEIVED = np.zeros((0, 8)), np.zeros(0, np.bool_)
 _NO_EMG = (
@@ -380,7 +381,9 @@ class CoupledSession:
         if self.controller is not None:
             self.controller.begin(trajectory, t_start, n_ticks)
         if self.compiled:
-            patient_args = self.controller.compiled_args(n_ticks) if self.controller else None
+            patient_args = (
+                (*self.controller.compiled_args(n_ticks), _NO_GEOMETRY) if self.controller else None
+            )
             self._run_compiled(controls, states, sensors, n_ticks, t_start, patient_args)
         else:
             self._run_reference(controls, states, sensors, n_ticks, t_start)
@@ -528,8 +531,8 @@ class CoupledSession:
             tip_velocity=np.empty(3), patient=None, prepare=_NO_PREPARE, noise=None,
         )  # fmt: skip
         if c is not None:
-            plan, delay_line, b.prepare, b.noise = c.interval_args(n_ticks)
-            b.patient = (plan, delay_line)
+            plan, delay_line, b.prepare, geometry, b.noise = c.interval_args(n_ticks)
+            b.patient = (plan, delay_line, geometry)
         if len(self._interval_buffers) >= KEPT_INTERVAL_LENGTHS:
             self._interval_buffers.clear()
         self._interval_buffers[n_ticks] = b
@@ -540,7 +543,8 @@ class CoupledSession:
         patient_args: tuple | None,  # type: ignore[type-arg]
     ) -> None:  # fmt: skip
         """The blocks of :meth:`run` in one compiled call (same arithmetic as the reference);
-        ``patient_args``: the plan and the delay line, ``None`` without a patient."""
+        ``patient_args``: the plan, the delay line and the geometry, ``None`` without a
+        patient."""
         c = self.controller
         if c is not None:
             block, muscles, muscle_act = c.block_ticks, self.index.muscles, self.index.muscle_act

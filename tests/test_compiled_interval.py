@@ -111,16 +111,7 @@ def test_the_arms_reach_is_checked_in_the_compiled_preparation() -> None:
     pos[n + 4] = (0.0, -2.0, 0.0)  # two metres below the shoulder
     vel = np.zeros_like(pos)
     kin = (0.135, 0.135, *SHOULDER_M)
-    # the arm model is never reached: the reach check comes first
-    tendons = (
-        np.uint64(0), np.uint64(0), np.zeros(3), np.zeros(8), np.zeros(0),
-        np.zeros(8, np.int64), np.zeros(8, np.int64), np.zeros(0, np.int64),
-    )  # fmt: skip
-    targets, gains, bias = np.empty((ticks, 5, 3)), np.empty((ticks, 8)), np.empty((ticks, 3))
-    prepare = (
-        (0.0, 0.4, 0.2, 0.3, 0.35), 0.002, tendons, np.tile([0.1, 0.3], (8, 1)), np.ones(8),
-        np.zeros((8, 10)), np.zeros((8, 10)), targets, gains, bias, np.zeros((ticks, 8, 3)),
-    )  # fmt: skip
+    prepare = ((0.0, 0.4, 0.2, 0.3, 0.35), 0.002, np.empty((ticks, 5, 3)))
     which, row = interval.prepare_interval(
         pos, vel, n, kin, np.ones(3), np.ones(3), np.arange(3), np.zeros((n, 11)),
         np.empty((n, 3)), np.empty((n, 3)), True, prepare,

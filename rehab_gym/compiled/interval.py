@@ -11,11 +11,13 @@ prepared ticks, and the stretch's summary.
    at which the stretch samples its path, and the samples;
 2. :func:`prepare_interval`: the device's inverse kinematics and joint velocities along
    the desired path (the servos' controls ``Kp q_d + Kd qdot_d``), and the patient's
-   prepared ticks: the arm's inverse kinematics at the six times of each tick, central
-   differences, the muscles' lengths and moment arms at the planned posture from MuJoCo's
-   tendon geometry (``mj_fwdPosition`` on the arm model), and MuJoCo's own muscle curves
-   (``mju_muscleGain``, ``mju_muscleBias``);
-3. :func:`rehab_gym.compiled.session_loop.run_ticks`, the session's loop;
+   prepared ticks: the arm's inverse kinematics at the six times of each tick and
+   central differences;
+3. :func:`rehab_gym.compiled.session_loop.run_ticks`, the session's loop, which, given
+   the patient's ``geometry``, also computes each tick's muscle lengths and moment arms
+   at the planned posture from MuJoCo's tendon geometry (``mj_fwdPosition`` on the arm
+   model) and MuJoCo's own muscle curves (``mju_muscleGain``, ``mju_muscleBias``) as it
+   plans the tick, where the inverse dynamics then reuses that position stage;
 4. :func:`finish_interval`: the armband's counts
    (:func:`rehab_gym.physiology.emg.armband_counts`, compiled), the paper's kernel filter
    by its exact recursion, and the sums the summary is made of (squared tracking error,
@@ -36,7 +38,6 @@ import numpy as np
 from numba import njit
 
 from rehab_gym.compiled.cache import announce_if_uncached, drop_stale_cache
-from rehab_gym.compiled.mujoco_c import mj_fwd_position, mju_muscle_bias, mju_muscle_gain
 from rehab_gym.device.physics import gravity_at
 from rehab_gym.physiology.emg import armband_counts
 
@@ -104,10 +105,11 @@ def prepare_interval(  # type: ignore[no-untyped-def]
     positions at the six times of each tick
     (:meth:`rehab_gym.physiology.neural.PatientController.target_times`); ``kin``:
     ``(l1, l2, shoulder x, y, z)`` of the device; ``prepare``: from
-    :meth:`~rehab_gym.physiology.neural.PatientController.interval_args`. Fills
-    ``q_des``, ``qd_des``, the servos' columns of ``controls`` and the plan's targets,
-    gains and bias torques. Returns ``(which, row)``: ``(REACHABLE, -1)``, or the first
-    target out of the device's reach (elbow-up branch, as
+    :meth:`~rehab_gym.physiology.neural.PatientController.interval_args` (the arm's
+    geometry, the FD step, the plan's targets). Fills ``q_des``, ``qd_des``, the servos'
+    columns of ``controls`` and the plan's targets (the loop fills the muscles' gains,
+    passive torques and moment matrices). Returns ``(which, row)``: ``(REACHABLE, -1)``,
+    or the first target out of the device's reach (elbow-up branch, as
     :meth:`rehab_gym.device.kinematics.DeviceKinematics.inverse`) or of the arm's (row
     among the patient's), before anything is filled after it.
     """
@@ -142,13 +144,8 @@ def prepare_interval(  # type: ignore[no-untyped-def]
             controls[k, motors[i]] = kp[i] * q[i] + kd[i] * qd[i]
     if not has_patient:
         return REACHABLE, -1
-    (
-        arm, fd, tendons, lengthrange, acc0, gainprm, biasprm, targets, gains, bias_torque,
-        moments,
-    ) = prepare  # fmt: skip
+    arm, fd, targets = prepare
     ax, ay, az, upper, lower = arm
-    arm_m, arm_d, arm_qpos, ten_length, ten_j, rownnz, rowadr, colind = tendons
-    n_m = gains.shape[1]
     q = np.empty((6, 3))
     for j in range(targets.shape[0]):
         for c in range(6):  # ArmKinematics.inverse at the tick's six times
@@ -170,23 +167,6 @@ def prepare_interval(  # type: ignore[no-untyped-def]
             targets[j, 2, i] = (q[2, i] - 2 * q[1, i] + q[0, i]) / (fd * fd)
             targets[j, 3, i] = q[4, i]
             targets[j, 4, i] = (q[5, i] - q[3, i]) / (2 * fd)
-            bias_torque[j, i] = 0.0
-        for i in range(3):  # the tendons' geometry at the planned posture
-            arm_qpos[i] = targets[j, 0, i]
-        mj_fwd_position(arm_m, arm_d)
-        for m in range(n_m):  # MuJoCo's muscle curves at the tendon's length and velocity
-            for i in range(3):
-                moments[j, m, i] = 0.0
-            for k in range(rowadr[m], rowadr[m] + rownnz[m]):
-                moments[j, m, colind[k]] = ten_j[k]
-            length, velocity = ten_length[m], 0.0
-            for i in range(3):
-                velocity += moments[j, m, i] * targets[j, 1, i]
-            lr, a0 = lengthrange[m].ctypes.data, acc0[m]
-            gains[j, m] = mju_muscle_gain(length, velocity, lr, a0, gainprm[m].ctypes.data)
-            passive = mju_muscle_bias(length, lr, a0, biasprm[m].ctypes.data)
-            for i in range(3):
-                bias_torque[j, i] += passive * moments[j, m, i]
     return REACHABLE, -1
 
 

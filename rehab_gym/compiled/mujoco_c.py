@@ -2,9 +2,10 @@
 
 The MuJoCo wheel ships ``libmujoco``; the Python bindings already use it, and its
 symbols are made visible to numba's linker here, so compiled code calls ``mj_step``,
-``mj_inverse`` and ``mj_getState`` directly on the ``mjModel``/``mjData`` behind
-:class:`mujoco.MjModel`/:class:`mujoco.MjData` (pass their ``_address``). The calls
-are resolved by name, which lets numba cache the compiled functions on disk.
+``mj_inverse``, ``mj_inverseSkip`` and ``mj_getState`` directly on the
+``mjModel``/``mjData`` behind :class:`mujoco.MjModel`/:class:`mujoco.MjData` (pass their
+``_address``). The calls are resolved by name, which lets numba cache the compiled
+functions on disk.
 
 Unlike the bindings, which turn a MuJoCo error (``mju_error``, e.g. an invalid model
 option) into :class:`mujoco.FatalError`, a MuJoCo error inside compiled code ends the
@@ -63,6 +64,22 @@ mj_step = _model_data_call("mj_step")
 mj_inverse = _model_data_call("mj_inverse")
 #: ``mj_fwdPosition(m, d)``: the position stage (kinematics, tendons' lengths and Jacobians)
 mj_fwd_position = _model_data_call("mj_fwdPosition")
+
+
+@intrinsic
+def mj_inverse_skip(typingctx, model, data, skipstage, skipsensor):  # type: ignore[no-untyped-def]
+    """``mj_inverseSkip(m, d, skipstage, skipsensor)``: inverse dynamics that takes the
+    stages before ``skipstage`` (an ``mjtStage``) as computed already for ``d``'s state."""
+
+    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+        i32 = ir.IntType(32)
+        fnty = ir.FunctionType(ir.VoidType(), [_I64, _I64, i32, i32])
+        fn = cgutils.get_or_insert_function(builder.module, fnty, "mj_inverseSkip")
+        m, d, stage, sensor = args
+        builder.call(fn, [m, d, builder.trunc(stage, i32), builder.trunc(sensor, i32)])
+        return context.get_dummy_value()
+
+    return types.void(types.uint64, types.uint64, types.int64, types.int64), codegen
 
 
 @intrinsic

@@ -17,11 +17,20 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import mujoco
 import numpy as np
 from numba import njit
 
 from rehab_gym.compiled.cache import announce_if_uncached, drop_stale_cache
-from rehab_gym.compiled.mujoco_c import mj_get_state, mj_inverse, mj_step
+from rehab_gym.compiled.mujoco_c import (
+    mj_fwd_position,
+    mj_get_state,
+    mj_inverse,
+    mj_inverse_skip,
+    mj_step,
+    mju_muscle_bias,
+    mju_muscle_gain,
+)
 from rehab_gym.compiled.static_optimization import min_activation
 from rehab_gym.device.physics import gravity_at
 from rehab_gym.device.readout import servo_correction
@@ -46,6 +55,9 @@ _servo_correction = njit(servo_correction)
 
 #: returned by :func:`run_ticks` when every step ran
 COMPLETED = -1
+#: MuJoCo's position stage (``mjSTAGE_POS``): the inverse dynamics of a tick whose
+#: tendon geometry was just computed at the same posture skips it
+_POSITION_STAGE = int(mujoco.mjtStage.mjSTAGE_POS)
 
 
 @njit(cache=True)
@@ -66,8 +78,39 @@ def _append(delay_line, q, qd):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True)
-def _plan(j0, k, plan, delay_line, act_now, exc):  # type: ignore[no-untyped-def]
+def _muscle_geometry(j, targets, geometry, gains, bias_torque, moments):  # type: ignore[no-untyped-def]
+    """Tick ``j``'s muscle gains, passive torque and moment matrix ``dL/dq`` at its
+    planned posture ``targets[j, 0]`` (velocity ``targets[j, 1]``), from the tendons'
+    lengths and Jacobian that ``mj_fwdPosition`` on the arm model has just computed
+    there, and MuJoCo's muscle curves; ``geometry``: the arm data's tendon arrays, the
+    Jacobian's sparse layout and MuJoCo's muscle parameters."""
+    _, ten_length, ten_j, rownnz, rowadr, colind, lengthrange, acc0, gainprm, biasprm = geometry
+    for i in range(3):
+        bias_torque[j, i] = 0.0
+    for m in range(gains.shape[1]):
+        for i in range(3):
+            moments[j, m, i] = 0.0
+        for k in range(rowadr[m], rowadr[m] + rownnz[m]):
+            moments[j, m, colind[k]] = ten_j[k]
+        length, velocity = ten_length[m], 0.0
+        for i in range(3):
+            velocity += moments[j, m, i] * targets[j, 1, i]
+        lr, a0 = lengthrange[m].ctypes.data, acc0[m]
+        gains[j, m] = mju_muscle_gain(length, velocity, lr, a0, gainprm[m].ctypes.data)
+        passive = mju_muscle_bias(length, lr, a0, biasprm[m].ctypes.data)
+        for i in range(3):
+            bias_torque[j, i] += passive * moments[j, m, i]
+
+
+@njit(cache=True)
+def _plan(j0, k, plan, delay_line, geometry, act_now, exc):  # type: ignore[no-untyped-def]
     """Excitations ``exc[:k]`` for the ``k`` ticks from prepared tick ``j0``.
+
+    With ``geometry`` (its first entry True: the session's compiled interval) each
+    tick's muscle gains, passive torque and moment matrix are computed here, at the
+    tick's planned posture (:func:`_muscle_geometry`), and the inverse dynamics at that
+    posture skips the position stage ``mj_fwdPosition`` has just computed; without it
+    they were prepared already and ``mj_inverse`` runs whole.
 
     ``plan`` is the first part of
     :meth:`rehab_gym.physiology.neural.PatientController.compiled_args`: the arm model's
@@ -94,9 +137,15 @@ def _plan(j0, k, plan, delay_line, act_now, exc):  # type: ignore[no-untyped-def
     warm0 = multipliers.copy()
     warm = np.empty(3)
     last_converged = False
+    with_geometry = geometry[0]
     for j in range(k):
         row = max(0, newest - delay + j)
         tgt = targets[j0 + j]
+        if with_geometry:
+            for i in range(3):
+                arm_qpos[i] = tgt[0, i]
+            mj_fwd_position(arm_m, arm_d)
+            _muscle_geometry(j0 + j, targets, geometry, gains, bias_torque, moments)
         for i in range(3):
             arm_qpos[i] = tgt[0, i]
             arm_qvel[i] = tgt[1, i]
@@ -105,7 +154,10 @@ def _plan(j0, k, plan, delay_line, act_now, exc):  # type: ignore[no-untyped-def
                 + omega * omega * (tgt[3, i] - hist_q[row, i])
                 + 2.0 * zeta * omega * (tgt[4, i] - hist_qd[row, i])
             )
-        mj_inverse(arm_m, arm_d)
+        if with_geometry:
+            mj_inverse_skip(arm_m, arm_d, _POSITION_STAGE, 0)
+        else:
+            mj_inverse(arm_m, arm_d)
         for i in range(3):
             residual[i] = arm_qfrc[i] - bias_torque[j0 + j, i]
             last_torque[i] = arm_qfrc[i]
@@ -131,8 +183,8 @@ def _plan(j0, k, plan, delay_line, act_now, exc):  # type: ignore[no-untyped-def
 def run_ticks(  # type: ignore[no-untyped-def]
     model, data, ctrl, qpos, qvel, act, sensordata, forcerange, controls, states, sensors,
     state_spec, n_ticks, steps_per_tick, block_ticks, limit_ticks, dt, t_start, motors,
-    limits, gravity, device_cols, servo, has_patient, plan, delay_line, arm_cols, muscles,
-    muscle_act, warning_number, unstable,
+    limits, gravity, device_cols, servo, has_patient, plan, delay_line, geometry, arm_cols,
+    muscles, muscle_act, warning_number, unstable,
 ):  # fmt: skip
     """Run ``n_ticks`` ticks; returns :data:`COMPLETED`, or, when MuJoCo warned of a
     diverging state or control during a step (``warning_number``: MuJoCo's live warning
@@ -151,7 +203,8 @@ def run_ticks(  # type: ignore[no-untyped-def]
     which so hold what the servos were given); ``arm_cols``
     (4, 3): the arm's qpos addresses, its qpos columns in ``states``, its dof addresses
     and its qvel columns in ``states``; ``plan`` and ``delay_line``: the patient's parts,
-    from :meth:`rehab_gym.physiology.neural.PatientController.compiled_args`.
+    from :meth:`rehab_gym.physiology.neural.PatientController.compiled_args`;
+    ``geometry``: how each tick's muscle gains are had (:func:`_plan`).
     """
     q2_adr, elbow_adr, q2_dof, elbow_dof = device_cols
     qadr, dadr, readout, kp, kd, quantum, servo_dt, filt = servo
@@ -175,7 +228,7 @@ def run_ticks(  # type: ignore[no-untyped-def]
             _append(delay_line, arm_q, arm_qd)
             for m in range(n_m):
                 act_now[m] = act[muscle_act[m]]
-            _plan(tick, k, plan, delay_line, act_now, exc)
+            _plan(tick, k, plan, delay_line, geometry, act_now, exc)
             for s in range(s0, s1):
                 j = (s - s0) // steps_per_tick
                 for m in range(n_m):

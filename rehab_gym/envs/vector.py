@@ -107,9 +107,7 @@ class RehabCircleVectorEnv(gym.vector.VectorEnv):  # type: ignore[misc]
         first = envs[0]
         for env in envs:
             if not isinstance(env, TherapySessionEnv):
-                raise TypeError(
-                    f"of_envs takes RehabCircle environments, got {type(env).__name__}"
-                )
+                raise TypeError(f"of_envs takes RehabCircle environments, got {type(env).__name__}")
             if type(env) is not type(first) or (
                 env.observation_space != first.observation_space
                 or env.action_space != first.action_space

@@ -222,26 +222,24 @@ class PatientController:
         plan = self._plan_args(targets, gains, bias_torque, np.ascontiguousarray(moments), noise)
         return plan, self.delay_line
 
-    def interval_args(self, n_ticks: int) -> tuple[tuple, tuple, tuple, Array]:  # type: ignore[type-arg]
+    def interval_args(self, n_ticks: int) -> tuple[tuple, tuple, tuple, tuple, Array]:  # type: ignore[type-arg]
         """For the session's compiled interval (:mod:`rehab_gym.compiled.interval`): the
         ``plan`` and the delay line of ``run_ticks``, what ``prepare_interval`` needs to
-        fill the plan's targets, gains, bias torques and moment matrices for ``n_ticks``
-        ticks (the arm's geometry, the FD step, the arm model's tendons, MuJoCo's muscle
-        parameters and the arrays), and the motor-noise array, to be drawn once the ticks
-        are prepared. The session keeps them for the next intervals of as many ticks."""
+        fill the plan's targets for ``n_ticks`` ticks (the arm's geometry, the FD step and
+        the array), the ``geometry`` with which ``run_ticks`` computes each tick's muscle
+        gains, passive torque and moment matrices at the planned posture as it plans the
+        tick (the arm model's tendons and MuJoCo's muscle parameters), and the
+        motor-noise array, to be drawn once the ticks are prepared. The session keeps
+        them for the next intervals of as many ticks."""
         n_m = len(MUSCLES)
         targets, gains = np.empty((n_ticks, 5, 3)), np.empty((n_ticks, n_m))
         bias_torque, noise = np.empty((n_ticks, 3)), np.empty((n_ticks, n_m))
         moments = np.zeros((n_ticks, n_m, 3))
         arm = (*(float(v) for v in self.kin.shoulder), float(self.kin.upper), float(self.kin.lower))
         ad = self.arm_data
-        tendons = (
-            np.uint64(self.arm_model._address), np.uint64(ad._address), ad.qpos, ad.ten_length,
-            ad.ten_J, *self._ten_layout,
-        )  # fmt: skip
-        prepare = (arm, FD_STEP, tendons, *self._muscle_prm, targets, gains, bias_torque, moments)
+        geometry = (True, ad.ten_length, ad.ten_J, *self._ten_layout, *self._muscle_prm)
         plan = self._plan_args(targets, gains, bias_torque, moments, noise)
-        return plan, self.delay_line, prepare, noise
+        return plan, self.delay_line, (arm, FD_STEP, targets), geometry, noise
 
     @property
     def delay_line(self) -> tuple[Array, Array, NDArray[np.int64]]:
