@@ -27,35 +27,20 @@ or test patients).
 
 from __future__ import annotations
 
-import contextlib
 import itertools
-from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from rehab_gym.agents.dwelling import DwellEpisode, DwellingPolicy
+from rehab_gym.agents.threads import one_thread
 
 #: candidate centres per axis over which the acquisition and the posterior mean are
 #: searched (a grid: deterministic and cheap in three dimensions)
 CANDIDATES_PER_AXIS = 9
 #: the fixed space-filling start (unit cube): two opposite points of a centred design
 INITIAL_DESIGN = ((0.2, 0.15, 0.8), (0.8, 0.85, 0.2))
-
-
-@contextlib.contextmanager
-def one_thread() -> Iterator[None]:
-    """Run torch on one thread: a GP of a few points gains nothing from more, and on a
-    busy machine its threads' contention made every fit ten times slower."""
-    import torch
-
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    try:
-        yield
-    finally:
-        torch.set_num_threads(before)
 
 
 class BayesianOptimization(DwellingPolicy):

@@ -41,6 +41,7 @@ from typing import Any
 import numpy as np
 
 from rehab_gym.agents.config import TrainConfig
+from rehab_gym.agents.threads import one_thread
 from rehab_gym.agents.trained import algorithm_class, policy_name
 from rehab_gym.io_utils import atomic_open, atomic_write_text
 
@@ -563,7 +564,10 @@ def train(
     remaining = cfg.total_timesteps - done_steps
     start = time.time()
     if remaining > 0:
-        with warnings.catch_warnings():
+        # torch on one thread: its idle pool would spin on the cores that the sessions
+        # are stepped on between the policy's forward passes (agents/threads.py); every
+        # vec_env, so that each kind learns the same weights
+        with warnings.catch_warnings(), one_thread():
             # SB3's progress bar is tqdm's rich one, which warns on every run that it is
             # experimental: nothing the user can act on
             warnings.filterwarnings("ignore", "rich is experimental")

@@ -1366,3 +1366,27 @@ def test_one_environment_runs_in_this_process_whatever_the_kind() -> None:
         assert type(two.unwrapped).__name__ == "SubprocVecEnv"
     finally:
         two.close()
+
+
+def test_training_runs_torch_on_one_thread_and_restores_it(tmp_path, monkeypatch) -> None:
+    """The updates and forward passes of ``learn`` run on one torch thread (torch's idle
+    pool would spin on the cores the batched sessions need), and torch's thread count
+    is the caller's again afterwards."""
+    import torch
+    from stable_baselines3 import PPO
+
+    seen = []
+    learn = PPO.learn
+
+    def counting(self, *args, **kwargs):  # type: ignore[no-untyped-def]
+        seen.append(torch.get_num_threads())
+        return learn(self, *args, **kwargs)
+
+    monkeypatch.setattr(PPO, "learn", counting)
+    before = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        train(TrainConfig.load(write(tmp_path, TINY)), tmp_path / "run", progress_bar=False)
+        assert seen == [1] and torch.get_num_threads() == 2
+    finally:
+        torch.set_num_threads(before)
