@@ -177,9 +177,13 @@ def eval_env(cfg: TrainConfig):  # type: ignore[no-untyped-def]
     ids = [p.patient_id for p in resolve_patients(cfg.eval_patients)]
     if cfg.vec_env == "batched":  # the same sessions as DummyVecEnv's, on threads
         from rehab_gym.agents.vec_env import BatchedVecEnv
-        from rehab_gym.envs.vector import RehabCircleVectorEnv
+        from rehab_gym.envs.vector import RehabCircleVectorEnv, available_cores
 
-        batch = RehabCircleVectorEnv.of_envs([cls(patients=pid, **cfg.env) for pid in ids])
+        # as many threads as training's sessions (what a Ray task reserves for a seed)
+        batch = RehabCircleVectorEnv.of_envs(
+            [cls(patients=pid, **cfg.env) for pid in ids],
+            threads=min(cfg.n_envs, available_cores()),
+        )
         venv = BatchedVecEnv(batch)
     else:
         venv = DummyVecEnv(
@@ -223,9 +227,10 @@ def _same_sessions_evaluation(
                 self._on_step()  # n_calls is 0 here, a multiple of any eval_freq
 
         def _init_callback(self) -> None:
-            # the sessions run on a DummyVecEnv (one env per patient) while training may
-            # run batched: the same transitions (tests/test_vector_env.py), so SB3's
-            # warning that the two are of different types says nothing here
+            # the sessions may run on another kind of vec env than training's (one env per
+            # patient; batched or a DummyVecEnv): the same transitions
+            # (tests/test_vector_env.py), so SB3's warning that the two are of different
+            # types says nothing here
             with warnings.catch_warnings():
                 warnings.filterwarnings("ignore", "Training and eval env are not of the same")
                 super()._init_callback()

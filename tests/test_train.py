@@ -219,9 +219,10 @@ def test_every_evaluation_runs_the_same_session_of_every_validation_patient(tmp_
 
 
 def test_the_batched_evaluation_runs_dummyvecenvs_sessions(tmp_path) -> None:
-    """With ``vec_env: batched`` the evaluation's sessions run on threads
-    (``BatchedVecEnv``), and ``evaluate_policy`` gives the very returns and lengths of
-    the same sessions one after the other in ``DummyVecEnv`` (``vec_env: dummy``)."""
+    """With ``vec_env: batched`` the evaluation's sessions run batched (``BatchedVecEnv``,
+    on as many threads as training's sessions), and ``evaluate_policy`` gives the very
+    returns and lengths of the same sessions one after the other in ``DummyVecEnv``
+    (``vec_env: dummy``)."""
     from stable_baselines3 import PPO
     from stable_baselines3.common.evaluation import evaluate_policy
     from stable_baselines3.common.vec_env import DummyVecEnv
@@ -234,6 +235,8 @@ def test_the_batched_evaluation_runs_dummyvecenvs_sessions(tmp_path) -> None:
         cfg = TrainConfig.load(write(tmp_path, {**TINY, "vec_env": kind, "normalize": False}))
         venv = eval_env(cfg)
         assert isinstance(venv, BatchedVecEnv if kind == "batched" else DummyVecEnv)
+        if kind == "batched":  # as many threads as training's one session (a Ray task's CPUs)
+            assert venv.batch.threads == 1
         model = PPO("MlpPolicy", venv, seed=0, device="cpu", n_steps=32, batch_size=32)
         venv.seed(eval_seed(cfg))
         runs[kind] = evaluate_policy(model, venv, n_eval_episodes=8, return_episode_rewards=True)

@@ -374,5 +374,13 @@ def test_a_batch_of_environments_built_already_steps_each_as_itself() -> None:
         RehabCircleVectorEnv.of_envs([gym.make("Pendulum-v1")])
     with pytest.raises(ValueError, match="one class"):
         RehabCircleVectorEnv.of_envs([RehabCircleEnv(**KW), RehabCircleV1Env(**KW)])
+    with pytest.raises(ValueError, match="same observation"):  # faults add a mask
+        RehabCircleVectorEnv.of_envs(
+            [RehabCircleV1Env(**KW), RehabCircleV1Env(**KW, faults="mild")]
+        )
+    env = RehabCircleV1Env(**KW)
+    with pytest.raises(ValueError, match="distinct"):
+        RehabCircleVectorEnv.of_envs([env, env])
+    assert RehabCircleVectorEnv.of_envs([env]).threads == 1  # the default: at most the envs
     with pytest.raises(ValueError, match="threads"):
         RehabCircleVectorEnv.of_envs([RehabCircleEnv(**KW)], threads=0)

@@ -107,7 +107,10 @@ class RehabCircleVectorEnv(gym.vector.VectorEnv):  # type: ignore[misc]
         first = envs[0]
         for env in envs:
             if not isinstance(env, TherapySessionEnv):
-                raise TypeError(f"of_envs takes RehabCircle environments, got {type(env).__name__}")
+                raise TypeError(
+                    f"of_envs takes RehabCircle environments (a gym.make env's .unwrapped), "
+                    f"got {type(env).__name__}"
+                )
             if type(env) is not type(first) or (
                 env.observation_space != first.observation_space
                 or env.action_space != first.action_space
@@ -116,6 +119,8 @@ class RehabCircleVectorEnv(gym.vector.VectorEnv):  # type: ignore[misc]
                     "of_envs needs environments of one class with the same observation "
                     "and action spaces"
                 )
+        if len({id(env) for env in envs}) != len(envs):  # two threads on one MjData
+            raise ValueError("of_envs needs distinct environments, got one more than once")
         batch = cls.__new__(cls)
         batch._check_settings(len(envs), threads, autoreset_mode, max_episode_steps)
         batch.autoreset_mode = _MODES[getattr(autoreset_mode, "value", autoreset_mode)]
