@@ -82,11 +82,8 @@ class RehabCircleVectorEnv(gym.vector.VectorEnv):  # type: ignore[misc]
         **env_kwargs: Any,
     ) -> None:
         self._check_settings(num_envs, threads, autoreset_mode, max_episode_steps)
-        if threads is None:
-            threads = min(num_envs, available_cores())
-        self.autoreset_mode = _MODES[getattr(autoreset_mode, "value", autoreset_mode)]
-        self.max_episode_steps = max_episode_steps
-        self._adopt([env_class(**env_kwargs) for _ in range(num_envs)], threads)
+        envs = [env_class(**env_kwargs) for _ in range(num_envs)]
+        self._adopt(envs, threads, autoreset_mode, max_episode_steps)
 
     @classmethod
     def of_envs(
@@ -121,11 +118,9 @@ class RehabCircleVectorEnv(gym.vector.VectorEnv):  # type: ignore[misc]
                 )
         if len({id(env) for env in envs}) != len(envs):  # two threads on one MjData
             raise ValueError("of_envs needs distinct environments, got one more than once")
+        cls._check_settings(len(envs), threads, autoreset_mode, max_episode_steps)
         batch = cls.__new__(cls)
-        batch._check_settings(len(envs), threads, autoreset_mode, max_episode_steps)
-        batch.autoreset_mode = _MODES[getattr(autoreset_mode, "value", autoreset_mode)]
-        batch.max_episode_steps = max_episode_steps
-        batch._adopt(envs, min(len(envs), available_cores()) if threads is None else threads)
+        batch._adopt(envs, threads, autoreset_mode, max_episode_steps)
         return batch
 
     @staticmethod
@@ -152,12 +147,22 @@ class RehabCircleVectorEnv(gym.vector.VectorEnv):  # type: ignore[misc]
                 f"max_episode_steps must be None or a positive integer, got {max_episode_steps!r}"
             )
 
-    def _adopt(self, envs: list[TherapySessionEnv], threads: int) -> None:
-        """Take ``envs`` as the batch's environments (its settings checked already)."""
+    def _adopt(
+        self,
+        envs: list[TherapySessionEnv],
+        threads: int | None,
+        autoreset_mode: Any,
+        max_episode_steps: int | None,
+    ) -> None:
+        """Take ``envs`` as the batch's environments, with the settings
+        :meth:`_check_settings` has checked (``threads=None``: the cores available, at
+        most one per environment)."""
         num_envs = len(envs)
         self.envs = envs
         self.num_envs = num_envs
-        self.threads = threads
+        self.threads = min(num_envs, available_cores()) if threads is None else threads
+        self.autoreset_mode = _MODES[getattr(autoreset_mode, "value", autoreset_mode)]
+        self.max_episode_steps = max_episode_steps
         first = self.envs[0]
         self.metadata = {**first.metadata, "autoreset_mode": self.autoreset_mode}
         self.render_mode = first.render_mode
