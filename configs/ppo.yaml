@@ -3,7 +3,7 @@ name: ppo_rehab_circle
 algo: ppo
 total_timesteps: 200000      # environment decisions (0.1 s each)
 env_id: RehabCircle-v0
-n_envs: 2                    # sessions stepped side by side
+n_envs: 8                    # sessions stepped side by side (batched: on the machine's cores)
 vec_env: batched             # one process, intervals on threads (or subproc, dummy)
 seed: 0
 train_patients: train        # 64 patients, drawn per episode
@@ -15,7 +15,7 @@ normalize: true              # VecNormalize on observations (and rewards while t
 env:
   session_s: 60.0
 hyperparameters:
-  n_steps: 1024              # per worker: 2048 decisions per update
+  n_steps: 256               # per session: 8 x 256 = 2048 decisions per update
   batch_size: 256
   n_epochs: 10
   learning_rate: 0.0003

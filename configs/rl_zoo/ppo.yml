@@ -2,11 +2,11 @@
 #   python -m rl_zoo3.train --algo ppo --env RehabCircle-v0 --gym-packages rehab_gym \
 #       --conf-file configs/rl_zoo/ppo.yml
 RehabCircle-v0:
-  n_envs: 2
+  n_envs: 8
   n_timesteps: !!float 2e5
   policy: 'MlpPolicy'
   normalize: true
-  n_steps: 1024
+  n_steps: 256
   batch_size: 256
   n_epochs: 10
   learning_rate: !!float 3e-4
