@@ -29,6 +29,7 @@ from __future__ import annotations
 import argparse
 import itertools
 import json
+import math
 import sys
 from pathlib import Path
 from typing import Any
@@ -37,6 +38,9 @@ import numpy as np
 from scipy import stats
 
 from rehab_gym.plots.learning_curve import learning_curves, plot_learning_curve
+
+#: the most splits the exact permutation test enumerates (10 seeds a run: 184 756)
+MAX_SPLITS = 2_000_000
 
 
 def _seeds(run: Path) -> tuple[dict[str, dict[int, float]], set[Any]]:
@@ -61,6 +65,12 @@ def permutation_p(a: np.ndarray, b: np.ndarray) -> float:
     pooled = np.concatenate([a, b]).astype(float)
     if not np.all(np.isfinite(pooled)):
         raise ValueError(f"permutation test of non-finite values: {a.tolist()} and {b.tolist()}")
+    splits = math.comb(len(pooled), len(a))
+    if splits > MAX_SPLITS:
+        raise ValueError(
+            f"{len(a)} and {len(b)} seeds make {splits:,} splits, more than the exact "
+            f"permutation test here enumerates ({MAX_SPLITS:,}); compare fewer seeds"
+        )
     observed = abs(a.mean() - b.mean())
     extreme = total = 0
     for idx in itertools.combinations(range(len(pooled)), len(a)):

@@ -42,6 +42,8 @@ def test_the_permutation_test_counts_the_splits_as_large_as_the_observed_one() -
     assert p(np.array([4.0, 5]), np.array([1.0, 2, 3])) == pytest.approx(0.2)
     with pytest.raises(ValueError, match="non-finite"):
         p(np.array([1.0, np.nan, 3]), np.array([4.0, 5, 6]))
+    with pytest.raises(ValueError, match="155,117,520 splits"):  # C(30, 15)
+        p(np.arange(15.0), np.arange(15.0))
 
 
 def test_the_runs_are_compared_at_the_evaluations_every_seed_reached(tmp_path) -> None:
