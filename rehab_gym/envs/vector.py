@@ -81,9 +81,9 @@ class RehabCircleVectorEnv(gym.vector.VectorEnv):  # type: ignore[misc]
         max_episode_steps: int | None = None,
         **env_kwargs: Any,
     ) -> None:
-        self._check_settings(num_envs, threads, autoreset_mode, max_episode_steps)
+        mode = self._check_settings(num_envs, threads, autoreset_mode, max_episode_steps)
         envs = [env_class(**env_kwargs) for _ in range(num_envs)]
-        self._adopt(envs, threads, autoreset_mode, max_episode_steps)
+        self._adopt(envs, threads, mode, max_episode_steps)
 
     @classmethod
     def of_envs(
@@ -118,15 +118,16 @@ class RehabCircleVectorEnv(gym.vector.VectorEnv):  # type: ignore[misc]
                 )
         if len({id(env) for env in envs}) != len(envs):  # two threads on one MjData
             raise ValueError("of_envs needs distinct environments, got one more than once")
-        cls._check_settings(len(envs), threads, autoreset_mode, max_episode_steps)
+        mode = cls._check_settings(len(envs), threads, autoreset_mode, max_episode_steps)
         batch = cls.__new__(cls)
-        batch._adopt(envs, threads, autoreset_mode, max_episode_steps)
+        batch._adopt(envs, threads, mode, max_episode_steps)
         return batch
 
     @staticmethod
     def _check_settings(
         num_envs: int, threads: int | None, autoreset_mode: Any, max_episode_steps: int | None
-    ) -> None:
+    ) -> Any:
+        """Refuse a setting out of range; the autoreset mode, as gymnasium's enum."""
         if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
         if threads is not None and (
@@ -146,6 +147,7 @@ class RehabCircleVectorEnv(gym.vector.VectorEnv):  # type: ignore[misc]
             raise ValueError(
                 f"max_episode_steps must be None or a positive integer, got {max_episode_steps!r}"
             )
+        return _MODES[mode]
 
     def _adopt(
         self,
@@ -155,13 +157,13 @@ class RehabCircleVectorEnv(gym.vector.VectorEnv):  # type: ignore[misc]
         max_episode_steps: int | None,
     ) -> None:
         """Take ``envs`` as the batch's environments, with the settings
-        :meth:`_check_settings` has checked (``threads=None``: the cores available, at
-        most one per environment)."""
+        :meth:`_check_settings` has checked, its autoreset mode among them
+        (``threads=None``: the cores available, at most one per environment)."""
         num_envs = len(envs)
         self.envs = envs
         self.num_envs = num_envs
         self.threads = min(num_envs, available_cores()) if threads is None else threads
-        self.autoreset_mode = _MODES[getattr(autoreset_mode, "value", autoreset_mode)]
+        self.autoreset_mode = autoreset_mode
         self.max_episode_steps = max_episode_steps
         first = self.envs[0]
         self.metadata = {**first.metadata, "autoreset_mode": self.autoreset_mode}
