@@ -48,7 +48,18 @@ def build_scene(
             name2="tip",
         )
         eq.solref = list(GRIP_SOLREF)
-    return spec.compile()
+    return _without_idle_collisions(spec.compile())
+
+
+def _without_idle_collisions(model: mujoco.MjModel) -> mujoco.MjModel:
+    """``model``, with MuJoCo's collision detection off when nothing in it can touch:
+    no geom has a contact type or affinity and no contact pair is declared. Detection
+    would find no contact, and the same state comes of every step (it costs about 8 % of
+    the coupled scene's ``mj_step``); a scene extended with a geom that can collide
+    keeps it."""
+    if not np.any(model.geom_contype | model.geom_conaffinity) and model.npair == 0:
+        model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+    return model
 
 
 def make_pdg_servos(spec: mujoco.MjSpec, gains: paper.PDGains) -> None:
@@ -129,11 +140,7 @@ def build_arm_model(patient: Patient) -> mujoco.MjModel:
     tool.inertia = [1e-6, 1e-6, 1e-6]
     tool.explicitinertial = True
     tool.gravcomp = 1.0  # the device compensates its own weight: the tool has inertia only
-    model = spec.compile()
-    if not np.any(model.geom_contype | model.geom_conaffinity):
-        # no geom can touch another: collision detection would only find nothing
-        model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
-    return model
+    return _without_idle_collisions(spec.compile())
 
 
 @dataclass(frozen=True)
