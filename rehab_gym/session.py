@@ -27,7 +27,7 @@ armband draw from streams spawned from it at each reset.
 from __future__ import annotations
 
 from types import SimpleNamespace
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NamedTuple
 
 import mujoco
 import numpy as np
@@ -116,6 +116,11 @@ _NO_PATIENT = (
 _NO_PREPARE = ((0.0,) * 5, 0.0, np.zeros((0, 5, 3)))
 #: no sensor faults: the compiled interval's empty stuck counts and packets received
 _NO_STUCK, _NO_RECEIVED = np.zeros((0, 8)), np.zeros(0, np.bool_)
+#: :func:`rehab_gym.compiled.interval.interval_times`' tick timing without a patient
+_NO_TIMING = (0.0, 0.0, 0.0, 0.0)
+#: the circle's parameters of the compiled interval for a path it does not sample
+_NO_CIRCLE = (0.0,) * 10
+_NO_MUSCLES = np.zeros(0, np.int64)
 _NO_EMG = (
     False, STEPS_PER_TICK, np.zeros(0, np.int64), np.zeros((0, 8)), np.zeros((0, 8)),
     np.zeros(8), np.zeros((8, 8)), np.zeros(8), (0.0, 0.0, 0.0), np.zeros((2, 8)),
@@ -144,6 +149,18 @@ class UnstableSimulation(RuntimeError):
             f"the simulation became unstable near t = {t:.3f} s: MuJoCo found a non-finite"
             " or huge state or control"
         )
+
+
+class IntervalJob(NamedTuple):
+    """A decision interval ready for its compiled call (:meth:`CoupledSession.interval_job`)."""
+
+    #: the arguments of :func:`rehab_gym.compiled.session_loop.run_interval`
+    args: tuple  # type: ignore[type-arg]
+    #: the session's time at the interval's start (s)
+    t_start: float
+    n_ticks: int
+    #: the session's arrays the call fills (:meth:`CoupledSession._buffers`)
+    buffers: SimpleNamespace
 
 
 class SessionLog:
@@ -463,35 +480,46 @@ class CoupledSession:
             return IntervalSummary.from_log(
                 log.arrays(), box, self.device.kinematics, self.device.tip_velocity, finite
             )
+        job = self.interval_job(trajectory, n_ticks, box, faults)
+        return self.interval_summary(job, *session_loop.run_interval(*job.args))
+
+    def interval_job(
+        self, trajectory: Trajectory, n_ticks: int, box: Box, faults: IntervalFaults | None = None
+    ) -> IntervalJob:
+        """The compiled :meth:`run_interval` up to its one compiled call of the loop: the
+        path sampled and prepared (a target out of reach raises here, before anything
+        runs) and the interval's random draws made. Returns the call's arguments
+        (:func:`rehab_gym.compiled.session_loop.run_interval`), which touch only this
+        session's own data, so that the intervals of several sessions may run at the same
+        time (:mod:`rehab_gym.envs.vector`); :meth:`interval_summary` takes what the call
+        returns."""
         d, c, b = self.data, self.controller, self._buffers(n_ticks)
         n, t_start = b.steps, float(d.time)
-        if c is not None:
-            interval.interval_times(
-                t_start, self.dt, n, c.period, c.lead, c.delay, FD_STEP, b.times
-            )  # fmt: skip
-        else:
-            interval.interval_times(t_start, self.dt, n, 0.0, 0.0, 0.0, 0.0, b.times)
-        if hasattr(trajectory, "sample_into"):
-            trajectory.sample_into(b.times, b.pos, b.vel)
-        else:
-            sample = trajectory(b.times)
-            b.pos[:], b.vel[:] = sample.position, sample.velocity
+        timing = (c.period, c.lead, c.delay, FD_STEP) if c is not None else _NO_TIMING
         kin, device, pdg = self._interval_args
-        which, row = interval.prepare_interval(
-            b.pos, b.vel, n, kin, pdg[0], pdg[1], self._kernel_args[0], b.controls, b.q_des,
-            b.qd_des, c is not None, b.prepare,
+        circle = getattr(trajectory, "compiled_params", None)
+        if circle is None:  # a path of Python's: sampled and prepared here
+            interval.interval_times(t_start, self.dt, n, *timing, b.times)
+            if hasattr(trajectory, "sample_into"):
+                trajectory.sample_into(b.times, b.pos, b.vel)
+            else:
+                sample = trajectory(b.times)
+                b.pos[:], b.vel[:] = sample.position, sample.velocity
+            which, row = interval.prepare_interval(
+                b.pos, b.vel, n, kin, pdg[0], pdg[1], self._kernel_args[0], b.controls,
+                b.q_des, b.qd_des, c is not None, b.prepare,
+            )  # fmt: skip
+            self._check_reach(which, row, b)
+        plan = (
+            circle is None, t_start, self.dt, n, timing,
+            _NO_CIRCLE if circle is None else circle(), b.times, b.pos, b.vel, kin, pdg[0],
+            pdg[1], self._kernel_args[0], b.controls, b.q_des, b.qd_des, c is not None,
+            b.prepare,
         )  # fmt: skip
-        if which != interval.REACHABLE:  # the reference's own error, with its message
-            bad = b.pos[row] if which == interval.DEVICE_OUT_OF_REACH else b.pos[n + row]
-            if which == interval.DEVICE_OUT_OF_REACH:
-                self.device.kinematics.inverse(bad)
-            elif c is not None:
-                c.kin.inverse(bad)
-            raise RuntimeError(f"target {bad.tolist()} was found out of reach")
+        # every random draw of the interval first, in the reference form's order (the
+        # motor noise, then the armband's), so that the rest runs in one compiled call
         if c is not None:
             c.rng.standard_normal(out=b.noise)  # type: ignore[union-attr]
-        mujoco.mj_getState(self.model, d, b.initial, STATE_SPEC)
-        self._run_compiled(b.controls, b.states, b.sensors, n_ticks, t_start, b.patient)
         if self.armband is not None:
             carrier, emg_noise = self.armband.draw(n_ticks)
             band = self.armband
@@ -507,12 +535,42 @@ class CoupledSession:
             emg = _NO_EMG
         if self._box[0] is not box:
             self._box = (box, (box.lo, box.hi))
-        finite = interval.finish_interval(
-            b.states, b.sensors, b.initial, b.pos, b.controls, device, pdg,
-            self._box[1], emg, b.sums, b.emg_sum, b.tip_velocity,
+        args = (
+            plan,
+            b.initial,
+            self._ticks_args(b.controls, b.states, b.sensors, n_ticks, t_start, b.patient),
+            (
+                b.states, b.sensors, b.initial, b.pos, b.controls, device, pdg,
+                self._box[1], emg, b.sums, b.emg_sum, b.tip_velocity,
+            ),
         )  # fmt: skip
+        return IntervalJob(args, t_start, n_ticks, b)
+
+    def _check_reach(self, which: int, row: int, b: SimpleNamespace) -> None:
+        """Raise the reference's own error, with its message, for the target
+        :func:`rehab_gym.compiled.interval.prepare_interval` found out of reach."""
+        if which == interval.REACHABLE:
+            return
+        bad = b.pos[row] if which == interval.DEVICE_OUT_OF_REACH else b.pos[b.steps + row]
+        if which == interval.DEVICE_OUT_OF_REACH:
+            self.device.kinematics.inverse(bad)
+        elif self.controller is not None:
+            self.controller.kin.inverse(bad)
+        raise RuntimeError(f"target {bad.tolist()} was found out of reach")
+
+    def interval_summary(
+        self, job: IntervalJob, status: int, finite: bool, which: int, row: int
+    ) -> IntervalSummary:
+        """The summary of the interval of ``job`` (:meth:`interval_job`), from what its
+        compiled call returned; raises the reference's error for a target out of reach
+        (``which``, ``row``: :func:`rehab_gym.compiled.interval.prepare_interval`'s), and
+        :class:`UnstableSimulation` if the loop stopped early."""
+        self._check_reach(which, row, job.buffers)
+        if status != session_loop.COMPLETED:
+            raise UnstableSimulation.near(job.t_start + status * self.dt)
+        b, n = job.buffers, job.buffers.steps
         return IntervalSummary.from_sums(
-            b.sums, b.emg_sum, n, n_ticks if self.armband is not None else 0,
+            b.sums, b.emg_sum, n, job.n_ticks if self.armband is not None else 0,
             len(self._act_cols), b.pos[n - 1], b.tip_velocity, finite,
         )  # fmt: skip
 
@@ -538,26 +596,40 @@ class CoupledSession:
         self._interval_buffers[n_ticks] = b
         return b
 
-    def _run_compiled(
-        self, controls: Array, states: Array, sensors: Array, n_ticks: int, t_start: float,
+    def _ticks_args(
+        self,
+        controls: Array,
+        states: Array,
+        sensors: Array,
+        n_ticks: int,
+        t_start: float,
         patient_args: tuple | None,  # type: ignore[type-arg]
-    ) -> None:  # fmt: skip
-        """The blocks of :meth:`run` in one compiled call (same arithmetic as the reference);
-        ``patient_args``: the plan, the delay line and the geometry, ``None`` without a
-        patient."""
+    ) -> tuple:  # type: ignore[type-arg]
+        """The arguments of :func:`rehab_gym.compiled.session_loop.run_ticks` for the blocks
+        of ``n_ticks`` ticks from ``t_start``; ``patient_args``: the plan, the delay line
+        and the geometry, ``None`` without a patient."""
         c = self.controller
         if c is not None:
             block, muscles, muscle_act = c.block_ticks, self.index.muscles, self.index.muscle_act
         else:
             patient_args, block = _NO_PATIENT, n_ticks
-            muscles = muscle_act = np.zeros(0, np.int64)
+            muscles = muscle_act = _NO_MUSCLES
         motors, limits, gravity, device_cols = self._kernel_args
-        status = session_loop.run_ticks(
+        return (
             *self._scene_args, controls, states, sensors, STATE_SPEC,
             n_ticks, STEPS_PER_TICK, block, LIMIT_UPDATE_TICKS, self.dt, t_start, motors,
             limits, gravity, device_cols, self._servo, c is not None, *patient_args,
             self._arm_cols, muscles, muscle_act, self._warning_number, _UNSTABLE_ARRAY,
         )  # fmt: skip
+
+    def _run_compiled(
+        self, controls: Array, states: Array, sensors: Array, n_ticks: int, t_start: float,
+        patient_args: tuple | None,  # type: ignore[type-arg]
+    ) -> None:  # fmt: skip
+        """The blocks of :meth:`run` in one compiled call (same arithmetic as the reference);
+        ``patient_args`` as for :meth:`_ticks_args`."""
+        args = self._ticks_args(controls, states, sensors, n_ticks, t_start, patient_args)
+        status = session_loop.run_ticks(*args)
         if status != session_loop.COMPLETED:
             raise UnstableSimulation.near(t_start + status * self.dt)
 

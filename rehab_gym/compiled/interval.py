@@ -170,6 +170,23 @@ def prepare_interval(  # type: ignore[no-untyped-def]
     return REACHABLE, -1
 
 
+@njit(cache=True, error_model="numpy", nogil=True)
+def plan_interval(  # type: ignore[no-untyped-def]
+    t_start, dt, n_steps, timing, circle, times, pos, vel, kin, kp, kd, motors, controls,
+    q_des, qd_des, has_patient, prepare,
+):  # fmt: skip
+    """:func:`interval_times`, :func:`moving_circle` and :func:`prepare_interval` in one
+    call, for a :class:`~rehab_gym.task.circle_command.MovingCircle` path (``circle``:
+    its parameters); ``timing``: :func:`interval_times`' ``(period, lead, delay, fd)``.
+    Returns :func:`prepare_interval`'s ``(which, row)``."""
+    period, lead, delay, fd = timing
+    interval_times(t_start, dt, n_steps, period, lead, delay, fd, times)
+    moving_circle(circle, times, pos, vel)
+    return prepare_interval(
+        pos, vel, n_steps, kin, kp, kd, motors, controls, q_des, qd_des, has_patient, prepare
+    )
+
+
 @njit(cache=True, error_model="numpy")
 def _tip_force_norm(l1, l2, q1, q2, q3, tau):  # type: ignore[no-untyped-def]
     """``|J(q)^-T tau|`` (paper eq. 26), with NumPy's ``nan_to_num`` of the force."""

@@ -22,6 +22,7 @@ import numpy as np
 from numba import njit
 
 from rehab_gym.compiled.cache import announce_if_uncached, drop_stale_cache
+from rehab_gym.compiled.interval import REACHABLE, finish_interval, plan_interval
 from rehab_gym.compiled.mujoco_c import (
     mj_fwd_position,
     mj_get_state,
@@ -39,8 +40,9 @@ from rehab_gym.physiology.neural import excitation_step
 #: files (package-relative) whose functions and constants this module's cached machine code
 #: contains; numba notices a change of this file only
 DEPENDENCIES = (
-    "compiled/mujoco_c.py", "compiled/static_optimization.py", "device/physics.py",
-    "device/readout.py", "physiology/neural.py", "physiology/muscles.py",
+    "compiled/interval.py", "compiled/mujoco_c.py", "compiled/static_optimization.py",
+    "device/physics.py", "device/readout.py", "physiology/emg.py", "physiology/neural.py",
+    "physiology/muscles.py",
 )  # fmt: skip
 
 
@@ -271,3 +273,29 @@ def run_ticks(  # type: ignore[no-untyped-def]
                 _append(delay_line, arm_q, arm_qd)
         tick += k
     return COMPLETED
+
+
+@njit(cache=True, nogil=True)
+def run_interval(plan, initial, ticks, finish):  # type: ignore[no-untyped-def]
+    """A decision interval's compiled part in one call, which holds no GIL throughout.
+
+    ``plan``: whether the path was planned already, then
+    :func:`rehab_gym.compiled.interval.plan_interval`'s arguments: if it was not, the
+    path is sampled and prepared here, and a target out of reach stops the interval before
+    MuJoCo's state is touched. Then MuJoCo's state before the first step into ``initial``
+    (``mj_getState`` with the loop's ``state_spec``), :func:`run_ticks` with the arguments
+    ``ticks``, and, if every step ran,
+    :func:`rehab_gym.compiled.interval.finish_interval` with the arguments ``finish``.
+    Returns ``(status, finite, which, row)``: :func:`run_ticks`' status (:data:`COMPLETED`
+    also when out of reach: nothing ran), whether MuJoCo's state is finite at the end
+    (``True`` when nothing was summed) and the plan's ``(which, row)``."""
+    which, row = REACHABLE, -1
+    if not plan[0]:
+        which, row = plan_interval(*plan[1:])
+        if which != REACHABLE:
+            return COMPLETED, True, which, row
+    mj_get_state(ticks[0], ticks[1], initial.ctypes.data, ticks[11])
+    status = run_ticks(*ticks)
+    if status != COMPLETED:
+        return status, True, which, row
+    return COMPLETED, finish_interval(*finish), which, row

@@ -28,13 +28,14 @@ from numba import njit
 from numpy.typing import NDArray
 
 from rehab_gym import paper
+from rehab_gym.compiled import session_loop
 from rehab_gym.device.kinematics import DeviceKinematics
 from rehab_gym.faults import FaultPlan, IntervalFaults, SensorFaults
 from rehab_gym.interval import IntervalSummary
 from rehab_gym.physiology.arm import ArmKinematics
 from rehab_gym.physiology.emg_filter import kernel_dc_gain
 from rehab_gym.physiology.patient import Patient, resolve_patients
-from rehab_gym.session import UNSTABLE_WARNINGS, CoupledSession, unstable_warnings
+from rehab_gym.session import UNSTABLE_WARNINGS, CoupledSession, IntervalJob, unstable_warnings
 from rehab_gym.task.action_map import ActionMap, CenterActionMap
 from rehab_gym.task.circle_command import CircleCommand, MovingCircle
 from rehab_gym.task.reward import RewardWeights, failure_cost, reward_terms
@@ -89,6 +90,21 @@ def _scaled_observation(  # type: ignore[no-untyped-def]
         v = raw[i] / scales[i]
         out[i] = 0.0 if math.isnan(v) else min(max(v, -bound), bound)
     return out
+
+
+def run_job(job: IntervalJob) -> tuple[int, bool] | Exception:
+    """The compiled call of an interval's ``job``
+    (:func:`rehab_gym.compiled.session_loop.run_interval`, which holds no GIL): its status
+    and finiteness, or the exception it raised, returned rather than raised."""
+    try:
+        return session_loop.run_interval(*job.args)  # type: ignore[no-any-return]
+    except Exception as exc:
+        return exc
+
+
+def _failed(exc: Exception) -> str:
+    """Why an interval failed, for ``info["truncation_reason"]``."""
+    return f"simulation failed: {type(exc).__name__}: {exc}"
 
 
 def reach_problem(box: Any, device: DeviceKinematics, arm: ArmKinematics | None) -> str | None:
@@ -310,24 +326,66 @@ class TherapySessionEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
 
     def _simulate(self, path: Any) -> tuple[IntervalSummary, str | None]:
         """Run the decision interval along ``path``: its summary, and why it failed
-        (``None`` if it did not). Touches only this environment's own session, so
-        different environments may run it at the same time."""
+        (``None`` if it did not)."""
         s = self.session
         assert s is not None
-        reason = None
+        faults = self._next_faults()
+        try:
+            summary = s.run_interval(path, self.ticks_per_decision, self.box, faults)
+        except Exception as exc:  # a failure of the physics ends the session, it is not a crash
+            return IntervalSummary.empty(), _failed(exc)
+        return self._checked(summary)
+
+    def _next_faults(self) -> IntervalFaults | None:
+        """The sensor faults of the coming interval's ticks (``None`` without faults)."""
         faults = None
         if self._fault_plan is not None:
             tick0 = self._n_decisions * self.ticks_per_decision
             faults = self._fault_plan.interval(tick0, self.ticks_per_decision)
         self._interval_faults = faults
+        return faults
+
+    # ``_simulate`` in three parts, so that a batch runs the compiled middle of every
+    # environment's interval at the same time
+    # (:class:`rehab_gym.envs.vector.RehabCircleVectorEnv`); each part touches only this
+    # environment's own session, and in this order they give what ``_simulate`` gives.
+    def _start_interval(
+        self, path: Any
+    ) -> tuple[IntervalJob | None, tuple[IntervalSummary, str | None] | None]:
+        """The interval's job for its compiled call (:meth:`CoupledSession.interval_job`),
+        or, with no job, what :meth:`_simulate` returns: a session that is not compiled
+        runs its whole interval here, and one that failed before the call says why."""
+        s = self.session
+        assert s is not None
+        if not s.compiled:
+            return None, self._simulate(path)
+        faults = self._next_faults()
         try:
-            summary = s.run_interval(path, self.ticks_per_decision, self.box, faults)
-        except Exception as exc:  # a failure of the physics ends the session, it is not a crash
-            reason = f"simulation failed: {type(exc).__name__}: {exc}"
-            summary = IntervalSummary.empty()
-        if reason is None and not summary.finite_state:
+            return s.interval_job(path, self.ticks_per_decision, self.box, faults), None
+        except Exception as exc:
+            return None, (IntervalSummary.empty(), _failed(exc))
+
+    def _end_interval(
+        self, job: IntervalJob, ran: tuple[int, bool] | Exception
+    ) -> tuple[IntervalSummary, str | None]:
+        """:meth:`_simulate`'s return, from what :func:`run_job` of ``job`` returned."""
+        assert self.session is not None
+        try:
+            if isinstance(ran, Exception):
+                raise ran
+            summary = self.session.interval_summary(job, *ran)
+        except Exception as exc:
+            return IntervalSummary.empty(), _failed(exc)
+        return self._checked(summary)
+
+    def _checked(self, summary: IntervalSummary) -> tuple[IntervalSummary, str | None]:
+        """``summary`` of an interval that ran, and why it failed if its end state did."""
+        s = self.session
+        assert s is not None
+        reason = None
+        if not summary.finite_state:
             reason = "physics diverged (non-finite state)"
-        if reason is None and unstable_warnings(s.data) > 0:  # MuJoCo then resets the state
+        elif unstable_warnings(s.data) > 0:  # MuJoCo then resets the state
             bad = next(w for w in UNSTABLE_WARNINGS if s.data.warning[w].number > 0)
             reason = f"MuJoCo warning {bad.name}: the simulation became unstable"
         return summary, reason

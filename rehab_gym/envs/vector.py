@@ -35,7 +35,7 @@ import numpy as np
 from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
-from rehab_gym.envs.session_env import TherapySessionEnv
+from rehab_gym.envs.session_env import TherapySessionEnv, run_job
 
 try:  # gymnasium >= 1.1
     from gymnasium.vector import AutoresetMode
@@ -220,24 +220,38 @@ class RehabCircleVectorEnv(gym.vector.VectorEnv):  # type: ignore[misc]
         return out
 
     def _run_intervals(self, envs: list[TherapySessionEnv], paths: list[Any]) -> list[Any]:
-        """Every environment's interval along its path, in order: the environments in
-        :attr:`threads` contiguous shares, the first run by the calling thread, each other
-        by a worker of the pool. All are planned before any starts (measured faster than
-        starting each as soon as it is planned, when the planning competes with the
-        running ones for the GIL), and the calling thread takes a share rather than wait
-        (measured faster than handing every share to a worker: one thread fewer to wake
-        and to wait for)."""
-        shares = min(self.threads, len(envs))
+        """Every environment's interval along its path, in order (each one's
+        ``_simulate``, in its three parts). The calling thread does every part that runs
+        Python, first and last (each environment's :meth:`~TherapySessionEnv._start_interval`,
+        then its :meth:`~TherapySessionEnv._end_interval`); in between, the compiled calls,
+        which hold no GIL, run in :attr:`threads` contiguous shares, the first on the
+        calling thread and each other on a worker of the pool. A worker so runs no Python
+        to speak of and never waits for the GIL while the calling thread runs its share
+        (measured faster than each thread preparing and scoring its own share, when the
+        threads' Python waits for the GIL in turn)."""
+        started = [env._start_interval(path) for env, path in zip(envs, paths, strict=True)]
+        which = [k for k, (job, _) in enumerate(started) if job is not None]
+        jobs = [started[k][0] for k in which]
+        ran = self._run_jobs(jobs)
+        out = [result for _, result in started]
+        for k, job, result in zip(which, jobs, ran, strict=True):
+            out[k] = envs[k]._end_interval(job, result)
+        return out
+
+    def _run_jobs(self, jobs: list[Any]) -> list[Any]:
+        """:func:`~rehab_gym.envs.session_env.run_job` of each of ``jobs``, in order, in
+        :attr:`threads` contiguous shares (the first on the calling thread)."""
+        shares = min(self.threads, len(jobs))
         if shares <= 1:
-            return _simulate_all(envs, paths)
-        ends = [len(envs) * (k + 1) // shares for k in range(shares)]
+            return [run_job(job) for job in jobs]
+        ends = [len(jobs) * (k + 1) // shares for k in range(shares)]
         starts = [0, *ends[:-1]]
         pool = self._executor()
         others: list[Future[list[Any]]] = []
         try:
             for a, b in zip(starts[1:], ends[1:], strict=True):
-                others.append(pool.submit(_simulate_all, envs[a:b], paths[a:b]))
-            ran = _simulate_all(envs[: ends[0]], paths[: ends[0]])
+                others.append(pool.submit(_run_all, jobs[a:b]))
+            ran = _run_all(jobs[: ends[0]])
         finally:  # no environment is left mid-interval, whatever happened here
             wait(others)
         for share in others:
@@ -362,9 +376,9 @@ class RehabCircleVectorEnv(gym.vector.VectorEnv):  # type: ignore[misc]
         return state
 
 
-def _simulate_all(envs: list[TherapySessionEnv], paths: list[Any]) -> list[Any]:
-    """The intervals of ``envs`` along ``paths``, one after the other."""
-    return [env._simulate(path) for env, path in zip(envs, paths, strict=True)]
+def _run_all(jobs: list[Any]) -> list[Any]:
+    """:func:`~rehab_gym.envs.session_env.run_job` of each of ``jobs``, one after the other."""
+    return [run_job(job) for job in jobs]
 
 
 def make_v0(num_envs: int = 1, **kwargs: Any) -> RehabCircleVectorEnv:

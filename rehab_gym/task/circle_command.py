@@ -57,12 +57,16 @@ class MovingCircle:
         same path as :meth:`__call__`, compiled (the session's compiled interval uses it)."""
         from rehab_gym.compiled.interval import moving_circle  # numba: only when used
 
+        moving_circle(self.compiled_params(), t, position, velocity)
+
+    def compiled_params(self) -> tuple[float, ...]:
+        """The path's parameters as :func:`rehab_gym.compiled.interval.moving_circle`
+        takes them: ``(centre x, y, z, its rate x, y, z, radius, its rate, t0, omega)``."""
         c, r = self.center0, self.center_rate
-        params = (
+        return (
             float(c[0]), float(c[1]), float(c[2]), float(r[0]), float(r[1]), float(r[2]),
             float(self.radius0), float(self.radius_rate), float(self.t0), float(self.omega),
         )  # fmt: skip
-        moving_circle(params, t, position, velocity)
 
 
 @dataclass
