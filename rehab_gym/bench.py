@@ -314,11 +314,14 @@ def emg_filter(n: int, repeats: int) -> dict[str, Any]:
 PROFILE_PARTS = (
     ("env.step, all", "step", "rehab_gym/envs/session_env.py"),
     ("  session: CoupledSession.run_interval", "run_interval", "rehab_gym/session.py"),
-    ("    compiled loop: mj_step + patient controller", "run_ticks", "compiled/session_loop.py"),
-    ("    compiled: device IK, patient's ticks", "prepare_interval", "compiled/interval.py"),
-    ("    compiled: sampling the circle", "moving_circle", "compiled/interval.py"),
-    ("    armband: random draws", "draw", "rehab_gym/physiology/emg.py"),
-    ("    compiled: armband, filter, summary", "finish_interval", "compiled/interval.py"),
+    ("    Python: the draws and the call's arguments", "interval_job", "rehab_gym/session.py"),
+    ("      armband: random draws", "draw", "rehab_gym/physiology/emg.py"),
+    (
+        "    compiled, one call: path, loop (mj_step + patient), EMG, sums",
+        "run_interval",
+        "compiled/session_loop.py",
+    ),
+    ("    Python: the summary", "interval_summary", "rehab_gym/session.py"),
     ("  reward, observation, info", "_score", "rehab_gym/envs/session_env.py"),
 )
 

@@ -17,8 +17,10 @@ go to one compiled call (:func:`rehab_gym.compiled.session_loop.run_ticks`, MuJo
 physics step's state and sensors come back, and the logs and the armband's EMG follow
 from them. The same loop serves the tracking demo, the assessment spiral and the effort
 map. The environment calls :meth:`CoupledSession.run_interval`, which keeps no log and
-returns the stretch's :class:`~rehab_gym.interval.IntervalSummary`, compiled around the
-same loop (:mod:`rehab_gym.compiled.interval`) or, in the reference form, from the log.
+returns the stretch's :class:`~rehab_gym.interval.IntervalSummary`: compiled, its random
+draws made first and then the path, the same loop and the summary's sums in one call
+(:func:`rehab_gym.compiled.session_loop.run_interval`, which holds no GIL), or, in the
+reference form, from the log.
 
 Every random draw comes from the one generator handed in: the motor noise and the
 armband draw from streams spawned from it at each reset.
@@ -458,16 +460,20 @@ class CoupledSession:
         (:class:`~rehab_gym.interval.IntervalSummary`; ``box``: where the desired point
         counts as inside). This is what the environment calls for every decision.
 
-        Compiled, no log is kept: compiled calls (:mod:`rehab_gym.compiled.interval`)
-        sample the path, prepare it and the patient's ticks, run the loop and sum what
-        the summary needs (with ``faults``, :class:`~rehab_gym.faults.IntervalFaults` of the
-        interval's ticks, the armband's faults are applied: compiled only); a trajectory
-        with a
-        ``sample_into(t, position, velocity)`` method (the environment's
-        :class:`~rehab_gym.task.circle_command.MovingCircle`) is sampled compiled too. The
+        Compiled, no log is kept: :meth:`interval_job` makes the interval's random draws
+        and the arguments of one compiled call
+        (:func:`rehab_gym.compiled.session_loop.run_interval`), which samples the path,
+        prepares it and the patient's ticks, runs the loop and sums what the summary needs
+        (with ``faults``, :class:`~rehab_gym.faults.IntervalFaults` of the interval's
+        ticks, the armband's faults are applied: compiled only), and
+        :meth:`interval_summary` makes the summary of its sums. The call samples a
+        trajectory with ``compiled_params()`` (the environment's
+        :class:`~rehab_gym.task.circle_command.MovingCircle`) itself; any other is sampled
+        (``sample_into(t, position, velocity)``, or called) and prepared before it. The
         reference form runs :meth:`run` with a log and
         :meth:`~rehab_gym.interval.IntervalSummary.from_log`. A target out of reach
-        raises before anything runs, in both forms.
+        raises before MuJoCo's state is touched, in both forms (compiled, a
+        ``MovingCircle``'s after the interval's draws).
         """
         if faults is not None and self.armband is None:
             raise ValueError("sensor faults need a session with a patient")
@@ -486,13 +492,22 @@ class CoupledSession:
     def interval_job(
         self, trajectory: Trajectory, n_ticks: int, box: Box, faults: IntervalFaults | None = None
     ) -> IntervalJob:
-        """The compiled :meth:`run_interval` up to its one compiled call of the loop: the
-        path sampled and prepared (a target out of reach raises here, before anything
-        runs) and the interval's random draws made. Returns the call's arguments
-        (:func:`rehab_gym.compiled.session_loop.run_interval`), which touch only this
-        session's own data, so that the intervals of several sessions may run at the same
-        time (:mod:`rehab_gym.envs.vector`); :meth:`interval_summary` takes what the call
-        returns."""
+        """The compiled :meth:`run_interval` up to its one compiled call: a path of
+        Python's sampled and prepared (a target out of reach raises here), the
+        interval's random draws made, and the call's arguments
+        (:func:`rehab_gym.compiled.session_loop.run_interval`). The call touches only this
+        session's own data, so the intervals of several sessions may run at the same time
+        (:mod:`rehab_gym.envs.vector`); :meth:`interval_summary` takes what it returns.
+        The draws are made even when the call then stops early (a ``MovingCircle`` out of
+        reach, a diverging simulation): the streams are the session's own, spawned again
+        at every reset."""
+        if faults is not None and self.armband is None:
+            raise ValueError("sensor faults need a session with a patient")
+        if not self.compiled or n_ticks <= 0:
+            raise ValueError(
+                f"interval_job needs a compiled session and at least one tick, got "
+                f"compiled={self.compiled}, n_ticks={n_ticks} (run_interval runs those)"
+            )
         d, c, b = self.data, self.controller, self._buffers(n_ticks)
         n, t_start = b.steps, float(d.time)
         timing = (c.period, c.lead, c.delay, FD_STEP) if c is not None else _NO_TIMING

@@ -6,16 +6,16 @@
 Two measurements, on ``RehabCircle-v0`` sessions of 10 s under the fixed circle (the
 same as ``rehab-gym bench``'s batched figures), printed, never asserted:
 
-1. **The scheduling, A/B.** The batched env as it is (the calling thread runs the first
-   share of the sessions, a worker each other share) against the scheduling of the
-   release before (every interval handed to a pool of ``threads`` workers while the
-   calling thread waits), interleaved with one environment in each repetition, at
-   N = 2, 4 and 8. The earlier scheduling is rebuilt here, in a subclass; the package
-   no longer has it.
-2. **The parts of a step at N = 2**, medians over the steps of 3 sessions: planning,
-   each thread's interval (the compiled loop, and the Python and compiled calls before
-   and after it), the worker's start after the plan, the calling thread's wait for it,
-   and scoring. Beside them the same parts of one environment alone.
+1. **The scheduling, A/B.** The batched env as it is (the calling thread runs every
+   part that runs Python and the first share of the compiled calls, a worker each
+   other share's) against an earlier scheduling (every interval, Python and compiled,
+   handed to a pool of ``threads`` workers while the calling thread waits),
+   interleaved with one environment in each repetition, at N = 2, 4 and 8. The earlier
+   scheduling is rebuilt here, in a subclass; the package no longer has it.
+2. **The parts of a step at N = 2**, medians over the steps of 3 sessions: when each
+   part (planning the path, the interval before its compiled call, the call, the
+   interval after it, scoring) starts and ends, and on which thread. Beside them the
+   same parts of one environment alone.
 
 With ``--pool-only`` it runs the ``rehab-gym`` command that follows (``train ...``) with
 the earlier scheduling instead, for the training figure's comparison. Only in this
@@ -28,12 +28,11 @@ from __future__ import annotations
 import argparse
 import statistics
 import time
-from concurrent.futures import ThreadPoolExecutor, wait
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 import numpy as np
 
-import rehab_gym.session as session_module
 from rehab_gym.envs.rehab_circle_v0 import RehabCircleEnv
 from rehab_gym.envs.vector import RehabCircleVectorEnv
 
@@ -102,78 +101,69 @@ def scheduling(repeats: int) -> None:
 
 
 def parts() -> None:
+    """When each part of a step begins and ends, on which thread, relative to the step's
+    start (medians over 3 sessions): one environment alone, and the batch of 2."""
+    import threading
+
+    from rehab_gym.compiled import session_loop
+    from rehab_gym.envs.session_env import TherapySessionEnv
+
     clock = time.perf_counter
-    loops: dict[int, tuple[float, float]] = {}
-    inner = session_module.CoupledSession._run_compiled
+    events: list[tuple[str, bool, float, float]] = []  # part, on a worker, start, end
+    here = threading.get_ident()
+    hooked = {
+        "interval, before the compiled call": (TherapySessionEnv, "_start_interval"),
+        "interval, after it": (TherapySessionEnv, "_end_interval"),
+        "planning the path": (TherapySessionEnv, "_begin_step"),
+        "scoring": (TherapySessionEnv, "_finish_step"),
+        "the compiled call": (session_loop, "run_interval"),
+    }
+    saved = {name: getattr(owner, attr) for name, (owner, attr) in hooked.items()}
 
-    def timed_loop(self, *args, **kwargs):  # type: ignore[no-untyped-def]
-        t = clock()
-        out = inner(self, *args, **kwargs)
-        loops[id(self)] = (t, clock())
-        return out
+    def timed(name: str, inner: Any) -> Any:
+        def call(*args, **kwargs):  # type: ignore[no-untyped-def]
+            t = clock()
+            out = inner(*args, **kwargs)
+            events.append((name, threading.get_ident() != here, t, clock()))
+            return out
 
-    def interval(env: RehabCircleEnv, path: Any) -> tuple[Any, tuple[float, float]]:
-        t = clock()
-        out = env._simulate(path)
-        return out, (t, clock())
+        return call
 
-    session_module.CoupledSession._run_compiled = timed_loop  # type: ignore[method-assign]
-    try:
-        alone: list[dict[str, float]] = []
-        env = RehabCircleEnv(**KW)
-        for _ in range(3):
-            env.reset(seed=0)
-            for _ in range(STEPS - 1):
-                loops.clear()
-                t0 = clock()
-                path = env._begin_step(ACTION)
-                t1 = clock()
-                ran, (s0, s1) = interval(env, path)
-                t2 = clock()
-                env._finish_step(*ran)
-                t3 = clock()
-                a, b = loops[id(env.session)]
-                alone.append({"plan": t1 - t0, "before": a - s0, "loop": b - a,
-                              "after": s1 - b, "score": t3 - t2, "step": t3 - t0})  # fmt: skip
-        venv = RehabCircleVectorEnv(2, env_class=RehabCircleEnv, threads=2, **KW)
-        envs, pool = venv.envs, venv._executor()
-        actions = np.repeat(ACTION[None], 2, axis=0)
+    def table(run_step: Any, reset: Any) -> dict[str, float]:
         rows: list[dict[str, float]] = []
         for _ in range(3):
-            venv.reset(seed=0)
+            reset()
             for _ in range(STEPS - 1):
-                loops.clear()
+                events.clear()
                 t0 = clock()
-                for e, a in zip(envs, actions, strict=True):
-                    e._check_action(a)
-                paths = [e._begin_step(a) for e, a in zip(envs, actions, strict=True)]
-                t1 = clock()
-                worker = pool.submit(interval, envs[1], paths[1])
-                ran0, (m0, m1) = interval(envs[0], paths[0])
-                t2 = clock()
-                wait([worker])
-                t3 = clock()
-                ran1, (w0, w1) = worker.result()
-                for e, ran in zip(envs, (ran0, ran1), strict=True):
-                    e._finish_step(*ran)
-                t4 = clock()
-                (a0, b0), (a1, b1) = loops[id(envs[0].session)], loops[id(envs[1].session)]
-                rows.append({
-                    "plan (both)": t1 - t0, "worker's start after the plan": w0 - t1,
-                    "calling thread: before the loop": a0 - m0, "calling thread: loop": b0 - a0,
-                    "calling thread: after the loop": m1 - b0, "worker: before the loop": a1 - w0,
-                    "worker: loop": b1 - a1, "worker: after the loop": w1 - b1,
-                    "wait for the worker": t3 - t2, "score (both)": t4 - t3, "step": t4 - t0,
-                })  # fmt: skip
+                run_step()
+                row = {"step": clock() - t0}
+                seen: dict[str, int] = {}
+                for name, worker, t, end in events:
+                    key = f"{'worker' if worker else 'calling thread'}: {name}"
+                    seen[key] = seen.get(key, 0) + 1
+                    row[f"{key} #{seen[key]}: start"] = t - t0
+                    row[f"{key} #{seen[key]}: end"] = end - t0
+                rows.append(row)
+        keys = [k for k in rows[0] if all(k in r for r in rows)]
+        return {k: statistics.median(r[k] for r in rows) for k in keys}
+
+    for name, (owner, attr) in hooked.items():
+        setattr(owner, attr, timed(name, saved[name]))
+    try:
+        env = RehabCircleEnv(**KW)
+        alone = table(lambda: env.step(ACTION), lambda: env.reset(seed=0))
+        venv = RehabCircleVectorEnv(2, env_class=RehabCircleEnv, threads=2, **KW)
+        actions = np.repeat(ACTION[None], 2, axis=0)
+        batch = table(lambda: venv.step(actions), lambda: venv.reset(seed=0))
         venv.close()
     finally:
-        session_module.CoupledSession._run_compiled = inner  # type: ignore[method-assign]
-    print("one environment alone, median us:")
-    for k in alone[0]:
-        print(f"  {k:34s} {statistics.median(r[k] for r in alone) * 1e6:7.0f}")
-    print("N = 2 on 2 threads, median us:")
-    for k in rows[0]:
-        print(f"  {k:34s} {statistics.median(r[k] for r in rows) * 1e6:7.0f}")
+        for name, (owner, attr) in hooked.items():
+            setattr(owner, attr, saved[name])
+    for title, medians in (("one environment alone", alone), ("N = 2 on 2 threads", batch)):
+        print(f"{title}, median us from the step's start:")
+        for k, v in sorted(medians.items(), key=lambda kv: kv[1]):
+            print(f"  {k:62s} {v * 1e6:7.0f}")
 
 
 def main() -> int:

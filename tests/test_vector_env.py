@@ -48,10 +48,20 @@ def _same_infos(a: dict, b: dict, path: str = "") -> None:
 def test_make_vec_equals_gymnasiums_sync_vector_env_bit_for_bit(env_id, mode) -> None:
     """3 sessions on 2 threads against gymnasium's SyncVectorEnv of gym.make envs: every
     observation, reward, flag and info, through two autoresets."""
+    _compare_with_sync(env_id, mode, KW)
+
+
+def test_make_vec_with_sensor_faults_equals_gymnasiums_sync_vector_env_bit_for_bit() -> None:
+    """The same with the armband's faults on: each interval's faults are drawn from the
+    session's plan on the calling thread, before the compiled calls."""
+    _compare_with_sync("RehabCircle-v1", "NextStep", {**KW, "faults": "mild"})
+
+
+def _compare_with_sync(env_id: str, mode: str, kw: dict) -> None:
     batched = gym.make_vec(env_id, num_envs=3, vectorization_mode="vector_entry_point",
-                           autoreset_mode=mode, threads=2, **KW)  # fmt: skip
+                           autoreset_mode=mode, threads=2, **kw)  # fmt: skip
     sync = gym.make_vec(env_id, num_envs=3, vectorization_mode="sync",
-                        vector_kwargs={"autoreset_mode": AutoresetMode(mode)}, **KW)  # fmt: skip
+                        vector_kwargs={"autoreset_mode": AutoresetMode(mode)}, **kw)  # fmt: skip
     assert isinstance(batched.unwrapped, RehabCircleVectorEnv)
     assert batched.unwrapped.threads == 2
     assert batched.metadata["autoreset_mode"] == AutoresetMode(mode)
@@ -114,28 +124,38 @@ def test_threads_do_not_change_the_sessions() -> None:
         _same_infos(i, j)
 
 
-def _record_threads(venv: RehabCircleVectorEnv, monkeypatch, delay_s: float = 0.0) -> dict:
-    """Make each environment's ``_simulate`` note, once its interval has run, the thread
-    that ran it (after ``delay_s`` of sleep first)."""
+def _record_threads(
+    venv: RehabCircleVectorEnv, monkeypatch, delay_s: float = 0.0, fail: dict | None = None
+) -> dict:
+    """Make each environment's compiled call (``run_job`` of its interval's job) note,
+    once it has run, the thread that ran it (after ``delay_s`` of sleep first); ``fail``
+    maps an environment to the exception its call raises instead."""
     import threading
     import time
 
+    from rehab_gym.envs import session_env, vector
+
+    owner = {id(env.session._buffers(env.ticks_per_decision)): i for i, env in enumerate(venv.envs)}
     ran: dict[int, int] = {}
-    for i, env in enumerate(venv.envs):
+    inner = session_env.run_job  # the original (a test may record more than one batch)
 
-        def simulate(path, i=i, inner=env._simulate):  # type: ignore[no-untyped-def]
-            time.sleep(delay_s)
-            out = inner(path)
-            ran[i] = threading.get_ident()
-            return out
+    def run_job(job):  # type: ignore[no-untyped-def]
+        i = owner[id(job.buffers)]
+        if fail and i in fail:
+            raise fail[i]
+        time.sleep(delay_s)
+        out = inner(job)
+        ran[i] = threading.get_ident()
+        return out
 
-        monkeypatch.setattr(env, "_simulate", simulate)
+    monkeypatch.setattr(vector, "run_job", run_job)
     return ran
 
 
 def test_the_calling_thread_runs_the_first_share_and_one_worker_the_rest(monkeypatch) -> None:
     """4 environments on 2 threads: 0 and 1 on the thread that steps, 2 and 3 together on
-    one other; 1 thread: all on the calling thread; 5 on 3 threads: shares of 1, 2, 2."""
+    a worker; 1 thread: all on the calling thread; 5 on 3 threads: shares of 1, 2, 2, the
+    first on the calling thread."""
     import threading
 
     for n, threads, shares in ((4, 2, [0, 0, 1, 1]), (4, 1, [0] * 4), (5, 3, [0, 1, 1, 2, 2])):
@@ -145,8 +165,8 @@ def test_the_calling_thread_runs_the_first_share_and_one_worker_the_rest(monkeyp
         venv.step(np.zeros((n, 3), np.float32))
         here = threading.get_ident()
         assert [ran[i] != here for i in range(n)] == [s > 0 for s in shares]
-        for i in range(n):  # the same share on the same thread, another share on another
-            assert [ran[j] == ran[i] for j in range(n)] == [s == shares[i] for s in shares]
+        for i in range(n):  # a share on one thread (a worker may take two shares in turn)
+            assert all(ran[j] == ran[i] for j in range(n) if shares[j] == shares[i])
         venv.close()
 
 
@@ -155,30 +175,36 @@ def test_an_error_in_the_calling_threads_share_waits_for_the_others(monkeypatch)
     step still waits for the worker's share before the error reaches the caller."""
     venv = RehabCircleVectorEnv(2, env_class=RehabCircleV1Env, threads=2, **KW)
     venv.reset(seed=0)
-    ran = _record_threads(venv, monkeypatch, delay_s=0.3)
-
-    def broken(path):  # type: ignore[no-untyped-def]
-        raise KeyboardInterrupt
-
-    monkeypatch.setattr(venv.envs[0], "_simulate", broken)
+    ran = _record_threads(venv, monkeypatch, delay_s=0.3, fail={0: KeyboardInterrupt()})
     with pytest.raises(KeyboardInterrupt):
         venv.step(np.zeros((2, 3), np.float32))
     assert 1 in ran  # the worker's environment had finished its interval
     venv.close()
 
 
+class _Interrupt(BaseException):
+    """What reaches the caller from a compiled call: ``run_job`` returns an ``Exception``
+    for the environment to end its session on, but passes anything else on."""
+
+
 def test_an_error_in_a_workers_share_reaches_the_caller_after_every_share(monkeypatch) -> None:
     venv = RehabCircleVectorEnv(2, env_class=RehabCircleV1Env, threads=2, **KW)
     venv.reset(seed=0)
-    ran = _record_threads(venv, monkeypatch, delay_s=0.3)
-
-    def broken(path):  # type: ignore[no-untyped-def]
-        raise RuntimeError("the worker's share failed")
-
-    monkeypatch.setattr(venv.envs[1], "_simulate", broken)
-    with pytest.raises(RuntimeError, match="worker's share"):
+    ran = _record_threads(
+        venv, monkeypatch, delay_s=0.3, fail={1: _Interrupt("the worker's share failed")}
+    )
+    with pytest.raises(_Interrupt, match="worker's share"):
         venv.step(np.zeros((2, 3), np.float32))
     assert 0 in ran  # the calling thread's environment had finished its interval
+    venv.close()
+
+
+def test_stepping_one_environment_twice_in_a_step_is_refused() -> None:
+    venv = RehabCircleVectorEnv(2, env_class=RehabCircleV1Env, threads=1, **KW)
+    venv.reset(seed=0)
+    with pytest.raises(ValueError, match=r"which must not name an environment twice, got \[1, 1\]"):
+        venv.step_each(np.zeros((2, 3), np.float32), which=[1, 1])
+    assert [e.session.time for e in venv.envs] == [0.0, 0.0]
     venv.close()
 
 
@@ -251,6 +277,43 @@ def test_a_diverging_session_on_a_thread_ends_alone_and_is_charged() -> None:
     obs, reward, *_ = venv.step(a)  # next-step autoreset of the failed one
     assert reward[1] == 0.0 and venv.envs[1].session.time == 0.0
     assert venv.envs[0].session.time == pytest.approx(0.3)
+
+
+def test_an_error_of_one_compiled_interval_ends_that_session_alone_as_a_single_envs(
+    monkeypatch,
+) -> None:
+    """The compiled call of one environment's interval raises (as numba's arithmetic may)
+    while the others run on another thread: that environment's session fails with the
+    reason the same environment made with ``gym.make`` gives, and the others go on."""
+    from rehab_gym.compiled import session_loop
+
+    inner = session_loop.run_interval
+    failing: list = []  # the ``initial`` array of the interval whose call raises
+
+    def raise_for_one(*args):  # type: ignore[no-untyped-def]
+        if failing and args[1] is failing[0]:
+            raise ZeroDivisionError("division by zero")
+        return inner(*args)
+
+    monkeypatch.setattr(session_loop, "run_interval", raise_for_one)
+    reason = "simulation failed: ZeroDivisionError: division by zero"
+    venv = RehabCircleVectorEnv(3, env_class=RehabCircleV1Env, threads=2, **KW)
+    venv.reset(seed=0)
+    a = np.zeros((3, 3), np.float32)
+    venv.step(a)
+    failing.append(venv.envs[1].session._buffers(venv.envs[1].ticks_per_decision).initial)
+    _, reward, _, truncated, info = venv.step(a)
+    assert list(truncated) == [False, True, False]
+    assert info["truncation_reason"][1] == reason and list(info["failed"]) == [False, True, False]
+    assert venv.envs[0].session.time == venv.envs[2].session.time == pytest.approx(0.2)
+    single = gym.make("RehabCircle-v1", **KW)
+    single.reset(seed=1)  # the batch's second environment
+    single.step(a[0])
+    env = single.unwrapped
+    failing[0] = env.session._buffers(env.ticks_per_decision).initial
+    _, r, _, cut, one = single.step(a[0])
+    assert cut and one["truncation_reason"] == reason and r == reward[1]
+    venv.close()
 
 
 def test_a_copy_continues_as_the_original_would() -> None:

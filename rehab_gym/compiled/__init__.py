@@ -4,10 +4,12 @@ Each compiled function has a readable reference in the package, and the tests co
 the two: :mod:`~rehab_gym.compiled.static_optimization` solves the problems of
 :mod:`rehab_gym.physiology.static_optimization`, :mod:`~rehab_gym.compiled.session_loop`
 runs the blocks of :meth:`rehab_gym.session.CoupledSession.run` (device servos, patient
-controller and MuJoCo's ``mj_step``) in one call, and
+controller and MuJoCo's ``mj_step``) in one call,
 :mod:`~rehab_gym.compiled.interval` does the rest of a decision for
 :meth:`rehab_gym.session.CoupledSession.run_interval` (the desired path, the patient's
-ticks, the armband, the filter and the summary). :mod:`~rehab_gym.compiled.mujoco_c`
+ticks, the armband, the filter and the summary), and
+:func:`~rehab_gym.compiled.session_loop.run_interval` runs a whole decision, those parts
+and the loop, in one call. :mod:`~rehab_gym.compiled.mujoco_c`
 lets compiled code call MuJoCo's C functions on the models and data of the Python
 bindings. numba caches the machine code on disk, so only the first use on a machine
 compiles (about 25 s); :mod:`~rehab_gym.compiled.cache` drops a module's cache when a

@@ -24,9 +24,11 @@ prepared ticks, and the stretch's summary.
    steps outside the box, saturated steps, the peak tip force, N_EMG, the filtered
    channels, the squared activations).
 
-The random draws (motor noise, the armband's carriers and sensor noise) stay in Python,
-between the calls, in the reference form's order. A division by zero (a target exactly
-at full stretch) gives infinities as in NumPy, not an exception.
+:func:`plan_interval` is steps 1 and 2 in one call, and
+:func:`rehab_gym.compiled.session_loop.run_interval` runs it, the loop and step 4 in one
+call. The random draws (motor noise, the armband's carriers and sensor noise) are made
+in Python before that call, in the reference form's order. A division by zero (a target
+exactly at full stretch) gives infinities as in NumPy, not an exception.
 """
 
 from __future__ import annotations

@@ -11,6 +11,10 @@ servos' torque limits are shifted by the gravity torque every
 :data:`rehab_gym.session.LIMIT_UPDATE_TICKS` ticks. The state and the sensors after
 every step are written out as :mod:`mujoco.rollout` would return them. The tests check
 that both forms give the same session.
+
+:func:`run_interval` is an environment's decision interval in one call: the path planned
+(:mod:`rehab_gym.compiled.interval`), :func:`run_ticks`, and the summary's sums, so that
+the whole interval runs without Python's GIL.
 """
 
 from __future__ import annotations

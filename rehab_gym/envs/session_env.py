@@ -92,10 +92,11 @@ def _scaled_observation(  # type: ignore[no-untyped-def]
     return out
 
 
-def run_job(job: IntervalJob) -> tuple[int, bool] | Exception:
+def run_job(job: IntervalJob) -> tuple[int, bool, int, int] | Exception:
     """The compiled call of an interval's ``job``
-    (:func:`rehab_gym.compiled.session_loop.run_interval`, which holds no GIL): its status
-    and finiteness, or the exception it raised, returned rather than raised."""
+    (:func:`rehab_gym.compiled.session_loop.run_interval`, which holds no GIL but for
+    the typing of its arguments): what it returns (status, finiteness and the plan's
+    reach), or the exception it raised, returned rather than raised."""
     try:
         return session_loop.run_interval(*job.args)  # type: ignore[no-any-return]
     except Exception as exc:
@@ -302,8 +303,8 @@ class TherapySessionEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         return self._finish_step(summary, reason)
 
     # A step in three parts, so that a batch of environments
-    # (:class:`rehab_gym.envs.vector.RehabCircleVectorEnv`) runs the middle one, the
-    # compiled interval, on threads; run in this order they are ``step`` itself.
+    # (:class:`rehab_gym.envs.vector.RehabCircleVectorEnv`) can run the middle one's
+    # compiled call on threads; run in this order they are ``step`` itself.
     def _begin_step(self, action: NDArray[np.floating]) -> Any:
         """Check ``action`` and plan the interval's path from the session's time."""
         a = self._check_action(action)
@@ -345,8 +346,8 @@ class TherapySessionEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self._interval_faults = faults
         return faults
 
-    # ``_simulate`` in three parts, so that a batch runs the compiled middle of every
-    # environment's interval at the same time
+    # ``_simulate`` in three parts (the middle one :func:`run_job`), so that a batch runs
+    # the compiled middle of every environment's interval at the same time
     # (:class:`rehab_gym.envs.vector.RehabCircleVectorEnv`); each part touches only this
     # environment's own session, and in this order they give what ``_simulate`` gives.
     def _start_interval(
@@ -366,7 +367,7 @@ class TherapySessionEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             return None, (IntervalSummary.empty(), _failed(exc))
 
     def _end_interval(
-        self, job: IntervalJob, ran: tuple[int, bool] | Exception
+        self, job: IntervalJob, ran: tuple[int, bool, int, int] | Exception
     ) -> tuple[IntervalSummary, str | None]:
         """:meth:`_simulate`'s return, from what :func:`run_job` of ``job`` returned."""
         assert self.session is not None

@@ -3,15 +3,16 @@
 ``gym.make_vec("RehabCircle-v1", num_envs=N, vectorization_mode="vector_entry_point")``
 (and the same for v0) builds a :class:`RehabCircleVectorEnv`: ``N`` environments in one
 process, each with its own patients' scenes (its own ``MjModel``/``MjData``) and its
-own generator. A step does, for every environment, what its ``step`` does, in three
-parts: checking the action and planning the interval's path (Python), the decision
-interval itself (the compiled session loop, which releases Python's GIL, so the
-environments' intervals run at the same time on ``threads`` threads), and scoring it
-(Python). No subprocesses, no pickling, no pipes.
+own generator. A step does, for every environment, what its ``step`` does, in parts:
+checking the action and planning the interval's path, and the interval's random draws
+(Python, on the calling thread); the decision interval itself (one compiled call,
+which holds no GIL but while numba reads its arguments, so the environments'
+intervals run at the same time on ``threads`` threads); then the interval's summary and
+its score (Python, on the calling thread). No subprocesses, no pickling, no pipes.
 
 The same seeds give the same sessions as ``N`` single environments made with
-``gym.make`` (bit for bit: the parts are ``step``'s own and each environment draws only
-from its own generator, whichever thread runs it). Seeding and autoreset follow
+``gym.make`` (bit for bit: the parts are ``step``'s own, and each environment draws only
+from its own generator). Seeding and autoreset follow
 Gymnasium 1.x's vector conventions, as :class:`gymnasium.vector.SyncVectorEnv` does:
 ``reset(seed=s)`` seeds environment ``i`` with ``s + i``; ``autoreset_mode`` is
 ``NextStep`` (default: the step after an episode's end resets that environment and
@@ -200,6 +201,8 @@ class RehabCircleVectorEnv(gym.vector.VectorEnv):  # type: ignore[misc]
         ``actions[k]``: each one's ``step`` returns, in order, with the time limit
         applied. No autoreset. Every action is checked before any environment moves."""
         idx = list(range(self.num_envs)) if which is None else list(which)
+        if len(set(idx)) != len(idx):  # one session's interval would be prepared twice
+            raise ValueError(f"which must not name an environment twice, got {idx}")
         actions = np.asarray(actions)
         if actions.shape[0] != len(idx):
             raise ValueError(
@@ -224,11 +227,12 @@ class RehabCircleVectorEnv(gym.vector.VectorEnv):  # type: ignore[misc]
         ``_simulate``, in its three parts). The calling thread does every part that runs
         Python, first and last (each environment's :meth:`~TherapySessionEnv._start_interval`,
         then its :meth:`~TherapySessionEnv._end_interval`); in between, the compiled calls,
-        which hold no GIL, run in :attr:`threads` contiguous shares, the first on the
-        calling thread and each other on a worker of the pool. A worker so runs no Python
-        to speak of and never waits for the GIL while the calling thread runs its share
-        (measured faster than each thread preparing and scoring its own share, when the
-        threads' Python waits for the GIL in turn)."""
+        which hold no GIL once numba has read their arguments, run in :attr:`threads`
+        contiguous shares, the first on the calling thread and each other on a worker of
+        the pool. A worker so runs hardly any Python and seldom waits for the GIL while
+        the calling thread runs its share. (Finishing the calling thread's share while the
+        workers still run gave the same rate as this, in an interleaved A/B: README,
+        *Performance*.)"""
         started = [env._start_interval(path) for env, path in zip(envs, paths, strict=True)]
         which = [k for k, (job, _) in enumerate(started) if job is not None]
         jobs = [started[k][0] for k in which]

@@ -54,7 +54,8 @@ class MovingCircle:
 
     def sample_into(self, t: Array, position: Array, velocity: Array) -> None:
         """Position and velocity rows at the times ``t`` (n,) into (n, 3) arrays: the
-        same path as :meth:`__call__`, compiled (the session's compiled interval uses it)."""
+        same path as :meth:`__call__`, compiled (the session's compiled interval samples
+        it the same way, from :meth:`compiled_params`)."""
         from rehab_gym.compiled.interval import moving_circle  # numba: only when used
 
         moving_circle(self.compiled_params(), t, position, velocity)
