@@ -228,6 +228,20 @@ def test_an_unreachable_device_target_draws_no_random_numbers() -> None:
     assert _streams(s) == streams
 
 
+def test_a_circle_out_of_reach_is_found_in_the_compiled_call_after_the_draws() -> None:
+    """A ``MovingCircle`` is planned inside the interval's one compiled call, so the
+    interval's draws are made before its reach is known: the streams move (they are the
+    session's own, spawned again at every reset), MuJoCo's state does not, and the error
+    is the reference's."""
+    s = _started_session(True)
+    streams, t, qpos = _streams(s), s.time, s.data.qpos.copy()
+    far = MovingCircle((0.0, 0.0, 0.03), (3.0, 0.0, 0.0), 0.05, 0.0, s.time, 10.0)
+    with pytest.raises(UnreachableError, match="out of the device's reach"):
+        s.run_interval(far, 20, BOX)
+    assert s.time == t and np.array_equal(s.data.qpos, qpos)
+    assert _streams(s) != streams
+
+
 def test_a_diverging_control_is_reported_alike_in_both_forms() -> None:
     """A desired velocity of 1e13 m/s from 72 ms on: MuJoCo refuses the servos' control;
     both forms raise UnstableSimulation naming the same time."""
