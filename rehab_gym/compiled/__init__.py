@@ -12,6 +12,6 @@ ticks, the armband, the filter and the summary), and
 and the loop, in one call. :mod:`~rehab_gym.compiled.mujoco_c`
 lets compiled code call MuJoCo's C functions on the models and data of the Python
 bindings. numba caches the machine code on disk, so only the first use on a machine
-compiles (30 to 40 s on a 2-core machine); :mod:`~rehab_gym.compiled.cache` drops a module's cache when a
-file it compiles in changes.
+compiles (30 to 40 s on a 2-core machine); :mod:`~rehab_gym.compiled.cache` drops a
+module's cache when a file it compiles in changes.
 """
