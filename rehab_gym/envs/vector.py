@@ -247,7 +247,7 @@ class RehabCircleVectorEnv(gym.vector.VectorEnv):  # type: ignore[misc]
         :attr:`threads` contiguous shares (the first on the calling thread)."""
         shares = min(self.threads, len(jobs))
         if shares <= 1:
-            return [run_job(job) for job in jobs]
+            return _run_all(jobs)
         ends = [len(jobs) * (k + 1) // shares for k in range(shares)]
         starts = [0, *ends[:-1]]
         pool = self._executor()
