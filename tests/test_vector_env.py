@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 import rehab_gym  # noqa: F401  (registers the environments)
+from rehab_gym.compiled import handover
 from rehab_gym.envs.rehab_circle_v0 import RehabCircleEnv
 from rehab_gym.envs.rehab_circle_v1 import RehabCircleV1Env
 from rehab_gym.envs.vector import RehabCircleVectorEnv
@@ -124,31 +125,46 @@ def test_threads_do_not_change_the_sessions() -> None:
         _same_infos(i, j)
 
 
+_POST_AND_RUN = handover.post_and_run  # the original (a test may record more than one batch)
+
+
 def _record_threads(
     venv: RehabCircleVectorEnv, monkeypatch, delay_s: float = 0.0, fail: dict | None = None
 ) -> dict:
-    """Make each environment's compiled call (``run_job`` of its interval's job) note,
-    once it has run, the thread that ran it (after ``delay_s`` of sleep first); ``fail``
-    maps an environment to the exception its call raises instead."""
+    """Make each environment's compiled call note, once it has run, the thread that ran
+    it (after ``delay_s`` of sleep first); ``fail`` maps an environment to the exception
+    its call raises instead. The calls are ``run_job`` of an interval's job, and the
+    calling thread's first, which posts the workers' shares
+    (:func:`rehab_gym.compiled.handover.post_and_run`, which takes the job's arguments)."""
     import threading
     import time
 
     from rehab_gym.envs import session_env, vector
 
-    owner = {id(env.session._buffers(env.ticks_per_decision)): i for i, env in enumerate(venv.envs)}
+    owner = {
+        id(env.session._buffers(env.ticks_per_decision).initial): i
+        for i, env in enumerate(venv.envs)
+    }
     ran: dict[int, int] = {}
-    inner = session_env.run_job  # the original (a test may record more than one batch)
+    inner_job, inner_post = session_env.run_job, _POST_AND_RUN  # the originals
 
-    def run_job(job):  # type: ignore[no-untyped-def]
-        i = owner[id(job.buffers)]
+    def noted(args, call):  # type: ignore[no-untyped-def]
+        i = owner[id(args[1])]  # run_interval's ``initial``
         if fail and i in fail:
             raise fail[i]
         time.sleep(delay_s)
-        out = inner(job)
+        out = call()
         ran[i] = threading.get_ident()
         return out
 
+    def run_job(job):  # type: ignore[no-untyped-def]
+        return noted(job.args, lambda: inner_job(job))
+
+    def post_and_run(flags, value, *args):  # type: ignore[no-untyped-def]
+        return noted(args, lambda: inner_post(flags, value, *args))
+
     monkeypatch.setattr(vector, "run_job", run_job)
+    monkeypatch.setattr(vector.handover, "post_and_run", post_and_run)
     return ran
 
 

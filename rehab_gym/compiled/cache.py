@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 
 #: the line a first use prints while numba compiles (on stderr, once per process)
-COMPILING_MESSAGE = "rehab_gym: compiling the simulator for this machine, about 20 s, once"
+COMPILING_MESSAGE = "rehab_gym: compiling the simulator for this machine, up to a minute, once"
 _announced = False
 
 

@@ -28,7 +28,8 @@ stable-baselines3 drives it through :class:`rehab_gym.agents.vec_env.BatchedVecE
 from __future__ import annotations
 
 import os
-from concurrent.futures import Future, ThreadPoolExecutor, wait
+import sys
+import threading
 from typing import Any
 
 import gymnasium as gym
@@ -36,6 +37,7 @@ import numpy as np
 from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
+from rehab_gym.compiled import handover
 from rehab_gym.envs.session_env import TherapySessionEnv, run_job
 
 try:  # gymnasium >= 1.1
@@ -173,18 +175,12 @@ class RehabCircleVectorEnv(gym.vector.VectorEnv):  # type: ignore[misc]
         self.single_action_space = first.action_space
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)
-        self._pool: ThreadPoolExecutor | None = None
+        self._workers: _Workers | None = None
         self._observations = np.zeros((num_envs, *first.observation_space.shape), np.float32)
         self._elapsed = np.zeros(num_envs, np.int64)
         self._autoreset = np.zeros(num_envs, np.bool_)
 
     # -- the batch, environment by environment ---------------------------------------
-    def _executor(self) -> ThreadPoolExecutor:
-        if self._pool is None:
-            # the calling thread runs one share itself
-            self._pool = ThreadPoolExecutor(self.threads - 1, thread_name_prefix="rehab_gym")
-        return self._pool
-
     def reset_one(
         self, i: int, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[NDArray[np.float32], dict[str, Any]]:
@@ -244,23 +240,18 @@ class RehabCircleVectorEnv(gym.vector.VectorEnv):  # type: ignore[misc]
 
     def _run_jobs(self, jobs: list[Any]) -> list[Any]:
         """:func:`~rehab_gym.envs.session_env.run_job` of each of ``jobs``, in order, in
-        :attr:`threads` contiguous shares (the first on the calling thread)."""
+        :attr:`threads` contiguous shares (the first on the calling thread, each other on
+        a worker of :class:`_Workers`)."""
         shares = min(self.threads, len(jobs))
         if shares <= 1:
             return _run_all(jobs)
         ends = [len(jobs) * (k + 1) // shares for k in range(shares)]
         starts = [0, *ends[:-1]]
-        pool = self._executor()
-        others: list[Future[list[Any]]] = []
-        try:
-            for a, b in zip(starts[1:], ends[1:], strict=True):
-                others.append(pool.submit(_run_all, jobs[a:b]))
-            ran = _run_all(jobs[: ends[0]])
-        finally:  # no environment is left mid-interval, whatever happened here
-            wait(others)
-        for share in others:
-            ran.extend(share.result())
-        return ran
+        if self._workers is None:
+            self._workers = _Workers(self.threads - 1)
+        return self._workers.run(
+            jobs[: ends[0]], [jobs[a:b] for a, b in zip(starts[1:], ends[1:], strict=True)]
+        )
 
     # -- gymnasium's vector API -------------------------------------------------------
     def reset(
@@ -365,19 +356,156 @@ class RehabCircleVectorEnv(gym.vector.VectorEnv):  # type: ignore[misc]
 
     def close_extras(self, **kwargs: Any) -> None:
         # also runs from __del__ of a batch whose __init__ refused its arguments
-        pool = getattr(self, "_pool", None)
-        if pool is not None:
-            pool.shutdown()
-            self._pool = None
+        workers = getattr(self, "_workers", None)
+        if workers is not None:
+            workers.stop()
+            self._workers = None
         for env in getattr(self, "envs", []):
             env.close()
 
     def __getstate__(self) -> dict[str, Any]:
-        """Copies and pickles continue as the original would; the thread pool is
-        started again when needed."""
+        """Copies and pickles continue as the original would; the workers are started
+        again when needed."""
         state = self.__dict__.copy()
-        state["_pool"] = None
+        state["_workers"] = None
         return state
+
+
+#: how many turns (about 0.5 µs each here) a waiting thread spins before it sleeps: a few
+#: milliseconds, longer than a policy's forward pass between two steps, shorter than
+#: anything a user would notice on a core that is otherwise idle
+SPIN_TURNS = 10_000
+
+
+class _Workers:
+    """``n`` worker threads, each running its share of a step's compiled calls.
+
+    A worker waits for its share spinning without the GIL
+    (:func:`~rehab_gym.compiled.handover.wait_change`, yielding the core at every turn)
+    and sleeps on a condition once it has spun :data:`SPIN_TURNS` turns in vain; the
+    thread that steps waits for the workers' results the same way. ``go[k]`` and
+    ``done[k]`` hold the number of the step worker ``k`` was last given and last
+    finished (``-1`` in ``go``: stop). The threads hold no reference to the batch, so
+    that a batch nobody closed is still collected (and its ``close`` stops them)."""
+
+    def __init__(self, n: int) -> None:
+        self.go = np.zeros(n, np.int64)
+        self.done = np.zeros(n, np.int64)
+        self.step = 0
+        self.shares: list[list[Any]] = [[] for _ in range(n)]
+        self.results: list[list[Any] | BaseException] = [[] for _ in range(n)]
+        self.cond = threading.Condition()
+        self.asleep = [False] * n
+        self.caller_asleep = False
+        self.threads = [
+            threading.Thread(target=_serve, args=(self, k), name=f"rehab_gym-{k + 1}", daemon=True)
+            for k in range(n)
+        ]
+        for thread in self.threads:
+            thread.start()
+
+    def run(self, own: list[Any], shares: list[list[Any]]) -> list[Any]:
+        """``run_job`` of each of ``own`` on the calling thread and of each of
+        ``shares[k]`` on worker ``k``: every result, in order. No share is left
+        running when this returns or raises; a worker's ``BaseException`` is raised
+        here once every share is done."""
+        self.step += 1
+        step = self.step
+        for k in range(len(self.threads)):
+            self.shares[k] = shares[k] if k < len(shares) else []
+        posted = False
+        if any(self.asleep):  # wake the sleepers now: they need the GIL, then the core
+            self._post(step)
+            posted = True
+        ran: list[Any] = []
+        try:
+            for job in own:
+                if posted:
+                    ran.append(run_job(job))
+                    continue
+                # the first call posts the shares once it has let go of the GIL, so
+                # the workers find it free
+                try:
+                    ran.append(handover.post_and_run(self.go, step, *job.args))
+                except Exception as exc:  # as run_job returns it
+                    ran.append(exc)
+                finally:
+                    posted = True
+                    if self.go[0] != step:  # the call failed before it posted
+                        self._post(step)
+                    else:
+                        self._wake_sleepers()  # one may have fallen asleep just before
+        finally:
+            if not posted:
+                self._post(step)
+            self._wait(step)
+        for k in range(len(shares)):
+            result = self.results[k]
+            if isinstance(result, BaseException):
+                raise result
+            ran.extend(result)
+        return ran
+
+    def _post(self, step: int) -> None:
+        self.go[:] = step
+        self._wake_sleepers()
+
+    def _wake_sleepers(self) -> None:
+        if any(self.asleep):
+            with self.cond:
+                self.cond.notify_all()
+
+    def _wait(self, step: int) -> None:
+        """Until every worker has finished ``step``."""
+        for k, thread in enumerate(self.threads):
+            if handover.wait_change(self.done, k, step - 1, SPIN_TURNS):
+                continue
+            with self.cond:
+                self.caller_asleep = True
+                try:
+                    while self.done[k] != step:
+                        if not thread.is_alive():  # it cannot be: _serve catches all
+                            raise RuntimeError(f"the batch's worker {thread.name} stopped")
+                        self.cond.wait(0.1)
+                finally:
+                    self.caller_asleep = False
+
+    def stop(self) -> None:
+        """Stop the threads (after their current share). At the interpreter's exit it
+        does not wait for them: daemon threads may then never end."""
+        with self.cond:
+            self.go[:] = -1
+            self.cond.notify_all()
+        if sys.is_finalizing():
+            return
+        for thread in self.threads:
+            if thread is not threading.current_thread():
+                thread.join()
+
+
+def _serve(workers: _Workers, k: int) -> None:
+    """Worker ``k``'s loop: wait for a step, run its share, note it done."""
+    seen = 0
+    while True:
+        if not handover.wait_change(workers.go, k, seen, SPIN_TURNS):
+            with workers.cond:
+                workers.asleep[k] = True
+                while workers.go[k] == seen:
+                    workers.cond.wait()
+                workers.asleep[k] = False
+        step = int(workers.go[k])
+        if step < 0:
+            return
+        seen = step
+        try:
+            workers.results[k] = _run_all(workers.shares[k])
+        except BaseException as exc:  # raised on the calling thread, after every share
+            workers.results[k] = exc
+        workers.shares[k] = []
+        workers.done[k] = step
+        if workers.caller_asleep:
+            with workers.cond:
+                workers.cond.notify_all()
 
 
 def _run_all(jobs: list[Any]) -> list[Any]:
