@@ -215,6 +215,82 @@ def test_an_error_in_a_workers_share_reaches_the_caller_after_every_share(monkey
     venv.close()
 
 
+def _step_within(venv: RehabCircleVectorEnv, actions: np.ndarray, timeout_s: float = 30.0):
+    """``venv.step(actions)`` on a thread of its own: its returns, or a failure if it has
+    not returned within ``timeout_s`` (a lost hand-over would otherwise hang the test)."""
+    import threading
+
+    out: list = []
+    thread = threading.Thread(target=lambda: out.append(venv.step(actions)), daemon=True)
+    thread.start()
+    thread.join(timeout_s)
+    assert out, f"the step did not return within {timeout_s} s"
+    return out[0]
+
+
+def test_workers_that_fell_asleep_wake_for_the_next_step() -> None:
+    """Between two steps the workers spin, then sleep; a step after they sleep still
+    hands them their shares, and the sessions are those of one thread."""
+    import time
+
+    runs = []
+    for threads in (1, 2):
+        venv = RehabCircleVectorEnv(3, env_class=RehabCircleV1Env, threads=threads, **KW)
+        obs, _ = venv.reset(seed=5)
+        out = [obs]
+        for k, a in enumerate(_actions(venv.action_space, 4, seed=2)):
+            if threads > 1 and k > 0:
+                deadline = time.monotonic() + 10.0
+                while not all(venv._workers.asleep) and time.monotonic() < deadline:
+                    time.sleep(0.01)
+                assert all(venv._workers.asleep)  # the hand-over finds them asleep
+            obs, reward, *_ = _step_within(venv, a)
+            out.append(np.concatenate([obs.ravel(), reward]))
+        runs.append(out)
+        venv.close()
+    for x, y in zip(*runs, strict=True):
+        assert np.array_equal(x, y)
+
+
+def test_a_first_call_that_fails_before_posting_still_hands_over_the_shares(
+    monkeypatch,
+) -> None:
+    """The calling thread's first compiled call posts the workers' shares; if it raises
+    before it could (as a call with arguments numba cannot type would), the shares are
+    posted anyway: the step returns, that session fails alone, the others go on."""
+    def refuse(flags, value, *args):  # type: ignore[no-untyped-def]
+        raise TypeError("no matching definition")
+
+    monkeypatch.setattr(handover, "post_and_run", refuse)
+    venv = RehabCircleVectorEnv(2, env_class=RehabCircleV1Env, threads=2, **KW)
+    venv.reset(seed=0)
+    _, _, _, truncated, info = _step_within(venv, np.zeros((2, 3), np.float32))
+    assert list(truncated) == [True, False]
+    assert info["truncation_reason"][0] == "simulation failed: TypeError: no matching definition"
+    assert venv.envs[1].session.time == pytest.approx(0.1)
+    venv.close()
+
+
+def test_closing_or_dropping_a_batch_stops_its_threads() -> None:
+    import gc
+
+    threads = []
+    for close in (True, False):
+        venv = RehabCircleVectorEnv(2, env_class=RehabCircleV1Env, threads=2, **KW)
+        venv.reset(seed=0)
+        venv.step(np.zeros((2, 3), np.float32))
+        (thread,) = venv._workers.threads
+        assert thread.is_alive()
+        if close:
+            venv.close()
+        else:
+            del venv
+            gc.collect()
+        thread.join(10.0)
+        threads.append(thread.is_alive())
+    assert threads == [False, False]
+
+
 def test_stepping_one_environment_twice_in_a_step_is_refused() -> None:
     venv = RehabCircleVectorEnv(2, env_class=RehabCircleV1Env, threads=1, **KW)
     venv.reset(seed=0)

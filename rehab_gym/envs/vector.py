@@ -30,6 +30,7 @@ from __future__ import annotations
 import os
 import sys
 import threading
+import weakref
 from typing import Any
 
 import gymnasium as gym
@@ -249,6 +250,7 @@ class RehabCircleVectorEnv(gym.vector.VectorEnv):  # type: ignore[misc]
         starts = [0, *ends[:-1]]
         if self._workers is None:
             self._workers = _Workers(self.threads - 1)
+            weakref.finalize(self, self._workers.stop)  # a batch nobody closed
         return self._workers.run(
             jobs[: ends[0]], [jobs[a:b] for a, b in zip(starts[1:], ends[1:], strict=True)]
         )
@@ -385,8 +387,8 @@ class _Workers:
     and sleeps on a condition once it has spun :data:`SPIN_TURNS` turns in vain; the
     thread that steps waits for the workers' results the same way. ``go[k]`` and
     ``done[k]`` hold the number of the step worker ``k`` was last given and last
-    finished (``-1`` in ``go``: stop). The threads hold no reference to the batch, so
-    that a batch nobody closed is still collected (and its ``close`` stops them)."""
+    finished (``-1`` in ``go``: stop). The threads hold no reference to the batch:
+    its ``close`` stops them, and so does its collection when nobody closed it."""
 
     def __init__(self, n: int) -> None:
         self.go = np.zeros(n, np.int64)
@@ -440,7 +442,7 @@ class _Workers:
                 self._post(step)
             self._wait(step)
         for k in range(len(shares)):
-            result = self.results[k]
+            result, self.results[k] = self.results[k], []
             if isinstance(result, BaseException):
                 raise result
             ran.extend(result)
