@@ -2,23 +2,29 @@
 
     .venv/bin/python scripts/bench_batch_schedule.py [--repeats 7]
     .venv/bin/python scripts/bench_batch_schedule.py --pool-only train --config C ...
+    .venv/bin/python scripts/bench_batch_schedule.py --pooled-shares train --config C ...
 
 Two measurements, on ``RehabCircle-v0`` sessions of 10 s under the fixed circle (the
 same as ``rehab-gym bench``'s batched figures), printed, never asserted:
 
-1. **The scheduling, A/B.** The batched env as it is (the calling thread runs every
+1. **The scheduling, A/B/C.** The batched env as it is (the calling thread runs every
    part that runs Python and the first share of the compiled calls, a worker each
-   other share's) against an earlier scheduling (every interval, Python and compiled,
-   handed to a pool of ``threads`` workers while the calling thread waits),
-   interleaved with one environment in each repetition, at N = 2, 4 and 8. The earlier
-   scheduling is rebuilt here, in a subclass; the package no longer has it.
+   other share's, handed over by spinning flags: :mod:`rehab_gym.compiled.handover`)
+   against two earlier schedulings: the same shares handed to a
+   ``ThreadPoolExecutor`` whose workers sleep on a lock between steps (the previous
+   release's), and every interval, Python and compiled, handed to a pool of
+   ``threads`` workers while the calling thread waits (three releases back). They run
+   interleaved with one environment in each repetition, their order rotating, at
+   N = 2, 4 and 8. The earlier schedulings are rebuilt here, in subclasses; the
+   package no longer has them.
 2. **The parts of a step at N = 2**, medians over the steps of 3 sessions: when each
    part (planning the path, the interval before its compiled call, the call, the
    interval after it, scoring) starts and ends, and on which thread. Beside them the
    same parts of one environment alone.
 
-With ``--pool-only`` it runs the ``rehab-gym`` command that follows (``train ...``) with
-the earlier scheduling instead, for the training figure's comparison. Only in this
+With ``--pool-only`` (or ``--pooled-shares``) it runs the ``rehab-gym`` command that
+follows (``train ...``) with that earlier scheduling instead, for the training figure's
+comparison. Only in this
 process: with ``--backend ray`` or ``--vec-env subproc`` it would not apply, so those
 are refused.
 """
@@ -28,25 +34,28 @@ from __future__ import annotations
 import argparse
 import statistics
 import time
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import ThreadPoolExecutor, wait
 from typing import Any
 
 import numpy as np
 
 from rehab_gym.envs.rehab_circle_v0 import RehabCircleEnv
-from rehab_gym.envs.vector import RehabCircleVectorEnv
+from rehab_gym.envs.vector import RehabCircleVectorEnv, _run_all
 
 ACTION = np.array([0.0, 0.0, 0.0, 1 / 3], np.float32)  # the prescription, at the origin
 KW: dict[str, Any] = {"patients": "default", "session_s": 10.0}
 STEPS = 100
 
 
+_CLOSE_EXTRAS = RehabCircleVectorEnv.close_extras
+
+
 class PoolOnly(RehabCircleVectorEnv):
-    """The earlier scheduling: every interval to a pool of ``threads`` workers (the
-    batch's own pool, so that ``close`` and copies treat it as theirs)."""
+    """The scheduling of three releases back: every interval to a pool of ``threads``
+    workers."""
 
     def _executor(self) -> ThreadPoolExecutor:
-        if self._pool is None:
+        if getattr(self, "_pool", None) is None:
             self._pool = ThreadPoolExecutor(self.threads, thread_name_prefix="rehab_gym")
         return self._pool
 
@@ -54,6 +63,43 @@ class PoolOnly(RehabCircleVectorEnv):
         if self.threads == 1 or len(envs) < 2:
             return [e._simulate(p) for e, p in zip(envs, paths, strict=True)]
         return list(self._executor().map(lambda e, p: e._simulate(p), envs, paths))
+
+    def close_extras(self, **kwargs: Any) -> None:
+        pool = getattr(self, "_pool", None)
+        if pool is not None:
+            pool.shutdown()
+            self._pool = None
+        _CLOSE_EXTRAS(self, **kwargs)  # the batch's own (it may be patched: main())
+
+
+class PooledShares(PoolOnly):
+    """The previous release's: the same shares as now, the calling thread's first, each
+    other share submitted to a ``ThreadPoolExecutor`` of ``threads - 1`` workers, which
+    sleep on a lock until a share comes."""
+
+    def _executor(self) -> ThreadPoolExecutor:
+        if getattr(self, "_pool", None) is None:
+            self._pool = ThreadPoolExecutor(self.threads - 1, thread_name_prefix="rehab_gym")
+        return self._pool
+
+    _run_intervals = RehabCircleVectorEnv._run_intervals
+
+    def _run_jobs(self, jobs: list) -> list:  # type: ignore[type-arg]
+        shares = min(self.threads, len(jobs))
+        if shares <= 1:
+            return _run_all(jobs)
+        ends = [len(jobs) * (k + 1) // shares for k in range(shares)]
+        starts = [0, *ends[:-1]]
+        others = []
+        try:
+            for a, b in zip(starts[1:], ends[1:], strict=True):
+                others.append(self._executor().submit(_run_all, jobs[a:b]))
+            ran = _run_all(jobs[: ends[0]])
+        finally:
+            wait(others)
+        for share in others:
+            ran.extend(share.result())
+        return ran
 
 
 def _rate_batch(venv: RehabCircleVectorEnv) -> float:
@@ -75,29 +121,34 @@ def _rate_one(env: RehabCircleEnv) -> float:
 
 def scheduling(repeats: int) -> None:
     one = RehabCircleEnv(**KW)
+    kinds = {"now": RehabCircleVectorEnv, "pooled shares": PooledShares, "pool only": PoolOnly}
     for n in (2, 4, 8):
-        before = PoolOnly(n, env_class=RehabCircleEnv, autoreset_mode="SameStep", **KW)
-        now = RehabCircleVectorEnv(n, env_class=RehabCircleEnv, autoreset_mode="SameStep", **KW)
-        _rate_one(one), _rate_batch(before), _rate_batch(now)  # warm
-        runs = []
-        for k in range(repeats):  # the two schedulings' order alternates against drift
-            alone = _rate_one(one)
-            if k % 2:
-                shares = _rate_batch(now)
-                pool_only = _rate_batch(before)
-            else:
-                pool_only = _rate_batch(before)
-                shares = _rate_batch(now)
-            runs.append((alone, pool_only, shares))
-        gain = [c / b for _, b, c in runs]
-        print(
-            f"N = {n}: one env {statistics.median(r[0] for r in runs):.0f}/s; "
-            f"pool only {statistics.median(b / a for a, b, _ in runs):.2f}x one env; "
-            f"shares {statistics.median(c / a for a, _, c in runs):.2f}x one env; "
-            f"shares / pool only {statistics.median(gain):.3f} [{min(gain):.3f} .. {max(gain):.3f}]"
-        )
-        before.close()
-        now.close()
+        venvs = {
+            name: cls(n, env_class=RehabCircleEnv, autoreset_mode="SameStep", **KW)
+            for name, cls in kinds.items()
+        }
+        _rate_one(one)
+        for venv in venvs.values():
+            _rate_batch(venv)  # warm
+        names = list(venvs)
+        alone: list[float] = []
+        rates: dict[str, list[float]] = {name: [] for name in names}
+        for k in range(repeats):  # the schedulings' order rotates against drift
+            alone.append(_rate_one(one))
+            for name in names[k % 3 :] + names[: k % 3]:
+                rates[name].append(_rate_batch(venvs[name]))
+        parts = [f"N = {n}: one env {statistics.median(alone):.0f}/s"]
+        for name in names:
+            x_one = statistics.median(r / a for r, a in zip(rates[name], alone, strict=True))
+            parts.append(f"{name} {x_one:.2f}x one env")
+        for name in names[1:]:
+            gain = [a / b for a, b in zip(rates["now"], rates[name], strict=True)]
+            parts.append(
+                f"now / {name} {statistics.median(gain):.3f} [{min(gain):.3f} .. {max(gain):.3f}]"
+            )
+        print("; ".join(parts), flush=True)
+        for venv in venvs.values():
+            venv.close()
 
 
 def parts() -> None:
@@ -105,7 +156,7 @@ def parts() -> None:
     start (medians over 3 sessions): one environment alone, and the batch of 2."""
     import threading
 
-    from rehab_gym.compiled import session_loop
+    from rehab_gym.compiled import handover, session_loop
     from rehab_gym.envs.session_env import TherapySessionEnv
 
     clock = time.perf_counter
@@ -117,6 +168,7 @@ def parts() -> None:
         "planning the path": (TherapySessionEnv, "_begin_step"),
         "scoring": (TherapySessionEnv, "_finish_step"),
         "the compiled call": (session_loop, "run_interval"),
+        "the compiled call that posts the shares": (handover, "post_and_run"),
     }
     saved = {name: getattr(owner, attr) for name, (owner, attr) in hooked.items()}
 
@@ -169,19 +221,27 @@ def parts() -> None:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--repeats", type=int, default=7)
-    parser.add_argument(
+    earlier = parser.add_mutually_exclusive_group()
+    earlier.add_argument(
         "--pool-only", nargs=argparse.REMAINDER, metavar="COMMAND",
-        help="run `rehab-gym COMMAND` with the earlier scheduling",
+        help="run `rehab-gym COMMAND` with the scheduling of three releases back",
+    )  # fmt: skip
+    earlier.add_argument(
+        "--pooled-shares", nargs=argparse.REMAINDER, metavar="COMMAND",
+        help="run `rehab-gym COMMAND` with the previous release's scheduling",
     )  # fmt: skip
     args = parser.parse_args()
-    if args.pool_only is not None:
+    for command, cls in ((args.pool_only, PoolOnly), (args.pooled_shares, PooledShares)):
+        if command is None:
+            continue
         from rehab_gym.cli import main as cli
 
-        if {"--backend", "--vec-env"} & {a.split("=")[0] for a in args.pool_only}:
-            parser.error("--pool-only runs here, with the batched env: no --backend, --vec-env")
-        RehabCircleVectorEnv._executor = PoolOnly._executor  # type: ignore[method-assign]
-        RehabCircleVectorEnv._run_intervals = PoolOnly._run_intervals  # type: ignore[method-assign]
-        return cli(args.pool_only)
+        if {"--backend", "--vec-env"} & {a.split("=")[0] for a in command}:
+            parser.error("the earlier schedulings run here, with the batched env: "
+                         "no --backend, --vec-env")  # fmt: skip
+        for name in ("_executor", "_run_intervals", "_run_jobs", "close_extras"):
+            setattr(RehabCircleVectorEnv, name, getattr(cls, name))
+        return cli(command)
     scheduling(args.repeats)
     parts()
     return 0

@@ -155,14 +155,14 @@ def test_close_stops_the_threads_and_closes_every_environment() -> None:
     for i, env in enumerate(vec.envs):
         env.close = lambda i=i: closed.append(i)  # type: ignore[method-assign]
     vec.reset(seed=0)
-    vec.step(np.zeros((2, 3), np.float32))  # the intervals run on the pool
-    pool = vec._pool
-    assert pool is not None
+    vec.step(np.zeros((2, 3), np.float32))  # the intervals run on the threads
+    workers = vec._workers
+    assert workers is not None and all(t.is_alive() for t in workers.threads)
     vec.close()
-    assert vec._pool is None and pool._shutdown
+    assert vec._workers is None and not any(t.is_alive() for t in workers.threads)
     assert closed == [0, 1]
-    # a batch whose __init__ refused its arguments has neither pool nor envs: closing it
-    # (as __del__ does) is quiet
+    # a batch whose __init__ refused its arguments has neither workers nor envs: closing
+    # it (as __del__ does) is quiet
     half_built = RehabCircleVectorEnv.__new__(RehabCircleVectorEnv)
     half_built.close_extras()
 
@@ -186,9 +186,9 @@ def test_a_batch_defaults_to_one_environment_and_runs_its_intervals_on_threads_t
     try:
         vec.reset(seed=0)
         vec.step(np.zeros((3, 3), np.float32))
-        # the calling thread runs one share, so the pool holds one worker fewer
-        assert vec._pool is not None and vec._pool._max_workers == 1
-        names = {t.name for t in vec._pool._threads}
+        # the calling thread runs one share, so there is one worker fewer than threads
+        assert vec._workers is not None and len(vec._workers.threads) == 1
+        names = {t.name for t in vec._workers.threads}
         assert names and all(n.startswith("rehab_gym_") for n in names)
     finally:
         vec.close()
@@ -199,7 +199,7 @@ def test_one_thread_runs_the_intervals_in_the_calling_thread() -> None:
     try:
         vec.reset(seed=0)
         vec.step(np.zeros((3, 3), np.float32))
-        assert vec._pool is None  # no pool was started
+        assert vec._workers is None  # no worker was started
     finally:
         vec.close()
 

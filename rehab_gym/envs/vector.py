@@ -8,7 +8,9 @@ checking the action and planning the interval's path, and the interval's random 
 (Python, on the calling thread); the decision interval itself (one compiled call,
 which holds no GIL but while numba reads its arguments, so the environments'
 intervals run at the same time on ``threads`` threads); then the interval's summary and
-its score (Python, on the calling thread). No subprocesses, no pickling, no pipes.
+its score (Python, on the calling thread). No subprocesses, no pickling, no pipes. The
+workers wait for their shares spinning without the GIL for a few milliseconds after
+each step, then sleep (:class:`_Workers`, :mod:`rehab_gym.compiled.handover`).
 
 The same seeds give the same sessions as ``N`` single environments made with
 ``gym.make`` (bit for bit: the parts are ``step``'s own, and each environment draws only
@@ -225,9 +227,9 @@ class RehabCircleVectorEnv(gym.vector.VectorEnv):  # type: ignore[misc]
         Python, first and last (each environment's :meth:`~TherapySessionEnv._start_interval`,
         then its :meth:`~TherapySessionEnv._end_interval`); in between, the compiled calls,
         which hold no GIL once numba has read their arguments, run in :attr:`threads`
-        contiguous shares, the first on the calling thread and each other on a worker of
-        the pool. A worker so runs hardly any Python and seldom waits for the GIL while
-        the calling thread runs its share. (Finishing the calling thread's share while the
+        contiguous shares, the first on the calling thread and each other on a worker
+        (:class:`_Workers`). A worker so runs hardly any Python and seldom waits for the
+        GIL while the calling thread runs its share. (Finishing the calling thread's share while the
         workers still run gave the same rate as this, in an interleaved A/B: README,
         *Performance*.)"""
         started = [env._start_interval(path) for env, path in zip(envs, paths, strict=True)]
@@ -400,7 +402,7 @@ class _Workers:
         self.asleep = [False] * n
         self.caller_asleep = False
         self.threads = [
-            threading.Thread(target=_serve, args=(self, k), name=f"rehab_gym-{k + 1}", daemon=True)
+            threading.Thread(target=_serve, args=(self, k), name=f"rehab_gym_{k + 1}", daemon=True)
             for k in range(n)
         ]
         for thread in self.threads:
