@@ -178,9 +178,10 @@ def test_the_simulator_hash_ignores_docstrings_and_sees_code(tmp_path) -> None:
 
 
 def test_the_session_hash_leaves_out_only_what_decides_no_ground_truth() -> None:
-    """The batched vector env is not digested (its changes keep the caches); the
-    single environments it runs are. That holds while the oracle's search does not use
-    the batch: importing the search and its environment leaves it unloaded."""
+    """The batched vector env and its threads' hand-over are not digested (their
+    changes keep the caches); the single environments it runs are. That holds while the
+    oracle's search does not use the batch: importing the search and its environment
+    leaves both unloaded."""
     import subprocess
     import sys
 
@@ -198,7 +199,7 @@ def test_the_session_hash_leaves_out_only_what_decides_no_ground_truth() -> None
             }
         else:
             every.add(name)
-    assert session == every - {"envs/vector.py"}
+    assert session == every - {"envs/vector.py", "compiled/handover.py"}
     assert all((PACKAGE / name).is_file() for name in NOT_DECIDING)  # no stale name
     users = (
         "rehab_gym.oracle", "rehab_gym.agents.registry", "rehab_gym.envs.rehab_circle_v1",
@@ -207,7 +208,8 @@ def test_the_session_hash_leaves_out_only_what_decides_no_ground_truth() -> None
     )  # fmt: skip
     code = (
         f"import sys, importlib; [importlib.import_module(m) for m in {users!r}]; "
-        "print(sorted(m for m in sys.modules if m.startswith('rehab_gym.envs.vector')))"
+        "print(sorted(m for m in sys.modules "
+        "if m in ('rehab_gym.envs.vector', 'rehab_gym.compiled.handover')))"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
