@@ -258,6 +258,7 @@ def test_a_first_call_that_fails_before_posting_still_hands_over_the_shares(
     """The calling thread's first compiled call posts the workers' shares; if it raises
     before it could (as a call with arguments numba cannot type would), the shares are
     posted anyway: the step returns, that session fails alone, the others go on."""
+
     def refuse(flags, value, *args):  # type: ignore[no-untyped-def]
         raise TypeError("no matching definition")
 
