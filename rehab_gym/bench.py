@@ -7,10 +7,11 @@ runs ``bench --quick`` as a smoke check).
 
 from __future__ import annotations
 
+import contextlib
 import resource
 import statistics
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from typing import Any
 
 import mujoco
@@ -91,25 +92,57 @@ def _environment_slices(session_s: float, slices: int) -> tuple[Callable[[int], 
     return run, steps
 
 
+@contextlib.contextmanager
+def _timing_compiled_calls() -> Iterator[list[float]]:
+    """Within the block, every call of the one environment's compiled decision interval
+    (:func:`rehab_gym.compiled.session_loop.run_interval`, as
+    :meth:`rehab_gym.session.CoupledSession.run_interval` calls it) adds its wall time to
+    the list yielded (one entry); the call itself is unchanged."""
+    from rehab_gym.compiled import session_loop
+
+    compiled = session_loop.run_interval
+    spent = [0.0]
+
+    def timed(*args: Any) -> Any:
+        start = time.perf_counter()
+        try:
+            return compiled(*args)
+        finally:
+            spent[0] += time.perf_counter() - start
+
+    session_loop.run_interval = timed
+    try:
+        yield spent
+    finally:
+        session_loop.run_interval = compiled
+
+
 def physics_and_environment(session_s: float, repeats: int) -> dict[str, Any]:
     """The physics limit and the environment for the same simulated time, interleaved.
 
     Each repetition runs one session of each, alternating in slices of :data:`SLICE_S`
     simulated seconds, and sums each one's wall time: both see the machine in the same
     states, which matters on a shared machine whose speed drifts. The overhead ratio
-    (environment wall time / physics-limit wall time) is computed per repetition.
+    (environment wall time / physics-limit wall time) is computed per repetition, and
+    split in two: the environment's compiled decision intervals alone against the
+    physics limit (what is left with no Python at all: the patient's plan, the path, the
+    armband, the state read-outs), and the rest, the Python around the calls.
     """
     physics, slices, n = _physics_limit_slices(session_s)
     env, steps = _environment_slices(session_s, slices)
-    p_walls, e_walls = [], []
+    p_walls, e_walls, c_walls = [], [], []
     for _ in range(repeats):
         p_wall = e_wall = 0.0
-        for k in range(slices):
-            p_wall += _timed(lambda k=k: physics(k), 1)[0]
-            e_wall += _timed(lambda k=k: env(k), 1)[0]
+        with _timing_compiled_calls() as compiled:
+            for k in range(slices):
+                p_wall += _timed(lambda k=k: physics(k), 1)[0]
+                e_wall += _timed(lambda k=k: env(k), 1)[0]
         p_walls.append(p_wall)
         e_walls.append(e_wall)
+        c_walls.append(compiled[0])
     ratios = [e / p for e, p in zip(e_walls, p_walls, strict=True)]
+    compiled_ratios = [c / p for c, p in zip(c_walls, p_walls, strict=True)]
+    python_ratios = [(e - c) / p for e, c, p in zip(e_walls, c_walls, p_walls, strict=True)]
     return {
         "physics_limit": {
             "wall_s": _stat(p_walls),
@@ -124,6 +157,9 @@ def physics_and_environment(session_s: float, repeats: int) -> dict[str, Any]:
         },
         "slice_s": SLICE_S,
         "overhead_ratio": _stat(ratios),
+        "overhead_compiled_ratio": _stat(compiled_ratios),
+        "overhead_python_ratio": _stat(python_ratios),
+        "compiled_interval_wall_s": _stat(c_walls),
     }
 
 

@@ -99,6 +99,11 @@ def test_bench_quick_smoke(capsys) -> None:
         ("batched", "one_env_steps_per_s"),
     ):
         assert figure in out[key], (key, out[key])
+    # the overhead's split: the compiled intervals run within env.step, so in every
+    # repetition (and hence in each order statistic) they lie below the whole ratio
+    for stat in ("min", "median", "max"):
+        assert 0 < out["overhead_compiled_ratio"][stat] < out["overhead_ratio"][stat], stat
+    assert out["compiled_interval_wall_s"]["max"] < out["environment"]["wall_s"]["max"]
     batched = out["batched"]
     assert sorted(batched["batched_steps_per_s"], key=int) == ["1", "2", "4", "8"]
     cores = batched["cores"]

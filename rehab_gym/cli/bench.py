@@ -47,6 +47,14 @@ def run(args: argparse.Namespace) -> int:
         ("environment (fixed circle)", _fmt(r["environment"]["sim_s_per_wall_s"], "x real time")),
         ("environment env.step calls", _fmt(r["environment"]["env_steps_per_s"], "/s")),
         ("overhead ratio (env / physics wall time)", _fmt(r["overhead_ratio"], "", 1.0, 2)),
+        (
+            "  the compiled intervals alone / physics",
+            _fmt(r["overhead_compiled_ratio"], "", 1.0, 2),
+        ),
+        (
+            "  the Python around them / physics",
+            _fmt(r["overhead_python_ratio"], "", 1.0, 2),
+        ),
         ("SubprocVecEnv, 2 workers", _fmt(r["vectorised"]["steps_per_s"], "steps/s")),
         ("one environment (batch reference)", _fmt(r["batched"]["one_env_steps_per_s"], "steps/s")),
         *(
