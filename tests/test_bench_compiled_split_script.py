@@ -1,0 +1,47 @@
+"""``scripts/bench_compiled_split.py``: it times what it names (the arguments it edits are
+the ones it means) and runs to its table; its timings are never asserted."""
+
+from __future__ import annotations
+
+import importlib.util
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "bench_compiled_split.py"
+_spec = importlib.util.spec_from_file_location("bench_compiled_split_script", SCRIPT)
+assert _spec is not None and _spec.loader is not None
+split = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(split)
+
+
+def test_the_kept_call_is_the_sessions_own_and_the_plan_switch_is_has_patient() -> None:
+    env, session, call, state = split.capture(warm_steps=2)
+    try:
+        ticks = call[2]
+        assert ticks[0] == session.model._address and ticks[1] == session.data._address
+        assert ticks[split._HAS_PATIENT] is True  # the session has a patient
+        steps = ticks[split._N_TICKS] * ticks[split._STEPS_PER_TICK]
+        assert steps == round(env.decision_s / session.model.opt.timestep)
+        # the kept state is the one before the call: its time is the interval's start
+        t_start = ticks[split.session_loop.run_ticks.py_func.__code__.co_varnames.index("t_start")]
+        assert state[0] == t_start
+        assert abs(session.time - steps * session.model.opt.timestep - t_start) < 1e-9
+        assert np.isfinite(state).all()
+    finally:
+        env.close()
+
+
+def test_the_script_prints_its_four_rows() -> None:
+    run = subprocess.run(
+        [sys.executable, str(SCRIPT), "--repeats", "1", "--inner", "2"],
+        capture_output=True, text=True, timeout=300, check=False,
+    )  # fmt: skip
+    assert run.returncode == 0, run.stderr
+    rows = [line for line in run.stdout.splitlines() if "us/step" in line]
+    assert [r.split("  ")[0].strip() for r in rows] == [
+        "run_interval (whole call)", "run_ticks", "run_ticks, no patient plan", "mj_step alone",
+    ]  # fmt: skip
+    assert rows[-1].rstrip().endswith("1.000 x mj_step")
