@@ -252,6 +252,27 @@ def test_workers_that_fell_asleep_wake_for_the_next_step() -> None:
         assert np.array_equal(x, y)
 
 
+def test_a_worker_woken_for_a_step_is_marked_awake_again(monkeypatch) -> None:
+    """A worker that slept and was woken for a step clears its mark, so the next step
+    hands over by the flags alone rather than waking it through the condition. (The
+    spinning after the step is made to last, so that it cannot fall asleep again.)"""
+    import time
+
+    from rehab_gym.envs import vector
+
+    venv = RehabCircleVectorEnv(2, env_class=RehabCircleV1Env, threads=2, **KW)
+    venv.reset(seed=0)
+    venv.step(np.zeros((2, 3), np.float32))
+    deadline = time.monotonic() + 10.0
+    while not all(venv._workers.asleep) and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert venv._workers.asleep == [True]
+    monkeypatch.setattr(vector, "SPIN_TURNS", 2**62)
+    _step_within(venv, np.zeros((2, 3), np.float32))
+    assert venv._workers.asleep == [False]
+    venv.close()  # the spinning worker sees the stop and ends
+
+
 def test_a_first_call_that_fails_before_posting_still_hands_over_the_shares(
     monkeypatch,
 ) -> None:
@@ -290,6 +311,144 @@ def test_closing_or_dropping_a_batch_stops_its_threads() -> None:
         thread.join(10.0)
         threads.append(thread.is_alive())
     assert threads == [False, False]
+
+
+def _slow_job(venv: RehabCircleVectorEnv, monkeypatch, slow: int, wait) -> None:  # type: ignore[no-untyped-def]
+    """Make environment ``slow``'s compiled call run ``wait()`` first (on the thread that
+    runs it); the other calls are unchanged."""
+    from rehab_gym.envs import session_env, vector
+
+    target = id(venv.envs[slow].session._buffers(venv.envs[slow].ticks_per_decision).initial)
+    inner = session_env.run_job
+
+    def run_job(job):  # type: ignore[no-untyped-def]
+        if id(job.args[1]) == target:  # run_interval's ``initial``
+            wait()
+        return inner(job)
+
+    monkeypatch.setattr(vector, "run_job", run_job)
+
+
+def _one_thread_step(n: int, which: list[int], actions: np.ndarray) -> list:  # type: ignore[type-arg]
+    venv = RehabCircleVectorEnv(n, env_class=RehabCircleV1Env, threads=1, **KW)
+    venv.reset(seed=0)
+    out = venv.step_each(actions, which=which)
+    venv.close()
+    return out
+
+
+def _same_steps(a: list, b: list) -> None:  # type: ignore[type-arg]
+    assert len(a) == len(b)
+    for (obs, reward, term, trunc, info), (obs2, reward2, term2, trunc2, info2) in zip(
+        a, b, strict=True
+    ):
+        assert np.array_equal(obs, obs2) and (reward, term, trunc) == (reward2, term2, trunc2)
+        assert info.keys() == info2.keys()
+
+
+def test_a_step_waits_for_every_worker_not_only_the_first(monkeypatch) -> None:
+    """3 environments on 3 threads: the calling thread begins its wait late, after the
+    first worker's share has ended, and the second worker's ends later still. The step
+    returns every environment's step, as one thread gives them (a wait that ended with
+    the first worker it found done would return before the second)."""
+    import time
+
+    from rehab_gym.envs import vector
+
+    actions = np.zeros((3, 3), np.float32)
+    venv = RehabCircleVectorEnv(3, env_class=RehabCircleV1Env, threads=3, **KW)
+    venv.reset(seed=0)
+    _slow_job(venv, monkeypatch, 2, lambda: time.sleep(0.6))
+
+    wait = vector._Workers._wait
+
+    def linger_then_wait(workers, step):  # type: ignore[no-untyped-def]
+        time.sleep(0.3)  # the shares are posted: the first worker is done meanwhile
+        return wait(workers, step)
+
+    monkeypatch.setattr(vector._Workers, "_wait", linger_then_wait)
+    got = _step_within(venv, actions)
+    venv.close()
+    monkeypatch.undo()
+    want = RehabCircleVectorEnv(3, env_class=RehabCircleV1Env, threads=1, **KW)
+    want.reset(seed=0)
+    expected = want.step(actions)
+    want.close()
+    for x, y in zip(got[:4], expected[:4], strict=True):
+        assert np.array_equal(x, y)
+
+
+def test_the_calling_thread_says_it_sleeps_so_a_worker_wakes_it(monkeypatch) -> None:
+    """A worker's share that outlasts the calling thread's spinning finds the calling
+    thread marked asleep (the worker then wakes it, rather than the calling thread
+    polling); once the step has returned the mark is gone."""
+    import time
+
+    venv = RehabCircleVectorEnv(2, env_class=RehabCircleV1Env, threads=2, **KW)
+    venv.reset(seed=0)
+    seen: list[bool] = []
+
+    def until_the_caller_sleeps() -> None:
+        deadline = time.monotonic() + 10.0
+        while not venv._workers.caller_asleep and time.monotonic() < deadline:
+            time.sleep(0.005)
+        seen.append(venv._workers.caller_asleep)
+
+    _slow_job(venv, monkeypatch, 1, until_the_caller_sleeps)
+    _step_within(venv, np.zeros((2, 3), np.float32))
+    assert seen == [True]
+    assert venv._workers.caller_asleep is False
+    venv.close()
+
+
+def test_fewer_intervals_than_threads_leave_the_last_worker_idle() -> None:
+    """Two of three environments stepped on three threads: two shares, the second worker
+    given none; the two steps are those of one thread."""
+    actions = np.zeros((2, 3), np.float32)
+    venv = RehabCircleVectorEnv(3, env_class=RehabCircleV1Env, threads=3, **KW)
+    venv.reset(seed=0)
+    got = venv.step_each(actions, which=[0, 2])
+    assert venv._workers is not None and len(venv._workers.threads) == 2
+    assert [e.session.time for e in venv.envs] == pytest.approx([0.1, 0.0, 0.1])
+    venv.close()
+    _same_steps(got, _one_thread_step(3, [0, 2], actions))
+
+
+def test_a_worker_found_dead_is_named_in_the_error() -> None:
+    from rehab_gym.envs.vector import _Workers
+
+    workers = _Workers(2)
+    assert [t.name for t in workers.threads] == ["rehab_gym_1", "rehab_gym_2"]
+    workers.stop()
+    with pytest.raises(RuntimeError, match="the batch's worker rehab_gym_1 stopped"):
+        workers._wait(workers.step + 1)
+
+
+def test_a_batch_nobody_closed_lets_the_interpreter_exit() -> None:
+    """The workers are daemon threads: a script that keeps its batch to the end and never
+    closes it still exits (a non-daemon worker asleep on its condition would hold the
+    interpreter's shutdown before any finaliser could stop it)."""
+    import subprocess
+    import sys
+
+    script = (
+        "import numpy as np\n"
+        "from rehab_gym.envs.rehab_circle_v1 import RehabCircleV1Env\n"
+        "from rehab_gym.envs.vector import RehabCircleVectorEnv\n"
+        f"venv = RehabCircleVectorEnv(2, env_class=RehabCircleV1Env, threads=2, **{KW!r})\n"
+        "venv.reset(seed=0)\n"
+        "venv.step(np.zeros((2, 3), np.float32))\n"
+        "assert all(t.daemon for t in venv._workers.threads)\n"
+        "print('stepped')\n"
+    )
+    try:
+        run = subprocess.run(
+            [sys.executable, "-c", script], capture_output=True, text=True, timeout=120
+        )
+    except subprocess.TimeoutExpired:
+        pytest.fail("the interpreter did not exit within 120 s with a batch left open")
+    assert run.returncode == 0, run.stderr
+    assert run.stdout.strip() == "stepped"
 
 
 def test_stepping_one_environment_twice_in_a_step_is_refused() -> None:
