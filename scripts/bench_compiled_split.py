@@ -37,11 +37,16 @@ from rehab_gym.agents.policies import FixedCircle
 from rehab_gym.compiled import session_loop
 from rehab_gym.envs.rehab_circle_v0 import RehabCircleEnv
 
-#: the position of ``has_patient`` in :func:`~rehab_gym.compiled.session_loop.run_ticks`'
-#: arguments, found by its name
-_HAS_PATIENT = session_loop.run_ticks.py_func.__code__.co_varnames.index("has_patient")
-_N_TICKS = session_loop.run_ticks.py_func.__code__.co_varnames.index("n_ticks")
-_STEPS_PER_TICK = session_loop.run_ticks.py_func.__code__.co_varnames.index("steps_per_tick")
+
+def position(name: str) -> int:
+    """The position of argument ``name`` among
+    :func:`~rehab_gym.compiled.session_loop.run_ticks`' arguments."""
+    return session_loop.run_ticks.py_func.__code__.co_varnames.index(name)
+
+
+_HAS_PATIENT = position("has_patient")
+_N_TICKS = position("n_ticks")
+_STEPS_PER_TICK = position("steps_per_tick")
 _STATE = mujoco.mjtState.mjSTATE_INTEGRATION
 
 

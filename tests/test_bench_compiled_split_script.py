@@ -26,7 +26,7 @@ def test_the_kept_call_is_the_sessions_own_and_the_plan_switch_is_has_patient() 
         steps = ticks[split._N_TICKS] * ticks[split._STEPS_PER_TICK]
         assert steps == round(env.decision_s / session.model.opt.timestep)
         # the kept state is the one before the call: its time is the interval's start
-        t_start = ticks[split.session_loop.run_ticks.py_func.__code__.co_varnames.index("t_start")]
+        t_start = ticks[split.position("t_start")]
         assert state[0] == t_start
         assert abs(session.time - steps * session.model.opt.timestep - t_start) < 1e-9
         assert np.isfinite(state).all()

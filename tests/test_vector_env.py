@@ -329,10 +329,12 @@ def _slow_job(venv: RehabCircleVectorEnv, monkeypatch, slow: int, wait) -> None:
     monkeypatch.setattr(vector, "run_job", run_job)
 
 
-def _one_thread_step(n: int, which: list[int], actions: np.ndarray) -> list:  # type: ignore[type-arg]
+def _on_one_thread(n: int, step):  # type: ignore[no-untyped-def]
+    """``step(venv)`` of a batch of ``n`` on one thread, reset with seed 0: the reference
+    for the same step on threads."""
     venv = RehabCircleVectorEnv(n, env_class=RehabCircleV1Env, threads=1, **KW)
     venv.reset(seed=0)
-    out = venv.step_each(actions, which=which)
+    out = step(venv)
     venv.close()
     return out
 
@@ -370,10 +372,7 @@ def test_a_step_waits_for_every_worker_not_only_the_first(monkeypatch) -> None:
     got = _step_within(venv, actions)
     venv.close()
     monkeypatch.undo()
-    want = RehabCircleVectorEnv(3, env_class=RehabCircleV1Env, threads=1, **KW)
-    want.reset(seed=0)
-    expected = want.step(actions)
-    want.close()
+    expected = _on_one_thread(3, lambda v: v.step(actions))
     for x, y in zip(got[:4], expected[:4], strict=True):
         assert np.array_equal(x, y)
 
@@ -411,7 +410,7 @@ def test_fewer_intervals_than_threads_leave_the_last_worker_idle() -> None:
     assert venv._workers is not None and len(venv._workers.threads) == 2
     assert [e.session.time for e in venv.envs] == pytest.approx([0.1, 0.0, 0.1])
     venv.close()
-    _same_steps(got, _one_thread_step(3, [0, 2], actions))
+    _same_steps(got, _on_one_thread(3, lambda v: v.step_each(actions, which=[0, 2])))
 
 
 def test_a_worker_found_dead_is_named_in_the_error() -> None:
