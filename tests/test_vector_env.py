@@ -38,6 +38,7 @@ def _same_infos(a: dict, b: dict, path: str = "") -> None:
                 assert (x is None and y is None) or np.array_equal(x, y), f"{path}.{k}"
         else:
             x, y = np.asarray(a[k]), np.asarray(b[k])
+            assert x.dtype == y.dtype and x.shape == y.shape, f"{path}.{k}: {x!r} != {y!r}"
             if x.dtype == object:
                 assert [np.asarray(v).tolist() for v in x] == [np.asarray(v).tolist() for v in y]
             else:
@@ -83,6 +84,31 @@ def _compare_with_sync(env_id: str, mode: str, kw: dict) -> None:
     assert ends >= 6  # every environment's episode ended at least twice
     batched.close()
     sync.close()
+
+
+def test_the_batchs_infos_are_gymnasiums_add_info_key_for_key() -> None:
+    """The batch's own ``_add_info`` against gymnasium's ``VectorEnv._add_info``, on
+    infos that reach each of its branches: Python and numpy scalars, arrays, lists,
+    strings, ``None``, nested dicts, ``final_obs``, and keys that only some
+    environments report (their masks). Same keys, dtypes, shapes, values and masks."""
+    venv = RehabCircleVectorEnv(3, env_class=RehabCircleEnv, threads=1, **KW)
+    infos = [
+        {"a": 1.5, "n": 3, "flag": True, "f32": np.float32(0.25), "vec": np.arange(3.0),
+         "xyz": [1.0, 2.0, 3.0], "name": "p1", "none": None,
+         "terms": {"x": 0.5, "deep": {"y": np.int16(7)}}, "final_obs": np.ones(2)},
+        {"a": -2.0, "terms": {"x": 1.5}, "only_here": np.zeros((2, 2), np.float32)},
+        {"n": 4, "flag": False, "vec": np.arange(3.0) + 1, "name": "p3",
+         "terms": {"deep": {"y": np.int16(-1)}}, "final_obs": None},
+    ]  # fmt: skip
+    for order in ([0, 1, 2], [2, 0, 1], [1]):
+        ours: dict = {}
+        theirs: dict = {}
+        for i in order:
+            ours = venv._add_info(ours, infos[i], i)
+            theirs = gym.vector.VectorEnv._add_info(venv, theirs, infos[i], i)
+        _same_infos(ours, theirs)
+        assert any(k.startswith("_") for k in theirs)  # the masks were compared too
+    venv.close()
 
 
 def test_the_registration_time_limit_truncates_as_timelimit_does() -> None:

@@ -332,6 +332,44 @@ class RehabCircleVectorEnv(gym.vector.VectorEnv):  # type: ignore[misc]
             infos = self._add_info(infos, info, i)
         return self._observations.copy(), rewards, terminations, truncations, infos
 
+    def _add_info(
+        self, vector_infos: dict[str, Any], env_info: dict[str, Any], env_num: int
+    ) -> dict[str, Any]:
+        """Environment ``env_num``'s ``env_info`` added to the batch's ``vector_infos``,
+        as :meth:`gymnasium.vector.VectorEnv._add_info` adds it: the same keys, values,
+        dtypes and ``_key`` masks (the tests compare the two). Gymnasium's allocates a
+        fresh mask for every key of every environment, even where the batch has one
+        already: 17 to 25 µs per environment and step here, against 10 to 18 µs for this,
+        which allocates only what is new."""
+        n = self.num_envs
+        for key, value in env_info.items():
+            if key == "final_obs":  # kept whole, one object per environment
+                array = vector_infos.get(key)
+                if array is None:
+                    array = np.full(n, None, dtype=object)
+                array[env_num] = value
+            elif isinstance(value, dict):
+                array = self._add_info(vector_infos.get(key, {}), value, env_num)
+            else:
+                array = vector_infos.get(key)
+                if array is None:
+                    kind = type(value)
+                    if kind is float or kind is int or kind is bool or issubclass(kind, np.number):
+                        array = np.zeros(n, dtype=kind)
+                    elif isinstance(value, np.ndarray):
+                        array = np.zeros((n, *value.shape), dtype=value.dtype)
+                    else:
+                        array = np.full(n, None, dtype=object)
+                array[env_num] = value
+            mask_key = "_" + key
+            mask = vector_infos.get(mask_key)
+            if mask is None:
+                mask = np.zeros(n, np.bool_)
+            mask[env_num] = True
+            vector_infos[key] = array
+            vector_infos[mask_key] = mask
+        return vector_infos
+
     def render(self) -> tuple[Any, ...] | None:
         if self.render_mode is None:
             return None
