@@ -395,6 +395,31 @@ def _atomic_checkpoints(every: int, folder: Path, normalize: bool, replay: bool 
     return AtomicCheckpoint(every, str(folder), name_prefix="model", save_vecnormalize=normalize)
 
 
+def _progress(total: int):  # type: ignore[no-untyped-def]
+    """A callback that counts the decisions trained on :func:`rehab_gym.progress.progress`'s
+    bar: on stderr, and only when stderr is a terminal. (SB3's own bar draws with rich on
+    stdout, where ``train --json`` keeps its JSON and logs their tables.)"""
+    import contextlib
+
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    from rehab_gym.progress import progress
+
+    class Progress(BaseCallback):  # type: ignore[misc]
+        def _on_training_start(self) -> None:
+            self._open = contextlib.ExitStack()
+            self._bar = self._open.enter_context(progress(total, "training", unit="decision"))
+
+        def _on_step(self) -> bool:
+            self._bar.advance(None, self.training_env.num_envs)
+            return True
+
+        def _on_training_end(self) -> None:
+            self._open.close()
+
+    return Progress()
+
+
 def _settings(cfg: TrainConfig) -> dict[str, Any]:
     """The config as its JSON record has it (tuples as lists)."""
     return dict(json.loads(json.dumps(asdict(cfg))))
@@ -562,24 +587,21 @@ def train(
         deterministic=True, callback_on_new_best=_save_best(out / "best", cfg.normalize),
         verbose=verbose,
     )  # fmt: skip
+    remaining = cfg.total_timesteps - done_steps
     callbacks = CallbackList([
         _atomic_checkpoints(every, out / "checkpoints", cfg.normalize, cfg.algo in OFF_POLICY),
         evaluation,
+        *([_progress(remaining)] if progress_bar else []),
     ])  # fmt: skip
-    remaining = cfg.total_timesteps - done_steps
     start = time.time()
     if remaining > 0:
         # torch on one thread: its idle pool would spin on the cores that the sessions
         # are stepped on between the policy's forward passes (agents/threads.py); every
         # vec_env, so that each kind learns the same weights
-        with warnings.catch_warnings(), one_thread():
-            # SB3's progress bar is tqdm's rich one, which warns on every run that it is
-            # experimental: nothing the user can act on
-            warnings.filterwarnings("ignore", "rich is experimental")
+        with one_thread():
             model.learn(
                 remaining,
                 callback=callbacks,
-                progress_bar=progress_bar,
                 reset_num_timesteps=ckpt is None,
                 tb_log_name=cfg.name,
             )

@@ -1027,8 +1027,8 @@ def test_train_seeds_runs_each_seed_in_its_own_folder_in_the_order_given(
 @pytest.mark.parametrize("kind", ["batched", "subproc", "dummy"])
 def test_training_steps_the_vector_env_its_config_names(tmp_path, monkeypatch, kind) -> None:
     """The model learns on the config's ``vec_env`` kind (what every save sees as the
-    model's env), and by default ``train`` shows SB3's progress bar, without tqdm's
-    warning that its rich bar is experimental (and with every other warning)."""
+    model's env), and by default ``train`` counts the decisions on its own progress bar
+    (stderr) rather than SB3's (rich, on stdout), with every warning of the run shown."""
     import warnings
 
     from stable_baselines3 import PPO
@@ -1043,7 +1043,8 @@ def test_training_steps_the_vector_env_its_config_names(tmp_path, monkeypatch, k
         return real_save(model, path, **kwargs)
 
     def learn(self, *args, **kwargs):  # type: ignore[no-untyped-def]
-        learnt.append(kwargs.get("progress_bar"))
+        callbacks = [type(c).__name__ for c in kwargs["callback"].callbacks]
+        learnt.append((kwargs.get("progress_bar", False), callbacks.count("Progress")))
         warnings.warn("a warning of the run itself", UserWarning, stacklevel=1)
         return real_learn(self, *args, **kwargs)
 
@@ -1053,12 +1054,10 @@ def test_training_steps_the_vector_env_its_config_names(tmp_path, monkeypatch, k
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         train(TrainConfig.load(write(tmp_path, data)), tmp_path / "run", verbose=0)
-    assert not [w for w in caught if "experimental" in str(w.message)]
-    # and every other warning is still shown
     assert [str(w.message) for w in caught].count("a warning of the run itself") == 1
     names = {"batched": "BatchedVecEnv", "subproc": "SubprocVecEnv", "dummy": "DummyVecEnv"}
     assert saved == [names[kind]] * 2  # the checkpoint at 64 steps, then model.zip
-    assert learnt == [True]
+    assert learnt == [(False, 1)]  # SB3's bar off, the decisions counted on ours
 
 
 @pytest.mark.parametrize(("n_envs", "cores", "task_cpus"), [(2, 3, 2), (4, 3, 3)])
@@ -1393,3 +1392,19 @@ def test_training_runs_torch_on_one_thread_and_restores_it(tmp_path, monkeypatch
         assert seen == [1] and torch.get_num_threads() == 2
     finally:
         torch.set_num_threads(before)
+
+
+@pytest.mark.parametrize("terminal", [False, True])
+def test_train_json_prints_only_json_with_the_progress_bar_on_stderr(
+    tmp_path, capsys, monkeypatch, terminal
+) -> None:
+    """``train --json`` piped into a file or ``jq`` (no ``--no-progress``): stdout holds
+    the JSON object alone. The bar goes to stderr, and only when stderr is a terminal,
+    as ``compare``'s and ``effort-map``'s do."""
+    monkeypatch.setattr("sys.stderr.isatty", lambda: terminal)
+    cfg = write(tmp_path, {**TINY, "total_timesteps": 64})
+    code = main(["train", "--config", cfg, "--out", str(tmp_path / "run"), "--json"])
+    captured = capsys.readouterr()
+    assert code == 0, captured.err
+    assert json.loads(captured.out)["total_timesteps"] >= 64
+    assert ("decision" in captured.err) == terminal  # the bar, counted in decisions
