@@ -20,6 +20,12 @@ MuJoCo's state before it, and times, from that same state every time, interleave
 Printed per physics step and against ``mj_step`` alone, never asserted. The differences
 are the costs of the parts: 1 − 2 the path and the sums, 2 − 3 the patient's plan,
 3 − 4 what every step adds to ``mj_step``.
+
+A second table splits the plan's MuJoCo calls on the patient's arm model, per tick, at
+the interval's own planned postures, from compiled loops (no Python between calls):
+``mj_fwdPosition`` (the arm's tendon geometry), two of its stages alone
+(``mj_kinematics``, ``mj_tendon``), and the inverse dynamics from the position stage on
+(``mj_inverseSkip``), against the plan's whole cost per tick (2 − 3 above).
 """
 
 from __future__ import annotations
@@ -32,9 +38,11 @@ from typing import Any
 
 import mujoco
 import numpy as np
+from numba import njit
 
 from rehab_gym.agents.policies import FixedCircle
 from rehab_gym.compiled import session_loop
+from rehab_gym.compiled.mujoco_c import _model_data_call, mj_inverse_skip
 from rehab_gym.envs.rehab_circle_v0 import RehabCircleEnv
 
 
@@ -48,6 +56,49 @@ _HAS_PATIENT = position("has_patient")
 _N_TICKS = position("n_ticks")
 _STEPS_PER_TICK = position("steps_per_tick")
 _STATE = mujoco.mjtState.mjSTATE_INTEGRATION
+_POSITION_STAGE = int(mujoco.mjtStage.mjSTAGE_POS)
+#: the plan's MuJoCo calls on the arm model that the second table times
+ARM_CALLS = ("mj_fwdPosition", "mj_kinematics", "mj_tendon", "mj_inverseSkip")
+
+
+def _posture_loop(name: str) -> Callable[..., None]:
+    """A compiled loop that calls MuJoCo's ``name`` on the arm model once per planned
+    posture, ``repeats`` times over. Before each call it sets the arm's ``qpos`` to the
+    posture; ``mj_kinematics`` and ``mj_tendon`` alone so do their own work only
+    (``mj_tendon`` wraps the tendons at the sites the last kinematics placed: the same
+    work). ``mj_inverseSkip`` runs from the position stage the arm data holds (the last
+    ``mj_fwdPosition``'s), whose cost hardly depends on the posture."""
+    call = mj_inverse_skip if name == "mj_inverseSkip" else _model_data_call(name)
+    skip = name == "mj_inverseSkip"
+
+    @njit(nogil=True)
+    def loop(m, d, qpos, postures, repeats):  # type: ignore[no-untyped-def]
+        for _ in range(repeats):
+            for j in range(postures.shape[0]):
+                if not skip:
+                    for i in range(3):
+                        qpos[i] = postures[j, i]
+                    call(m, d)
+                else:
+                    call(m, d, _POSITION_STAGE, 0)
+
+    return loop  # type: ignore[no-any-return]
+
+
+def arm_parts(session: Any, call: tuple[Any, ...]) -> tuple[dict[str, Callable[[int], None]], int]:
+    """For each of :data:`ARM_CALLS`, a function that runs it ``repeats`` times at every
+    planned posture of the kept interval (the plan's targets, ``targets[j, 0]``), on the
+    session's own arm model; and the number of postures (the interval's ticks)."""
+    controller = session.controller
+    am, ad = controller.arm_model, controller.arm_data
+    targets = call[2][position("plan")][6]
+    postures = np.ascontiguousarray(targets[:, 0, :])
+    m, d = np.uint64(am._address), np.uint64(ad._address)
+    parts = {}
+    for name in ARM_CALLS:
+        loop = _posture_loop(name)
+        parts[name] = lambda repeats, loop=loop: loop(m, d, ad.qpos, postures, repeats)
+    return parts, len(postures)
 
 
 def capture(warm_steps: int = 50) -> tuple[Any, Any, tuple[Any, ...], np.ndarray]:
@@ -110,6 +161,15 @@ def main() -> None:
                 fn()
                 wall += time.perf_counter() - start
             per_step[name].append(wall / args.inner / steps * 1e6)
+    arm, n_postures = arm_parts(session, call)
+    for fn in arm.values():
+        fn(1)  # compiled outside the timing
+    per_tick: dict[str, list[float]] = {name: [] for name in arm}
+    for _ in range(args.repeats):
+        for name, fn in arm.items():
+            start = time.perf_counter()
+            fn(args.inner)
+            per_tick[name].append((time.perf_counter() - start) / args.inner / n_postures * 1e6)
     env.close()
     base = statistics.median(per_step["mj_step alone"])
     print(
@@ -122,6 +182,16 @@ def main() -> None:
             f"{name:28s} {med:6.2f} us/step  [{min(values):.2f} .. {max(values):.2f}]"
             f"  {med / base:.3f} x mj_step"
         )
+    spt = ticks[_STEPS_PER_TICK]
+    plan = (
+        statistics.median(per_step["run_ticks"])
+        - statistics.median(per_step["run_ticks, no patient plan"])
+    ) * spt
+    print(f"the patient's plan, per tick, on its arm model ({n_postures} planned postures)")
+    print(f"{'the plan (run_ticks less no plan)':34s} {plan:6.2f} us/tick")
+    for name, values in per_tick.items():
+        med = statistics.median(values)
+        print(f"{name:34s} {med:6.2f} us/tick  [{min(values):.2f} .. {max(values):.2f}]")
 
 
 if __name__ == "__main__":
