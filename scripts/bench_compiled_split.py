@@ -57,6 +57,9 @@ _N_TICKS = position("n_ticks")
 _STEPS_PER_TICK = position("steps_per_tick")
 _STATE = mujoco.mjtState.mjSTATE_INTEGRATION
 _POSITION_STAGE = int(mujoco.mjtStage.mjSTAGE_POS)
+#: the position of the planned ticks' ``targets`` in ``run_ticks``' ``plan`` (the order in
+#: which :func:`~rehab_gym.compiled.session_loop._plan` unpacks it)
+PLAN_TARGETS = 6
 #: the plan's MuJoCo calls on the arm model that the second table times
 ARM_CALLS = ("mj_fwdPosition", "mj_kinematics", "mj_tendon", "mj_inverseSkip")
 
@@ -68,8 +71,8 @@ def _posture_loop(name: str) -> Callable[..., None]:
     (``mj_tendon`` wraps the tendons at the sites the last kinematics placed: the same
     work). ``mj_inverseSkip`` runs from the position stage the arm data holds (the last
     ``mj_fwdPosition``'s), whose cost hardly depends on the posture."""
-    call = mj_inverse_skip if name == "mj_inverseSkip" else _model_data_call(name)
     skip = name == "mj_inverseSkip"
+    call = mj_inverse_skip if skip else _model_data_call(name)
 
     @njit(nogil=True)
     def loop(m, d, qpos, postures, repeats):  # type: ignore[no-untyped-def]
@@ -91,7 +94,7 @@ def arm_parts(session: Any, call: tuple[Any, ...]) -> tuple[dict[str, Callable[[
     session's own arm model; and the number of postures (the interval's ticks)."""
     controller = session.controller
     am, ad = controller.arm_model, controller.arm_data
-    targets = call[2][position("plan")][6]
+    targets = call[2][position("plan")][PLAN_TARGETS]
     postures = np.ascontiguousarray(targets[:, 0, :])
     m, d = np.uint64(am._address), np.uint64(ad._address)
     parts = {}

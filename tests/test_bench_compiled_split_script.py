@@ -41,7 +41,7 @@ def test_the_arm_calls_run_on_the_sessions_arm_model_at_the_intervals_planned_po
         controller = session.controller
         plan = call[2][split.position("plan")]
         assert plan[0] == controller.arm_model._address and plan[1] == controller.arm_data._address
-        targets = plan[6]
+        targets = plan[split.PLAN_TARGETS]
         n_ticks = call[2][split._N_TICKS]
         assert targets.shape == (n_ticks, 5, 3)
         # the kept call planned these ticks: the arm's last planned posture is the last target
