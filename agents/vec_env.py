@@ -63,7 +63,10 @@ class BatchedVecEnv(VecEnv):  # type: ignore[misc]
         cls, env_class: Any, n_envs: int, *, monitor: bool = True, **kwargs: Any
     ) -> BatchedVecEnv:
         """``n_envs`` environments of ``env_class`` built with ``kwargs`` (``threads``
-        and ``max_episode_steps`` go to the batch)."""
+        and ``max_episode_steps`` go to the batch). Built from the class, as
+        ``DummyVecEnv`` of ``env_class(...)`` would be, not from the registration: no
+        ``max_episode_steps`` unless given, so an episode ends at its session's end
+        (``make_vec_env("RehabCircle-v1", ...)`` adds the registration's 600)."""
         return cls(RehabCircleVectorEnv(n_envs, env_class=env_class, **kwargs), monitor)
 
     @property
@@ -133,10 +136,20 @@ class BatchedVecEnv(VecEnv):  # type: ignore[misc]
         indices: VecEnvIndices = None,
         **method_kwargs: Any,
     ) -> list[Any]:
-        return [
-            getattr(env, method_name)(*method_args, **method_kwargs)
-            for env in self._chosen(indices)
-        ]
+        """``method_name`` of the chosen environments. A ``reset`` called so starts its
+        episode's step count and return again, as ``TimeLimit``'s and ``Monitor``'s
+        ``reset`` do under ``DummyVecEnv``."""
+        out = []
+        for i in self._get_indices(indices):
+            if not callable(getattr(self.batch.envs[i], method_name)):
+                raise TypeError(
+                    f"env_method: {method_name!r} is not a method of the environments "
+                    "(get_attr reads attributes)"
+                )
+            out.append(self.batch.call_one(i, method_name, *method_args, **method_kwargs))
+            if method_name == "reset":
+                self._returns[i] = []
+        return out
 
     def env_is_wrapped(self, wrapper_class: type, indices: VecEnvIndices = None) -> list[bool]:
         """True for SB3's ``Monitor`` when ``monitor`` is on (this class does its work);

@@ -133,6 +133,51 @@ def test_the_registration_time_limit_truncates_as_timelimit_does() -> None:
     assert flags == [False, False, True, False, False, False, True, False]
 
 
+def test_a_reset_called_through_call_starts_the_step_count_again_as_sync() -> None:
+    """``call("reset")`` resets each environment as ``SyncVectorEnv``'s does: its
+    ``TimeLimit`` counts the episode's steps from 0 again, mid-episode or with an
+    autoreset pending (which then still resets it, as there)."""
+    kw = {"patients": "default", "session_s": 1.0, "max_episode_steps": 4}
+    batched = gym.make_vec(
+        "RehabCircle-v1", num_envs=2, vectorization_mode="vector_entry_point", **kw
+    )
+    sync = gym.make_vec("RehabCircle-v1", num_envs=2, vectorization_mode="sync", **kw)
+    batched.reset(seed=3)
+    sync.reset(seed=3)
+    actions = _actions(batched.action_space, 14, seed=1)
+    flags = []
+    for k, a in enumerate(actions):
+        if k in (2, 6):  # mid-episode, and with the autoreset of step 5's end pending
+            ours, theirs = batched.call("reset", seed=11 + k), sync.call("reset", seed=11 + k)
+            for (o1, _), (o2, _) in zip(ours, theirs, strict=True):
+                assert np.array_equal(o1, o2)
+        r1, r2 = batched.step(a), sync.step(a)
+        for p, q in zip(r1[:4], r2[:4], strict=True):
+            assert np.array_equal(p, q)
+        flags.append(bool(r1[3][0]))
+    assert flags == [False, False, False, False, False, True, False, False, False, False,
+                     True, False, False, False]  # fmt: skip
+    batched.close()
+    sync.close()
+
+
+def test_the_batchs_generators_are_its_environments_as_syncs() -> None:
+    """``np_random_seed`` and ``np_random`` are the environments' own, as
+    ``SyncVectorEnv`` gives them (the seeds ``reset(seed=s)`` handed out)."""
+    batched = gym.make_vec(
+        "RehabCircle-v1", num_envs=2, vectorization_mode="vector_entry_point", **KW
+    )
+    sync = gym.make_vec("RehabCircle-v1", num_envs=2, vectorization_mode="sync", **KW)
+    batched.reset(seed=42)
+    sync.reset(seed=42)
+    assert batched.np_random_seed == sync.np_random_seed == (42, 43)
+    assert [g.integers(1 << 30) for g in batched.np_random] == [
+        g.integers(1 << 30) for g in sync.np_random
+    ]
+    batched.close()
+    sync.close()
+
+
 def test_threads_do_not_change_the_sessions() -> None:
     runs = []
     for threads in (1, 2):
@@ -654,6 +699,47 @@ def test_the_sb3_adapter_gives_dummy_vec_envs_transitions() -> None:
     assert batched.env_method("_check_action", np.zeros(4), indices=[1])[0].tolist() == [0.0] * 4
     batched.set_attr("omega", 5.0, indices=[0])
     assert batched.get_attr("omega") == [5.0, 10.0, 10.0]
+    batched.close()
+    dummy.close()
+
+
+def test_the_sb3_adapters_env_method_reset_starts_the_episode_again_as_dummy_vec_envs() -> None:
+    """``env_method("reset")`` mid-episode: the episode's return and length start again,
+    as ``Monitor``'s and ``TimeLimit``'s ``reset`` do under ``DummyVecEnv`` of
+    ``gym.make`` environments; an attribute that is not a method is refused."""
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from rehab_gym.agents.vec_env import BatchedVecEnv
+
+    kw = {"patients": "default", "session_s": 1.0}
+    batched = BatchedVecEnv.make(RehabCircleV1Env, 2, max_episode_steps=6, **kw)
+    dummy = make_vec_env(
+        "RehabCircle-v1", 2, vec_env_cls=DummyVecEnv, env_kwargs={**kw, "max_episode_steps": 6}
+    )
+    batched.seed(5)
+    dummy.seed(5)
+    assert np.array_equal(batched.reset(), dummy.reset())
+    episodes = []
+    for k, a in enumerate(_actions(gym.spaces.Box(-1, 1, (2, 3)), 12, seed=2)):
+        if k == 3:
+            ours = batched.env_method("reset", seed=9, indices=[0])
+            theirs = dummy.env_method("reset", seed=9, indices=[0])
+            assert np.array_equal(ours[0][0], theirs[0][0])
+        batched.step_async(a)
+        dummy.step_async(a)
+        x, y = batched.step_wait(), dummy.step_wait()
+        for p, q in zip(x[:3], y[:3], strict=True):
+            assert np.array_equal(p, q)
+        for i1, i2 in zip(x[3], y[3], strict=True):
+            assert i1["TimeLimit.truncated"] == i2["TimeLimit.truncated"]
+            if "episode" in i2:
+                assert i1["episode"]["r"] == i2["episode"]["r"]
+                assert i1["episode"]["l"] == i2["episode"]["l"]
+                episodes.append(i1["episode"]["l"])
+    assert sorted(episodes) == [6, 6, 6]  # env 0's second episode: steps 3 to 8
+    with pytest.raises(TypeError, match="'omega' is not a method"):
+        batched.env_method("omega")
     batched.close()
     dummy.close()
 

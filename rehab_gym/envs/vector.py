@@ -377,11 +377,30 @@ class RehabCircleVectorEnv(gym.vector.VectorEnv):  # type: ignore[misc]
 
     def call(self, name: str, *args: Any, **kwargs: Any) -> tuple[Any, ...]:
         """Call ``name`` on every environment (or read it, if it is not callable)."""
-        out = []
-        for env in self.envs:
-            attr = getattr(env, name)
-            out.append(attr(*args, **kwargs) if callable(attr) else attr)
-        return tuple(out)
+        return tuple(self.call_one(i, name, *args, **kwargs) for i in range(self.num_envs))
+
+    def call_one(self, i: int, name: str, *args: Any, **kwargs: Any) -> Any:
+        """Call ``name`` on environment ``i`` (or read it, if it is not callable). A
+        ``reset`` called so starts the count of its episode's steps again, as
+        ``TimeLimit``'s ``reset`` does in ``SyncVectorEnv``'s ``gym.make`` environments
+        (a pending autoreset stays pending, as it does there)."""
+        attr = getattr(self.envs[i], name)
+        if not callable(attr):
+            return attr
+        out = attr(*args, **kwargs)
+        if name == "reset":
+            self._elapsed[i] = 0
+        return out
+
+    @property
+    def np_random_seed(self) -> tuple[int, ...]:
+        """Every environment's ``np_random_seed`` (as ``SyncVectorEnv`` gives it)."""
+        return self.get_attr("np_random_seed")
+
+    @property
+    def np_random(self) -> tuple[np.random.Generator, ...]:
+        """Every environment's ``np_random`` (as ``SyncVectorEnv`` gives it)."""
+        return self.get_attr("np_random")
 
     def get_attr(self, name: str) -> tuple[Any, ...]:
         """The attribute ``name`` of every environment."""
