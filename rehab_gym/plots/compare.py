@@ -48,12 +48,14 @@ def plot_comparison(comp: Any, folder: Path, max_patients: int = 4) -> list[Path
 
 def _circles(comp: Any, path: Path, max_patients: int) -> None:
     pats = comp.patients[:max_patients]
-    fig, axes = plt.subplots(
-        1, len(pats), figsize=(4.6 * len(pats), 4.6), squeeze=False, layout="constrained"
-    )
+    fig = plt.figure(figsize=(4.6 * len(pats), 4.6), layout="constrained")
+    # one subfigure a patient, so that each panel's legend (its labels give that patient's
+    # circles) sits below its own panel, outside the axes, with room reserved for it
+    subfigs = np.atleast_1d(fig.subfigures(1, len(pats)))
     box = paper.admissible_box()
     theta = np.linspace(0, 2 * np.pi, 100)
-    for ax, pid in zip(axes[0], pats, strict=True):
+    for sub, pid in zip(subfigs, pats, strict=True):
+        ax = sub.subplots()
         rows = [e for e in comp.episodes if e["patient"] == pid]
         emap = rows[0]["oracle_effort_map"]
         oracle = rows[0]["oracle_center_m"]
@@ -64,7 +66,7 @@ def _circles(comp: Any, path: Path, max_patients: int) -> None:
             mesh = ax.pcolormesh(
                 gx * 1e3, gz * 1e3, eff[:, j, :].T, shading="nearest", cmap="magma_r", alpha=0.85
             )
-            fig.colorbar(
+            sub.colorbar(
                 mesh, ax=ax, shrink=0.7, label=f"effort of r=0.05 circles, y={gy[j] * 1e3:+.0f} mm"
             )
         ax.add_patch(
@@ -91,7 +93,7 @@ def _circles(comp: Any, path: Path, max_patients: int) -> None:
         ax.set_xlabel("x (mm)")
         ax.set_ylabel("z (mm)")
         ax.set_aspect("equal")
-        ax.legend(fontsize=7, loc="lower left")
+        sub.legend(fontsize=7, loc="outside lower center")
     fig.suptitle(
         "final circle of each policy on the patient's ground-truth effort field "
         "(star: oracle centre; dotted: admissible box)"
@@ -117,7 +119,7 @@ def _effort_series(comp: Any, path: Path) -> None:
     ax.set_title(
         f"effort over the session, mean of {len(comp.patients)} patients, 1.26 s moving mean"
     )
-    ax.legend()
+    fig.legend(loc="outside right upper")
     save_figure(fig, path)
 
 
@@ -137,7 +139,7 @@ def _tracking(comp: Any, path: Path) -> None:
         )
     ax.set_xticks(np.arange(3) + 0.4 - width / 2, ["x", "y", "z"])
     ax.set_ylabel("tracking RMSE (mm), mean ± sd over patients")
-    ax.legend(fontsize=8)
+    fig.legend(fontsize=8, loc="outside right upper")
     save_figure(fig, path)
 
 
@@ -203,8 +205,16 @@ def plot_center_paths(
             ax.set_xlabel(f"{name} (mm)")
             ax.set_ylabel("y, height (mm)")
             ax.set_title(pid if row == 0 else f"{pid}, y-z")
-            if col == 0 and row == 0:
-                ax.legend(fontsize=6, loc="upper left")
+    # one legend for all panels, below them: inside a panel it would hide a path
+    handles: dict[str, Any] = {}
+    for ax in axes.flat:
+        for handle, label in zip(*ax.get_legend_handles_labels(), strict=True):
+            handles.setdefault(label, handle)
+    rows = -(-len(handles) // (3 * len(patients)))  # about 3 entries fit a column's width
+    fig.legend(
+        handles.values(), handles.keys(), fontsize=6, loc="outside lower center",
+        ncols=max(1, -(-len(handles) // max(rows, 1))),
+    )  # fmt: skip
     fig.suptitle(
         "path of the commanded centre on the ground-truth effort map (slice through the "
         "oracle; +: start; o: end)"
