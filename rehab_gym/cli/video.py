@@ -1,32 +1,111 @@
 """Record a session as a video: the device, the arm, the circle coloured by effort.
 
 The commanded circle is drawn as a ring of markers coloured from green (low observed
-N_EMG) to red (half of MVC or more); the top line shows session time, N_EMG and the
-ground-truth effort. Rendering is offscreen (MUJOCO_GL=egl on a machine without a
-display).
+N_EMG) to red (half of MVC or more); the top line shows session time, N_EMG, the
+ground-truth effort and the commanded radius. Rendering is offscreen (MUJOCO_GL=egl on
+a machine without a display).
+
+``--env`` picks the environment version, as ``rehab-gym compare`` does: every policy
+``compare`` accepts for it can be recorded there (the v1 oracle is the centre of least
+session effort for the seed, ``RehabCircle-v0``'s the least-effort steady circle). A
+trained model must have been trained on that version.
 """
 
 from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import Any
 
-from rehab_gym.cli.common import emit_json, positive_float, positive_int, table
+from rehab_gym.cli.common import (
+    check_output_file,
+    emit_json,
+    positive_float,
+    positive_int,
+    seed,
+    table,
+)
 
 NAME = "video"
 HELP = "record a session with a policy to an .mp4 (or .gif)"
 
+ENV_IDS = ("RehabCircle-v0", "RehabCircle-v1")
+
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--policy", default="baseline", help="fixed, baseline, oracle, ppo:MODEL.zip")
-    p.add_argument("--patient", default="default", metavar="ID")
-    p.add_argument("--session", type=positive_float, default=30.0, metavar="S")
-    p.add_argument("--seed", type=int, default=0)
     p.add_argument(
-        "--fps", type=positive_int, default=10, help="frames per second (one per decision)"
+        "--env",
+        default="RehabCircle-v0",
+        choices=ENV_IDS,
+        help="environment version (default: %(default)s)",
     )
-    p.add_argument("--out", type=Path, required=True, metavar="FILE")
+    p.add_argument(
+        "--policy",
+        default="baseline",
+        help="fixed, population, baseline, dwell, bo, esc, probe, oracle, or ALGO:MODEL.zip "
+        "such as ppo:MODEL.zip, a model trained on the --env version (default: %(default)s)",
+    )
+    p.add_argument(
+        "--patient",
+        default="default",
+        metavar="ID",
+        help="default, test-NNN, train-NNN, ... (default: %(default)s)",
+    )
+    p.add_argument(
+        "--session",
+        type=positive_float,
+        default=30.0,
+        metavar="S",
+        help="session length (s) (default: %(default)s)",
+    )
+    p.add_argument("--seed", type=seed, default=0, help="the session's seed (default: %(default)s)")
+    p.add_argument(
+        "--fps",
+        type=positive_int,
+        default=10,
+        help="frames per second (one per decision) (default: %(default)s)",
+    )
+    p.add_argument("--out", type=Path, required=True, metavar="FILE", help=".mp4 or .gif")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+
+
+def _oracle_center(env_id: str, patient: Any, seed: int, session_s: float) -> Any:
+    """The oracle's centre for ``patient``, as ``rehab-gym compare`` finds it on
+    ``env_id`` (:func:`rehab_gym.agents.compare.compare`)."""
+    from rehab_gym.agents.registry import (
+        DEFAULT_ORACLE_CACHE,
+        oracle_centers,
+        session_oracle_table,
+    )
+
+    if env_id == "RehabCircle-v1":
+        oracles = session_oracle_table(
+            [patient], [seed], DEFAULT_ORACLE_CACHE, env_kwargs={"session_s": session_s}
+        )
+    else:
+        oracles = oracle_centers([patient], DEFAULT_ORACLE_CACHE)
+    return oracles[patient.patient_id]["center_m"]
+
+
+def _check_fits(policy: Any, env: Any, env_id: str, spec: str) -> None:
+    """``ValueError`` (one line) unless the trained model ``policy`` plays in ``env``:
+    its actions and observations must be those of ``env_id``."""
+    from rehab_gym.agents.trained import TrainedPolicy
+
+    if not isinstance(policy, TrainedPolicy):  # a hand-written policy: built for this env
+        return
+    model = policy.model
+    hint = "was it trained on the other environment version?"
+    want, got = tuple(env.action_space.shape), tuple(model.action_space.shape)
+    if want != got:
+        raise ValueError(
+            f"--policy {spec}: the model decides actions of shape {got}, {env_id} takes "
+            f"{want}; {hint}"
+        )
+    try:
+        policy.frame_stack(int(env.observation_space.shape[0]))
+    except ValueError as err:
+        raise ValueError(f"--policy {spec} does not fit {env_id}: {err}; {hint}") from None
 
 
 def run(args: argparse.Namespace) -> int:
@@ -34,45 +113,43 @@ def run(args: argparse.Namespace) -> int:
     import numpy as np
     from PIL import Image, ImageDraw
 
-    from rehab_gym.agents.registry import (
-        DEFAULT_ORACLE_CACHE,
-        make_policy,
-        oracle_centers,
-        parse_policies,
-    )
-    from rehab_gym.envs.rehab_circle_v0 import RehabCircleEnv
+    from rehab_gym.agents.compare import make_env
+    from rehab_gym.agents.registry import make_policy, parse_policies
     from rehab_gym.io_utils import atomic_write_bytes
     from rehab_gym.physiology.patient import get_patient
 
-    if args.out.suffix.lower() not in (".mp4", ".gif"):
-        raise ValueError(f"--out {args.out}: use an .mp4 or .gif file name")
+    check_output_file(args.out, "--out", (".mp4", ".gif"))
     (name,) = parse_policies(args.policy) if "," not in args.policy else (None,)
     if name is None:
         raise ValueError("--policy takes one policy")
     patient = get_patient(args.patient)
     oracle = None
     if name == "oracle":
-        oracle = oracle_centers([patient], DEFAULT_ORACLE_CACHE)[patient.patient_id]["center_m"]
-    env = RehabCircleEnv(patients=patient, session_s=args.session, render_mode="rgb_array")
-    policy = make_policy(name, env.action_map, oracle)
-    obs, _ = env.reset(seed=args.seed)
-    frames, done, start = [], False, np.array([True])
-    state = None
-    while not done:
-        action, state = policy.predict(obs, state, start, deterministic=True)
-        start = np.array([False])
-        obs, _, terminated, truncated, info = env.step(action)
-        done = terminated or truncated
-        img = Image.fromarray(env.render())
-        ImageDraw.Draw(img).text(
-            (8, 8),
-            f"{getattr(policy, 'name', name)}  t = {info['session_time_s']:5.1f} s  "
-            f"N_EMG {info['n_emg_mvc']:.2f} MVC  effort {info['effort_truth']:.3f}  "
-            f"r = {info['radius_m'] * 1e3:.0f} mm",
-            fill=(255, 255, 255),
-        )
-        frames.append(np.asarray(img))
-    env.close()
+        oracle = _oracle_center(args.env, patient, args.seed, args.session)
+    env = make_env(args.env, patient, {"session_s": args.session, "render_mode": "rgb_array"})
+    try:
+        policy = make_policy(name, env, oracle)
+        _check_fits(policy, env, args.env, name)
+        label = getattr(policy, "name", name)
+        obs, _ = env.reset(seed=args.seed)
+        frames, done, start = [], False, np.array([True])
+        state = None
+        while not done:
+            action, state = policy.predict(obs, state, start, deterministic=True)
+            start = np.array([False])
+            obs, _, terminated, truncated, info = env.step(action)
+            done = terminated or truncated
+            img = Image.fromarray(env.render())
+            ImageDraw.Draw(img).text(
+                (8, 8),
+                f"{label}  t = {info['session_time_s']:5.1f} s  "
+                f"N_EMG {info['n_emg_mvc']:.2f} MVC  effort {info['effort_truth']:.3f}  "
+                f"r = {info['radius_m'] * 1e3:.0f} mm",
+                fill=(255, 255, 255),
+            )
+            frames.append(np.asarray(img))
+    finally:
+        env.close()
     args.out.parent.mkdir(parents=True, exist_ok=True)
     suffix = args.out.suffix.lower()
     timing = {"fps": args.fps} if suffix == ".mp4" else {"duration": 1000 / args.fps, "loop": 0}
@@ -80,8 +157,9 @@ def run(args: argparse.Namespace) -> int:
     atomic_write_bytes(args.out, encoded)
     out = {
         "out": str(args.out),
+        "env": args.env,
         "frames": len(frames),
-        "policy": getattr(policy, "name", name),
+        "policy": label,
         "patient": patient.patient_id,
         "duration_s": args.session,
     }
