@@ -173,6 +173,8 @@ class TrainConfig:
             value = getattr(self, key)
             if not isinstance(value, int) or isinstance(value, bool) or value < 1:
                 raise ValueError(f"config key {key!r} must be a positive integer, got {value!r}")
+        if not isinstance(self.seed, int) or isinstance(self.seed, bool) or self.seed < 0:
+            raise ValueError(f"config key 'seed' must be a non-negative integer, got {self.seed!r}")
         if not isinstance(self.eval_at_start, bool):
             raise ValueError(
                 f"config key 'eval_at_start' must be true or false, got {self.eval_at_start!r}"
@@ -300,6 +302,8 @@ class TrainConfig:
             data = yaml.safe_load(Path(path).read_text("utf-8"))
         except FileNotFoundError:
             raise ValueError(f"no config file {path}") from None
+        except IsADirectoryError:
+            raise ValueError(f"config {path} is a folder, not a YAML file") from None
         except yaml.YAMLError as err:
             raise ValueError(
                 f"config {path} is not valid YAML: {str(err).splitlines()[0]}"

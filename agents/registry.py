@@ -27,10 +27,35 @@ from rehab_gym.sources import simulator_hash
 #: the hand-written policies; trained agents are named ``ppo:PATH`` / ``sac:PATH``
 BUILTIN = ("fixed", "population", "baseline", "dwell", "bo", "esc", "probe", "oracle")
 ALGORITHMS = ("ppo", "sac", "td3", "a2c", "recurrentppo", "tqc")
-#: the committed table of ground truth
-DEFAULT_ORACLE_CACHE = Path("models") / "oracles.json"
+
+
+def _committed_table() -> Path:
+    """The committed table of ground truth: ``models/oracles.json`` of the source
+    checkout this package runs from (an editable install, as ``make venv`` makes it),
+    whatever the working folder; outside a checkout, ``models/oracles.json`` of the
+    working folder."""
+    checkout = Path(__file__).resolve().parents[1] / "models" / "oracles.json"
+    return checkout if checkout.is_file() else Path("models") / "oracles.json"
+
+
+#: the committed table of ground truth (:func:`_committed_table`)
+DEFAULT_ORACLE_CACHE = _committed_table()
 #: the v0 oracle's effort-map grid (x, y, z)
 V0_ORACLE_GRID = (3, 6, 3)
+
+
+def check_model_file(algo: str, path: Path, name: str) -> None:
+    """Refuse, before any session runs, a trained policy ``name`` (``algo:path``) whose
+    file is missing, is not an SB3 model (a zip) or was saved by another algorithm."""
+    import zipfile
+
+    from rehab_gym.agents.trained import check_algorithm_of
+
+    if not path.exists():
+        raise ValueError(f"policy {name!r}: no model file {path}")
+    if not path.is_file() or not zipfile.is_zipfile(path):
+        raise ValueError(f"policy {name!r}: {path} is not a saved SB3 model (a .zip file)")
+    check_algorithm_of(algo, path)
 
 
 def parse_policies(text: str) -> list[str]:
@@ -43,8 +68,7 @@ def parse_policies(text: str) -> list[str]:
         if n in BUILTIN:
             continue
         if algo in ALGORITHMS and path:
-            if not Path(path).exists():
-                raise ValueError(f"policy {n!r}: no model file {path}")
+            check_model_file(algo, Path(path), n)
             continue
         raise ValueError(
             f"unknown policy {n!r}; use {', '.join(BUILTIN)} or ALGO:MODEL.zip "
@@ -136,13 +160,27 @@ class GroundTruthCache:
     def __init__(self, path: Path | None) -> None:
         self.path = path
         self.table: dict[str, Any] = {}
+        if path is not None and path.is_dir():
+            raise ValueError(f"oracle cache {path} is a folder, not a JSON file")
         if path is not None and path.exists():
             try:
                 self.table = json.loads(path.read_text("utf-8"))
-            except (OSError, json.JSONDecodeError) as err:
-                raise ValueError(f"oracle cache {path} is unreadable ({err}); delete it") from None
+            except (OSError, json.JSONDecodeError, UnicodeDecodeError) as err:
+                raise ValueError(
+                    f"oracle cache {path} is unreadable ({err}): name another file, or "
+                    "delete it if it is a damaged cache"
+                ) from None
             if not isinstance(self.table, dict):
-                raise ValueError(f"oracle cache {path} is not a JSON object; delete it")
+                raise ValueError(
+                    f"oracle cache {path} is not a JSON object: name another file, or "
+                    "delete it if it is a damaged cache"
+                )
+            odd = next((k for k, v in self.table.items() if not isinstance(v, dict)), None)
+            if odd is not None:  # another JSON file, not a table of ground truth
+                raise ValueError(
+                    f"oracle cache {path} is not a table of ground truth (its entry {odd!r} "
+                    "is not an object): name another file, or delete it if it is a damaged cache"
+                )
 
     def get(self, key: str) -> Any:
         return self.table.get(key)

@@ -54,6 +54,63 @@ RUN_CONFIG = "run_config.json"
 RESUMABLE_CHANGES = ("total_timesteps", "vec_env")
 
 
+#: what ``train`` hands the algorithm itself, never a config's ``hyperparameters``
+SET_BY_TRAIN = ("policy", "env", "seed", "verbose", "device", "tensorboard_log", "policy_kwargs")
+
+
+def check_algorithm_arguments(cfg: TrainConfig) -> None:
+    """Refuse, before a run touches its folder, what the config's algorithm would refuse
+    once built: a ``hyperparameters`` or ``policy_kwargs`` key it does not take, and a
+    value it refuses (the algorithm is built once, on a stand-in environment of the
+    same kind of spaces). Raises ``ValueError`` naming the config key."""
+    import inspect
+
+    import gymnasium as gym
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    algo_cls = algorithm_class(cfg.algo)
+    takes = set(inspect.signature(algo_cls.__init__).parameters) - {"self", "_init_setup_model"}
+    for key in cfg.hyperparameters:
+        if key in SET_BY_TRAIN:
+            raise ValueError(
+                f"config key 'hyperparameters.{key}' is set by rehab-gym train itself"
+                + (" (use the config's seed)" if key == "seed" else "")
+            )
+        if key not in takes:
+            allowed = ", ".join(sorted(takes - set(SET_BY_TRAIN)))
+            raise ValueError(
+                f"config key 'hyperparameters.{key}' is not an argument of "
+                f"{algo_cls.__name__}; allowed: {allowed}"
+            )
+    policy_cls = algo_cls.policy_aliases[policy_name(cfg.algo)]
+    policy_takes = set(inspect.signature(policy_cls.__init__).parameters) - {
+        "self", "observation_space", "action_space", "lr_schedule",
+    }  # fmt: skip
+    for key in cfg.policy_kwargs:
+        if key not in policy_takes:
+            raise ValueError(
+                f"config key 'policy_kwargs.{key}' is not an argument of "
+                f"{policy_cls.__name__}; allowed: {', '.join(sorted(policy_takes))}"
+            )
+
+    class StandIn(gym.Env):  # type: ignore[misc]
+        observation_space = gym.spaces.Box(-10.0, 10.0, (24,), np.float32)
+        action_space = gym.spaces.Box(-1.0, 1.0, (3,), np.float32)
+
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # e.g. a batch size that does not divide
+            algo_cls(
+                policy_name(cfg.algo), DummyVecEnv([StandIn]), device="cpu",
+                policy_kwargs=cfg.policy_kwargs or None, **cfg.algo_hyperparameters(),
+            )  # fmt: skip
+    except (AssertionError, TypeError, ValueError) as exc:
+        raise ValueError(
+            f"config {cfg.name}: {algo_cls.__name__} refuses its hyperparameters or "
+            f"policy_kwargs: {str(exc).splitlines()[0] if str(exc) else type(exc).__name__}"
+        ) from None
+
+
 def env_class(env_id: str):  # type: ignore[no-untyped-def]
     """The environment class a config's ``env_id`` names."""
     import importlib
@@ -508,6 +565,7 @@ def train(
     from stable_baselines3.common.vec_env import VecFrameStack, VecNormalize
 
     algo_cls = algorithm_class(cfg.algo)
+    check_algorithm_arguments(cfg)  # before the folder is touched
     out.mkdir(parents=True, exist_ok=True)
     if resume:
         check_resume(cfg, out)

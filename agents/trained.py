@@ -47,6 +47,40 @@ def policy_name(algo: str) -> str:
     return "MlpLstmPolicy" if algo == "recurrentppo" else "MlpPolicy"
 
 
+def _saved_policy_module(path: Path) -> str | None:
+    """The module of the policy class a saved SB3 model holds (its zip's ``data``), or
+    ``None`` where the file does not say."""
+    import json
+    import zipfile
+
+    try:
+        with zipfile.ZipFile(path) as archive:
+            data = json.loads(archive.read("data"))
+        module = data["policy_class"]["__module__"]
+    except (OSError, KeyError, TypeError, ValueError, zipfile.BadZipFile):
+        return None
+    return module if isinstance(module, str) else None
+
+
+def check_algorithm_of(algo: str, path: Path) -> None:
+    """Refuse a model saved by another algorithm than ``algo`` (SB3 would fail inside
+    its loading with an error about the policy's parts), naming the ones it may be."""
+    from rehab_gym.agents.registry import ALGORITHMS
+
+    saved = _saved_policy_module(path)
+    if saved is None:
+        return
+
+    def module(a: str) -> str:
+        return str(algorithm_class(a).policy_aliases[policy_name(a)].__module__)
+
+    if saved == module(algo):
+        return
+    fits = [a for a in ALGORITHMS if module(a) == saved]
+    hint = f": name it {' or '.join(f'{a}:{path}' for a in fits)}" if fits else ""
+    raise ValueError(f"{path} is not a {algo} model (its policy is from {saved}){hint}")
+
+
 class TrainedPolicy:
     """An SB3 model plus the ``VecNormalize`` statistics it was trained with.
 
@@ -156,7 +190,15 @@ class TrainedPolicy:
         model_cls = algorithm_class(algo)
         if not path.exists():
             raise ValueError(f"no model file {path}")
-        model = model_cls.load(str(path), device="cpu")
+        if not path.is_file():
+            raise ValueError(f"model {path} is not a file")
+        check_algorithm_of(algo, path)
+        try:
+            model = model_cls.load(str(path), device="cpu")
+        except (AttributeError, KeyError, TypeError, EOFError, pickle.UnpicklingError) as exc:
+            raise ValueError(
+                f"{path} could not be loaded as a {algo} model ({type(exc).__name__}: {exc})"
+            ) from None
         stats = path.with_name(path.stem + "_vecnormalize.pkl")
         normalization = None
         if stats.exists():

@@ -40,8 +40,13 @@ class WorkspaceMap:
         return np.stack(grid, axis=-1)
 
     def admissible_extent(self) -> Box:
-        """Bounding box of the admissible grid points."""
+        """Bounding box of the admissible grid points (``ValueError`` if there is none)."""
         pts = self.points()[self.admissible]
+        if len(pts) == 0:
+            raise ValueError(
+                f"no grid point is admissible (joint_margin {self.joint_margin} rad, "
+                f"min_relative {self.min_relative}): ask for less"
+            )
         return Box(tuple(pts.min(axis=0)), tuple(pts.max(axis=0)))  # type: ignore[arg-type]
 
     def axis_extent_through(self, center: Array) -> dict[str, tuple[float, float]]:
@@ -112,6 +117,13 @@ def manipulability_map(
     if not 0 <= min_relative < 1:
         raise ValueError(f"min_relative must be in [0, 1), got {min_relative}")
     physics = physics or DevicePhysics()
+    # a margin of half the narrowest joint range leaves no posture admissible
+    widest = float(np.min(np.diff(physics.joint_range, axis=1))) / 2
+    if not (np.isfinite(joint_margin) and 0 <= joint_margin < widest):
+        raise ValueError(
+            f"joint_margin must be in [0, {widest:.3f}) rad (half the narrowest joint "
+            f"range), got {joint_margin}"
+        )
     kin = physics.kinematics
     n = round(2 * half_width / resolution) + 1
     ax = np.linspace(-half_width, half_width, n)

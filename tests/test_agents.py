@@ -139,6 +139,8 @@ def test_bad_policy_lists(text, needle) -> None:
 def test_the_seeds_of_one_configuration_keep_their_own_names(tmp_path) -> None:
     """Three seeds' best models are three rows, not one merged row; two models that
     would print alike are refused before any session runs."""
+    import zipfile
+
     from rehab_gym.agents.trained import trained_name
 
     paths = []
@@ -146,7 +148,7 @@ def test_the_seeds_of_one_configuration_keep_their_own_names(tmp_path) -> None:
         for s in (0, 1):
             path = tmp_path / run / f"seed_{s}" / "best" / "best_model.zip"
             path.parent.mkdir(parents=True)
-            path.write_bytes(b"")
+            zipfile.ZipFile(path, "w").close()  # a model file as the list's checks see it
             paths.append(path)
     assert trained_name("ppo", paths[1]) == "PPO(seed_1/best_model)"
     assert trained_name("tqc", tmp_path / "m.zip") == "TQC(m)"

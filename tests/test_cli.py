@@ -6,6 +6,7 @@ import json
 import math
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -52,7 +53,7 @@ def test_workspace_json(tmp_path) -> None:
         (("track", "--duration", "-3"), "must be a positive number"),
         (("track", "--trajectory", "square"), "invalid choice"),
         (("track", "--duration", "1", "--plot", "out.txt"), "use a .png"),
-        (("workspace", "--min-relative-manipulability", "2"), "min_relative"),
+        (("workspace", "--min-relative-manipulability", "2"), "--min-relative-manipulability"),
     ],
 )
 def test_user_errors_exit_2_with_one_line(args, needle) -> None:
@@ -137,3 +138,80 @@ def test_video_refuses_a_zero_frame_rate(tmp_path) -> None:
     proc = run_cli("video", "--fps", "0", "--out", str(tmp_path / "v.gif"))
     assert proc.returncode == 2 and "positive whole number" in proc.stderr
     assert "Traceback" not in proc.stderr
+
+
+#: committed models of each environment version (v0: 24 observations and 4 actions; v1:
+#: a frame stack of 8 observations of 23 entries, and 3 actions)
+MODELS = Path(__file__).resolve().parents[1] / "models"
+V0_MODEL = f"ppo:{MODELS / 'ppo_rehab_circle' / 'best' / 'best_model.zip'}"
+V1_MODEL = f"ppo:{MODELS / 'ppo_stack_rehab_circle_v1' / 'seed_0' / 'best' / 'best_model.zip'}"
+
+
+def test_video_records_a_v1_model_on_v1(tmp_path, capsys) -> None:
+    import imageio.v3 as iio
+
+    from rehab_gym.envs.rehab_circle_v1 import RehabCircleV1Env
+
+    out = tmp_path / "v1.gif"
+    args = ["video", "--env", "RehabCircle-v1", "--policy", V1_MODEL, "--session", "2"]
+    assert main([*args, "--out", str(out), "--json"]) == 0
+    shown = json.loads(capsys.readouterr().out)
+    env = RehabCircleV1Env(patients="default", session_s=2.0)
+    decisions = math.ceil(env.session_s / env.decision_s - 1e-9)
+    env.close()
+    assert decisions == 20
+    assert shown["frames"] == decisions and shown["env"] == "RehabCircle-v1"
+    assert shown["policy"] == "PPO(seed_0/best_model)"
+    assert len(iio.imread(out, index=None)) == decisions
+
+
+def test_video_v1_oracle_is_the_session_oracle_of_the_seed(tmp_path, capsys, monkeypatch) -> None:
+    from rehab_gym.agents import registry
+
+    asked = []
+
+    def session_oracle_table(patients, seeds, cache, *, env_kwargs=None, jobs=1):
+        asked.append(([p.patient_id for p in patients], seeds, env_kwargs))
+        return {p.patient_id: {"center_m": [0.0, 0.01, 0.0]} for p in patients}
+
+    def oracle_centers(*_args, **_kwargs):
+        raise AssertionError("v0's oracle asked for on v1")
+
+    monkeypatch.setattr(registry, "session_oracle_table", session_oracle_table)
+    monkeypatch.setattr(registry, "oracle_centers", oracle_centers)
+    out = tmp_path / "oracle.gif"
+    args = ["video", "--env", "RehabCircle-v1", "--policy", "oracle", "--seed", "3"]
+    assert main([*args, "--session", "0.5", "--out", str(out), "--json"]) == 0
+    assert asked == [(["default"], [3], {"session_s": 0.5})]
+    assert json.loads(capsys.readouterr().out)["frames"] == 5
+
+
+def test_video_refuses_a_v0_model_on_v1(tmp_path) -> None:
+    out = tmp_path / "v.gif"
+    proc = run_cli(
+        "video", "--env", "RehabCircle-v1", "--policy", V0_MODEL, "--session", "1",
+        "--out", str(out),
+    )  # fmt: skip
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in proc.stderr, proc.stderr
+    assert lines[0].startswith("rehab-gym video: error:") and "RehabCircle-v1" in lines[0]
+    assert not out.exists()
+
+
+def test_video_refuses_a_v1_model_on_v0(tmp_path, capsys) -> None:
+    out = tmp_path / "v.gif"
+    args = ["video", "--policy", V1_MODEL, "--session", "1", "--out", str(out)]
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "RehabCircle-v0" in err[0], err
+    assert not out.exists()
+
+
+def test_video_help_shows_the_defaults(capsys) -> None:
+    with pytest.raises(SystemExit):
+        main(["video", "--help"])
+    shown = " ".join(capsys.readouterr().out.split())
+    for default in ("RehabCircle-v0", "baseline", "default", "30.0", "0", "10"):
+        assert f"(default: {default})" in shown, default
+    assert "{RehabCircle-v0,RehabCircle-v1}" in shown

@@ -70,7 +70,7 @@ def test_assess_writes_a_valid_recording(capsys, tmp_path) -> None:
         (("track", "--patient", "nobody"), "unknown patient"),
         (("effort-map", "--patient", "test-999"), "has 24 patients"),
         (("effort-map", "--radius", "0.09"), "does not fit"),
-        (("assess", "--out", "x.txt"), "recordings are .npz"),
+        (("assess", "--out", "x.txt"), "use a .npz file name"),
     ],
 )
 def test_user_errors(capsys, args, needle) -> None:

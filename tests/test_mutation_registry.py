@@ -9,6 +9,7 @@ which settings, what is kept, what is written) is checked on its own.
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -36,6 +37,14 @@ class _FakeMap:
         self.oracle = SimpleNamespace(center=(0.001 * n, -0.002 * n, 0.003), effort_truth=0.01 * n)
         self.grid_axes = (np.array([-1.0, 1.0]), np.array([0.0, 2.0]), np.array([3.0]))
         self.grid_effort = np.full((2, 2, 1), float(n))
+
+
+def _empty_zip(path: Path) -> None:
+    """A zip archive with nothing in it: a model file the list's checks accept (what is
+    inside is read only when the model is loaded)."""
+    import zipfile
+
+    zipfile.ZipFile(path, "w").close()
 
 
 def _number(patient_id: str) -> int:
@@ -197,11 +206,19 @@ def test_an_unreadable_table_is_refused_with_what_to_do(tmp_path) -> None:
     with pytest.raises(ValueError) as err:
         registry.GroundTruthCache(bad)
     assert str(err.value).startswith(f"oracle cache {bad} is unreadable (")
-    assert str(err.value).endswith("); delete it")
+    assert str(err.value).endswith("): name another file, or delete it if it is a damaged cache")
     bad.write_text("[1, 2]")
     with pytest.raises(ValueError) as err:
         registry.GroundTruthCache(bad)
-    assert str(err.value) == f"oracle cache {bad} is not a JSON object; delete it"
+    assert str(err.value) == (
+        f"oracle cache {bad} is not a JSON object: name another file, or delete it if it "
+        "is a damaged cache"
+    )
+    bad.write_text('{"name": "x", "entries": [1]}')  # another JSON file: not a table
+    with pytest.raises(ValueError, match=r"is not a table of ground truth \(its entry 'name'"):
+        registry.GroundTruthCache(bad)
+    with pytest.raises(ValueError, match=rf"^oracle cache {re.escape(str(tmp_path))} is a folder"):
+        registry.GroundTruthCache(tmp_path)
     missing = registry.GroundTruthCache(tmp_path / "none.json")
     assert missing.table == {}
     registry.GroundTruthCache(None).save()  # no file: nothing to write, no error
@@ -252,7 +269,7 @@ def test_a_model_name_loads_the_model_with_its_statistics() -> None:
 
 def test_policy_lists_are_checked_with_messages(tmp_path) -> None:
     model = tmp_path / "m.zip"
-    model.write_bytes(b"")
+    _empty_zip(model)
     assert registry.parse_policies(f" fixed , ,oracle,ppo:{model}") == [
         "fixed",
         "oracle",
@@ -277,7 +294,7 @@ def test_policy_lists_are_checked_with_messages(tmp_path) -> None:
         assert str(err.value).startswith(message), text
     (tmp_path / "a").mkdir()
     twin = tmp_path / "a" / "m.zip"
-    twin.write_bytes(b"")
+    _empty_zip(twin)
     with pytest.raises(ValueError) as err:
         registry.parse_policies(f"ppo:{model},ppo:{twin}")
     assert str(err.value) == (
@@ -300,7 +317,7 @@ def test_a_model_path_may_hold_a_colon(tmp_path) -> None:
     policy = registry.make_policy(spec, None)
     assert policy.name == "PPO(best_model)" and policy.normalization is not None
     other = tmp_path / "best_model.zip"  # a second model that would print alike
-    other.write_bytes(b"")
+    _empty_zip(other)
     with pytest.raises(ValueError, match=r"would both be reported as PPO\(best_model\)"):
         registry.parse_policies(f"{spec},ppo:{other}")
 
@@ -308,8 +325,8 @@ def test_a_model_path_may_hold_a_colon(tmp_path) -> None:
 def test_every_name_of_a_list_is_checked_whatever_comes_before_it(tmp_path) -> None:
     model, twin = tmp_path / "m.zip", tmp_path / "a" / "m.zip"
     twin.parent.mkdir()
-    model.write_bytes(b"")
-    twin.write_bytes(b"")
+    _empty_zip(model)
+    _empty_zip(twin)
     with pytest.raises(ValueError, match="unknown policy 'random'"):
         registry.parse_policies(f"ppo:{model},random")  # after a model
     with pytest.raises(ValueError, match="would both be reported as PPO"):

@@ -84,6 +84,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         message = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         print(f"rehab-gym {args.command}: error: {message}", file=sys.stderr)
         return 2
+    except MemoryError as exc:  # a size asked for beyond the machine (numpy names it)
+        detail = str(exc).splitlines()[0] if str(exc) else "out of memory"
+        print(
+            f"rehab-gym {args.command}: error: not enough memory for what was asked "
+            f"({detail}): ask for less (a shorter duration, a coarser resolution)",
+            file=sys.stderr,
+        )
+        return 2
     except KeyboardInterrupt:
         print(f"rehab-gym {args.command}: interrupted", file=sys.stderr)
         return 130

@@ -13,7 +13,14 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from rehab_gym.cli.common import add_output_arguments, emit_json, positive_float, table
+from rehab_gym.cli.common import (
+    add_output_arguments,
+    check_output_file,
+    emit_json,
+    positive_float,
+    seed,
+    table,
+)
 
 NAME = "assess"
 HELP = "record the vertical-spiral assessment of a simulated patient"
@@ -22,7 +29,7 @@ HELP = "record the vertical-spiral assessment of a simulated patient"
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--patient", default="default", metavar="ID", help="default, train-NNN, ...")
     p.add_argument("--out", type=Path, required=True, metavar="FILE", help="recording (.npz)")
-    p.add_argument("--seed", type=int, default=0, help="episode seed (noise, EMG)")
+    p.add_argument("--seed", type=seed, default=0, help="episode seed (noise, EMG)")
     p.add_argument("--duration", type=positive_float, metavar="S", help="default: 56 s")
     p.add_argument(
         "--faults",
@@ -38,8 +45,7 @@ def run(args: argparse.Namespace) -> int:
     from rehab_gym.assessment import run_assessment
     from rehab_gym.physiology.patient import get_patient
 
-    if args.out.suffix != ".npz":
-        raise ValueError(f"--out {args.out}: recordings are .npz files")
+    check_output_file(args.out, "--out", (".npz",))
     patient = get_patient(args.patient)
     rec = run_assessment(patient, seed=args.seed, duration=args.duration, faults=args.faults)
     args.out.parent.mkdir(parents=True, exist_ok=True)

@@ -42,7 +42,20 @@ def seed_list(text: str) -> list[int]:
         raise ValueError(f"--seeds must be integers separated by commas, got {text!r}") from None
     if len(set(seeds)) != len(seeds):
         raise ValueError(f"--seeds must be distinct, got {text!r}")
+    if any(s < 0 for s in seeds):
+        raise ValueError(f"--seeds must be non-negative whole numbers, got {text!r}")
     return seeds
+
+
+def seed(text: str) -> int:
+    """A ``--seed`` value: a non-negative whole number (numpy's generators take no other)."""
+    try:
+        value = int(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from exc
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be a non-negative whole number, got {text!r}")
+    return value
 
 
 def _float(text: str, *, allow_zero: bool) -> float:
@@ -83,15 +96,42 @@ def warn(message: str) -> None:
     print(f"warning: {message}", file=sys.stderr)
 
 
+def _file_above(path: Path) -> Path | None:
+    """The nearest existing ancestor of ``path`` that is not a folder, or ``None``."""
+    for parent in path.parents:
+        if parent.exists():
+            return None if parent.is_dir() else parent
+    return None
+
+
+def check_output_folder(path: Path, flag: str) -> None:
+    """Fail before the work starts if ``path`` cannot be a folder to write into."""
+    if path.exists() and not path.is_dir():
+        raise UserError(f"{flag} {path} is a file, not a folder")
+    above = _file_above(path)
+    if above is not None:
+        raise UserError(f"{flag} {path}: {above} is a file, not a folder")
+
+
+def check_output_file(path: Path, flag: str, suffixes: tuple[str, ...] = ()) -> None:
+    """Fail before the work starts if ``path`` cannot be written as a file (one of
+    ``suffixes``, when given)."""
+    if suffixes and path.suffix.lower() not in suffixes:
+        raise UserError(f"{flag} {path}: use a {' or '.join(suffixes)} file name")
+    if path.is_dir():
+        raise UserError(f"{flag} {path} is a folder, not a file")
+    above = _file_above(path)
+    if above is not None:
+        raise UserError(f"{flag} {path}: {above} is a file, not a folder")
+
+
 def check_plot_path(path: Path | None) -> None:
     """Fail before the work starts if the plot cannot be written where asked."""
     if path is None:
         return
     if path.suffix.lower() not in (".png", ".pdf", ".svg"):
         raise UserError(f"--plot {path}: use a .png, .pdf or .svg file name")
-    parent = path.parent if str(path.parent) else Path(".")
-    if parent.exists() and not parent.is_dir():
-        raise UserError(f"--plot {path}: {parent} is not a folder")
+    check_output_file(path, "--plot")
 
 
 def table(rows: list[tuple[str, str]]) -> str:

@@ -19,7 +19,15 @@ import argparse
 import subprocess
 from pathlib import Path
 
-from rehab_gym.cli.common import add_oracle_cache_argument, emit_json, positive_float, warn
+from rehab_gym.cli.common import (
+    add_oracle_cache_argument,
+    check_output_file,
+    check_output_folder,
+    emit_json,
+    positive_float,
+    seed,
+    warn,
+)
 
 NAME = "compare"
 HELP = "evaluate policies (fixed, baseline, oracle, trained agents) on held-out patients"
@@ -51,7 +59,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         metavar="S",
         help="session length (s), default 60",
     )
-    p.add_argument("--seed", type=int, default=0, help="seed of the first patient's session")
+    p.add_argument("--seed", type=seed, default=0, help="seed of the first patient's session")
     p.add_argument(
         "--jobs", type=int, default=2, help="processes, or a local Ray's CPUs (default 2)"
     )
@@ -136,6 +144,8 @@ def _patients(spec: str, n: int | None):  # type: ignore[no-untyped-def]
     if n is not None:
         if n < 1:
             raise ValueError(f"--n-patients must be at least 1, got {n}")
+        if n > len(pats):
+            raise ValueError(f"--n-patients {n}: {spec!r} has {len(pats)} patients")
         pats = pats[:n]
     return pats
 
@@ -153,7 +163,16 @@ def run(args: argparse.Namespace) -> int:
     from rehab_gym.agents.registry import parse_policies
 
     v1 = args.env == "RehabCircle-v1"
+    if args.policies is not None and not args.policies.strip():
+        raise ValueError("--policies is empty: name at least one policy (or leave it out)")
     policies = parse_policies(args.policies or (V1_POLICIES if v1 else V0_POLICIES))
+    # where the results go, before the sessions run, not after
+    if args.out is not None:
+        check_output_file(args.out, "--out")
+    if args.plots is not None:
+        check_output_folder(args.plots, "--plots")
+    if args.learning_curve is not None and args.plots is None:
+        raise ValueError("--learning-curve draws into --plots: give --plots DIR too")
     if args.jobs < 1:
         raise ValueError(f"--jobs must be at least 1, got {args.jobs}")
     if args.address is not None and args.backend != "ray":
@@ -352,10 +371,10 @@ def _print_table(table, metrics, comp) -> None:  # type: ignore[no-untyped-def]
         "over patients; pooled = the same of the means"
     )
     for entry in table:
-        lo, hi = entry["gap_closed_ci95"]
         print(
-            f"  {entry['policy']}: {entry['gap_closed_mean']:+.3f} [{lo:+.3f}, {hi:+.3f}] "
-            f"over {entry['gap_closed_n']} patients; pooled {entry['gap_closed_pooled']:+.3f}"
+            f"  {entry['policy']}: {entry['gap_closed_mean']:+.3f} "
+            f"{_interval(entry['gap_closed_ci95'], '+.3f')} over {entry['gap_closed_n']} "
+            f"patients; pooled {entry['gap_closed_pooled']:+.3f}"
         )
     ref = "NestedPolynomialBaseline"
     if any(f"paired_vs_{ref}" in e for e in table):
@@ -365,11 +384,20 @@ def _print_table(table, metrics, comp) -> None:  # type: ignore[no-untyped-def]
         if not pv:
             continue
         parts = [
-            f"{k} {v['mean']:+.4f} [{v['ci95'][0]:+.4f}, {v['ci95'][1]:+.4f}]"
+            f"{k} {v['mean']:+.4f} {_interval(v['ci95'], '+.4f')}"
             for k, v in pv.items()
             if k in ("effort_truth", "gap_closed", "radius_m")
         ]
         print(f"  {entry['policy']}: " + "; ".join(parts))
+
+
+def _interval(ci: list[float], fmt: str) -> str:
+    """A 95 % interval as the tables print it; ``[no CI: under 2 patients]`` where it
+    is undefined (NaN: :func:`~rehab_gym.agents.compare.mean_ci95` of fewer than two)."""
+    lo, hi = ci
+    if lo != lo or hi != hi:
+        return "[no CI: under 2 patients]"
+    return f"[{lo:{fmt}}, {hi:{fmt}}]"
 
 
 def _check(table) -> list[str]:  # type: ignore[no-untyped-def]

@@ -17,7 +17,14 @@ import argparse
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from rehab_gym.cli.common import UserError, add_output_arguments, emit_json, table, warn
+from rehab_gym.cli.common import (
+    UserError,
+    add_output_arguments,
+    check_output_file,
+    emit_json,
+    table,
+    warn,
+)
 
 if TYPE_CHECKING:
     from rehab_gym.recording import Recording
@@ -160,11 +167,10 @@ def run(args: argparse.Namespace) -> int:
     if not is_xdf(args.file):
         raise UserError(f"{args.file}: not an XDF file (.xdf, .xdfz, or one that starts XDF:)")
     out_path: Path = args.out
+    check_output_file(out_path, "--out", (".npz",))
     parent = out_path.parent if str(out_path.parent) else Path(".")
     if not parent.is_dir():
         raise UserError(f"--out {out_path}: folder {parent} does not exist")
-    if out_path.is_dir():
-        raise UserError(f"--out {out_path}: is a folder")
     if out_path.exists() and out_path.resolve() == args.file.resolve():
         raise UserError(f"--out {out_path}: would overwrite the XDF file")
     rec, conv = load_recording(args.file, args)

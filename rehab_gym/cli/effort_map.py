@@ -18,6 +18,7 @@ from rehab_gym.cli.common import (
     check_plot_path,
     emit_json,
     positive_float,
+    seed,
     table,
 )
 
@@ -37,7 +38,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         metavar=("NX", "NY", "NZ"),
         help="coarse grid points per axis (default 3 6 3)",
     )
-    p.add_argument("--seed", type=int, default=0, help="noise seed shared by every circle")
+    p.add_argument("--seed", type=seed, default=0, help="noise seed shared by every circle")
     add_output_arguments(p)
 
 

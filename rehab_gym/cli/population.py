@@ -15,7 +15,13 @@ import argparse
 import json
 from pathlib import Path
 
-from rehab_gym.cli.common import UserError, add_oracle_cache_argument, emit_json, table
+from rehab_gym.cli.common import (
+    UserError,
+    add_oracle_cache_argument,
+    check_output_file,
+    emit_json,
+    table,
+)
 
 NAME = "population"
 HELP = "the centre of least mean effort over the train patients (the population policy)"
@@ -43,6 +49,7 @@ def run(args: argparse.Namespace) -> int:
 
     if args.jobs < 1:
         raise UserError(f"--jobs must be at least 1, got {args.jobs}")
+    check_output_file(args.out, "--out")
     patients = [p for spec in args.patients.split(",") for p in resolve_patients(spec.strip())]
     bad = [p.patient_id for p in patients if not p.patient_id.startswith("train-")]
     if bad:

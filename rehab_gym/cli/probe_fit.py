@@ -18,7 +18,14 @@ import argparse
 import json
 from pathlib import Path
 
-from rehab_gym.cli.common import UserError, add_oracle_cache_argument, emit_json, seed_list, table
+from rehab_gym.cli.common import (
+    UserError,
+    add_oracle_cache_argument,
+    check_output_file,
+    emit_json,
+    seed_list,
+    table,
+)
 
 NAME = "probe-fit"
 HELP = "fit the probe policy's model (probe features to effort maps) on the train patients"
@@ -96,6 +103,7 @@ def run(args: argparse.Namespace) -> int:
     if args.jobs < 1:
         raise UserError(f"--jobs must be at least 1, got {args.jobs}")
     seeds = seed_list(args.seeds)
+    check_output_file(args.out, "--out")  # before the probes run, not after
     if args.alpha is None:
         args.alpha = DEFAULT_ALPHA[args.model]
     if not args.alpha > 0:

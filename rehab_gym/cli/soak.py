@@ -9,17 +9,20 @@ from __future__ import annotations
 
 import argparse
 
-from rehab_gym.cli.common import emit_json, table
+from rehab_gym.cli.common import emit_json, positive_int, seed, table
 
 NAME = "soak"
 HELP = "run the environment for N steps and report memory at the start and end"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--steps", type=int, default=1_000_000, help="env steps (default 1e6)")
+    p.add_argument(
+        "--steps", type=positive_int, default=1_000_000,
+        help="env steps, a whole number (default: %(default)s)",
+    )  # fmt: skip
     p.add_argument("--patients", default="train")
     p.add_argument("--session", type=float, default=60.0, metavar="S")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=seed, default=0)
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
 
 

@@ -15,6 +15,7 @@ from rehab_gym.cli.common import (
     emit_json,
     nonnegative_float,
     positive_float,
+    seed,
     table,
 )
 
@@ -36,7 +37,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         metavar="ID",
         help="a simulated patient holding the stylus (default, train-NNN, test-NNN, ...)",
     )
-    p.add_argument("--seed", type=int, default=0, help="episode seed (patient noise, EMG)")
+    p.add_argument("--seed", type=seed, default=0, help="episode seed (patient noise, EMG)")
     p.add_argument(
         "--settle",
         type=nonnegative_float,

@@ -13,7 +13,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from rehab_gym.cli.common import emit_json, seed_list, table
+from rehab_gym.cli.common import check_output_folder, emit_json, seed_list, table
 
 NAME = "train"
 HELP = "train an SB3 agent (PPO, SAC, ...) from configs/<name>.yaml"
@@ -54,7 +54,13 @@ def run(args: argparse.Namespace) -> int:
     import shutil
 
     from rehab_gym.agents.config import TrainConfig
-    from rehab_gym.agents.train import check_resume, seed_run, train, train_seeds
+    from rehab_gym.agents.train import (
+        check_algorithm_arguments,
+        check_resume,
+        seed_run,
+        train,
+        train_seeds,
+    )
 
     seeds = _seeds(args.seeds)
     if args.backend == "ray" and seeds is None:
@@ -73,7 +79,9 @@ def run(args: argparse.Namespace) -> int:
         cfg.total_timesteps = args.timesteps
     if args.vec_env is not None:
         cfg.vec_env = args.vec_env
+    check_algorithm_arguments(cfg)  # before anything is written
     out = args.out or Path("models") / cfg.name
+    check_output_folder(out, "--out")
     if args.resume:  # before the config's copy replaces the run's own
         runs = [(cfg, out)] if seeds is None else [seed_run(cfg, out, s) for s in seeds]
         for run_cfg, folder in runs:

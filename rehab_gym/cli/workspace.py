@@ -48,11 +48,19 @@ def run(args: argparse.Namespace) -> int:
     from rehab_gym.workspace import manipulability_map
 
     check_plot_path(args.plot)
-    wmap = manipulability_map(
-        resolution=args.resolution,
-        min_relative=args.min_relative_manipulability,
-        joint_margin=args.joint_margin,
-    )
+    if not 0 <= args.min_relative_manipulability < 1:
+        raise ValueError(
+            f"--min-relative-manipulability must be in [0, 1), got "
+            f"{args.min_relative_manipulability:g}"
+        )
+    try:
+        wmap = manipulability_map(
+            resolution=args.resolution,
+            min_relative=args.min_relative_manipulability,
+            joint_margin=args.joint_margin,
+        )
+    except ValueError as exc:  # the library's names, as the flags are
+        raise ValueError(str(exc).replace("joint_margin", "--joint-margin")) from None
     box = paper.admissible_box()
     out: dict[str, object] = {
         "resolution_m": args.resolution,
