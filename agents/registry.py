@@ -162,6 +162,10 @@ class GroundTruthCache:
         self.table: dict[str, Any] = {}
         if path is not None and path.is_dir():
             raise ValueError(f"oracle cache {path} is a folder, not a JSON file")
+        if path is not None:  # where new entries are written, checked before they are computed
+            above = next((q for q in path.parents if q.exists()), None)
+            if above is not None and not above.is_dir():
+                raise ValueError(f"oracle cache {path}: {above} is a file, not a folder")
         if path is not None and path.exists():
             try:
                 self.table = json.loads(path.read_text("utf-8"))

@@ -63,6 +63,7 @@ def check_algorithm_arguments(cfg: TrainConfig) -> None:
     once built: a ``hyperparameters`` or ``policy_kwargs`` key it does not take, and a
     value it refuses (the algorithm is built once, on a stand-in environment of the
     same kind of spaces). Raises ``ValueError`` naming the config key."""
+    import copy
     import inspect
 
     import gymnasium as gym
@@ -100,9 +101,13 @@ def check_algorithm_arguments(cfg: TrainConfig) -> None:
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # e.g. a batch size that does not divide
+            # copies: SB3 writes into the dicts it is given (the off-policy algorithms
+            # add use_sde to policy_kwargs), and the config is recorded and compared as
+            # the YAML has it
             algo_cls(
-                policy_name(cfg.algo), DummyVecEnv([StandIn]), device="cpu",
-                policy_kwargs=cfg.policy_kwargs or None, **cfg.algo_hyperparameters(),
+                policy_name(cfg.algo), DummyVecEnv([StandIn] * cfg.n_envs), device="cpu",
+                policy_kwargs=copy.deepcopy(cfg.policy_kwargs) or None,
+                **copy.deepcopy(cfg.algo_hyperparameters()),
             )  # fmt: skip
     except (AssertionError, TypeError, ValueError) as exc:
         raise ValueError(

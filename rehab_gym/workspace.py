@@ -139,6 +139,11 @@ def manipulability_map(
         & reach
         & (np.nan_to_num(m) >= min_relative * m_home)
     )
+    if not admissible.any():
+        raise ValueError(
+            f"no grid point is admissible with joint_margin {joint_margin} rad and "
+            f"min_relative {min_relative}: ask for less"
+        )
     return WorkspaceMap(
         (ax, ax.copy(), ax.copy()), m, admissible, m_home, min_relative, joint_margin, physics
     )

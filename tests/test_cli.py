@@ -171,7 +171,7 @@ def test_video_v1_oracle_is_the_session_oracle_of_the_seed(tmp_path, capsys, mon
     asked = []
 
     def session_oracle_table(patients, seeds, cache, *, env_kwargs=None, jobs=1):
-        asked.append(([p.patient_id for p in patients], seeds, env_kwargs))
+        asked.append(([p.patient_id for p in patients], seeds, env_kwargs, cache))
         return {p.patient_id: {"center_m": [0.0, 0.01, 0.0]} for p in patients}
 
     def oracle_centers(*_args, **_kwargs):
@@ -181,8 +181,10 @@ def test_video_v1_oracle_is_the_session_oracle_of_the_seed(tmp_path, capsys, mon
     monkeypatch.setattr(registry, "oracle_centers", oracle_centers)
     out = tmp_path / "oracle.gif"
     args = ["video", "--env", "RehabCircle-v1", "--policy", "oracle", "--seed", "3"]
-    assert main([*args, "--session", "0.5", "--out", str(out), "--json"]) == 0
-    assert asked == [(["default"], [3], {"session_s": 0.5})]
+    cache = tmp_path / "oracles.json"  # the table named, not the committed one
+    argv = [*args, "--session", "0.5", "--out", str(out), "--oracle-cache", str(cache)]
+    assert main([*argv, "--json"]) == 0
+    assert asked == [(["default"], [3], {"session_s": 0.5}, cache)]
     assert json.loads(capsys.readouterr().out)["frames"] == 5
 
 

@@ -7,7 +7,6 @@ a negative seed, a JSON file that is not a ground-truth table, a size beyond mem
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import pytest
@@ -119,7 +118,7 @@ def no_sessions(monkeypatch):  # type: ignore[no-untyped-def]
         (("--plots", "{file}"), "is a file, not a folder"),
         (("--learning-curve", "{dir}"), "--learning-curve draws into --plots"),
         (("--policies", ""), "--policies is empty"),
-        (("--n-patients", "30"), "--n-patients 30: 'test' has 24 patients"),
+        (("--n-patients", "30"), "--n-patients 30: 'test' names 24 patients"),
         (("--seed", "-1"), "argument --seed: must be a non-negative whole number"),
     ],
 )  # fmt: skip
@@ -170,8 +169,11 @@ def test_the_95_percent_interval_of_one_patient_says_why_it_is_missing() -> None
         (("population", "--out", "{dir}"), "is a folder, not a file"),
         (("assess", "--out", "{file}/rec.npz"), "is a file, not a folder"),
         (("assess", "--out", "{dir}/rec.txt"), "use a .npz file name"),
-        (("convert", "{file}", "--out", "{dir}/rec.txt"), ""),
+        (("convert", "{xdf}", "--out", "{dir}/rec.txt"), "--out"),
+        (("convert", "{xdf}", "--out", "{file}/rec.npz"), "is a file, not a folder"),
         (("characterize", "{file}", "--save-polynomial", "{dir}"), "is a folder, not a file"),
+        (("population", "--oracle-cache", "{file}/o.json"), "is a file, not a folder"),
+        (("video", "--policy", "", "--out", "x.gif"), "--policy is empty"),
         (("workspace", "--joint-margin", "10"), "--joint-margin must be in [0, 0.875) rad"),
         (("workspace", "--joint-margin", "-0.1"), "--joint-margin must be in [0,"),
         (("workspace", "--min-relative-manipulability", "2"),
@@ -184,8 +186,12 @@ def test_the_95_percent_interval_of_one_patient_says_why_it_is_missing() -> None
 def test_user_errors_of_the_other_subcommands_are_one_line(tmp_path, capsys, args, needle) -> None:
     file = tmp_path / "a_file"
     file.write_text("x")
-    argv = [a.format(dir=tmp_path, file=file) for a in args]
-    _one_line_error(capsys, _run(argv), needle)
+    xdf = tmp_path / "session.xdf"  # an XDF by its name: the --out check comes before its reading
+    xdf.write_bytes(b"XDF:")
+    argv = [a.format(dir=tmp_path, file=file, xdf=xdf) for a in args]
+    line = _one_line_error(capsys, _run(argv), needle)
+    if argv[0] == "convert" and argv[-1].endswith(".txt"):
+        assert "use a .npz file name" in line
 
 
 def test_a_size_beyond_memory_is_one_line_not_a_traceback(capsys, monkeypatch) -> None:
@@ -199,11 +205,47 @@ def test_a_size_beyond_memory_is_one_line_not_a_traceback(capsys, monkeypatch) -
 
 
 def test_the_committed_table_is_found_from_any_working_folder(tmp_path, monkeypatch) -> None:
-    """Run from another folder, compare reads the checkout's committed table instead of
-    computing the oracles again into a stray ``./models/oracles.json``."""
+    """Run from another folder, compare reads the checkout's committed table (no oracle
+    is searched) instead of computing the oracles again into a stray
+    ``./models/oracles.json``."""
+    import rehab_gym.oracle as oracle_module
     from rehab_gym.agents import registry
 
+    def no_search(*args, **kwargs):  # type: ignore[no-untyped-def]
+        raise AssertionError("an oracle was searched: the committed table was not read")
+
+    monkeypatch.setattr(oracle_module, "effort_maps", no_search)
+    monkeypatch.setattr(oracle_module, "session_oracles", no_search)
     monkeypatch.chdir(tmp_path)
     assert registry._committed_table() == ROOT / "models" / "oracles.json"
-    assert not (tmp_path / "models").exists()
-    assert os.path.samefile(registry.DEFAULT_ORACLE_CACHE, ROOT / "models" / "oracles.json")
+    argv = ["compare", "--env", "RehabCircle-v1", "--patients", "test-000",
+            "--policies", "fixed,oracle", "--jobs", "1", "--json"]  # fmt: skip
+    assert main(argv) == 0
+    assert list(tmp_path.iterdir()) == []  # no ./models/oracles.json, nothing else
+
+
+def test_every_committed_config_is_accepted_by_its_algorithm() -> None:
+    """The check before a run refuses nothing the project's own configs hold."""
+    from rehab_gym.agents.config import TrainConfig
+    from rehab_gym.agents.train import check_algorithm_arguments
+
+    configs = sorted((ROOT / "configs").glob("*.yaml"))
+    assert len(configs) >= 10
+    for path in configs:
+        cfg = TrainConfig.load(path)
+        recorded = (dict(cfg.hyperparameters), dict(cfg.policy_kwargs))
+        check_algorithm_arguments(cfg)
+        # the config as the YAML has it: SB3 writes into the dicts it is given
+        assert (cfg.hyperparameters, cfg.policy_kwargs) == recorded, path.name
+
+
+def test_the_check_builds_the_configs_own_number_of_sessions() -> None:
+    """SB3 needs n_steps x n_envs > 1: with 2 sessions of 1 step that holds, and the
+    check says so as the real run would, not as one session would."""
+    from rehab_gym.agents.config import TrainConfig
+    from rehab_gym.agents.train import check_algorithm_arguments
+
+    data = {**TINY, "n_envs": 2, "hyperparameters": {"n_steps": 1, "batch_size": 2}}
+    check_algorithm_arguments(TrainConfig(**data))
+    with pytest.raises(ValueError, match="n_envs=1"):
+        check_algorithm_arguments(TrainConfig(**{**data, "n_envs": 1}))

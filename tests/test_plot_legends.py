@@ -77,11 +77,20 @@ def test_no_legend_of_a_comparison_figure_covers_an_axes(
             assert legends, f"{name} lost its legend"
             for legend in legends:
                 box = legend.get_window_extent(renderer)
-                covering += [
-                    f"{name}: over {ax.get_title() or ax.get_label() or 'untitled axes'!r}"
-                    for ax in fig.findobj(Axes)  # the panels and their colour bars
-                    if box.overlaps(ax.get_window_extent(renderer))
-                ]
+                for ax in fig.findobj(Axes):  # the panels and their colour bars
+                    what = ax.get_title() or ax.get_label() or "untitled axes"
+                    # the axes, its tick labels and axis labels, its title
+                    parts = {
+                        "axes": ax.get_window_extent(renderer),
+                        "x axis": ax.xaxis.get_tightbbox(renderer),
+                        "y axis": ax.yaxis.get_tightbbox(renderer),
+                        "title": ax.title.get_window_extent(renderer) if ax.get_title() else None,
+                    }
+                    covering += [
+                        f"{name}: over the {part} of {what!r}"
+                        for part, extent in parts.items()
+                        if extent is not None and box.overlaps(extent)
+                    ]
                 # every policy still named in the legend, in the comparison's order
                 labels = [t.get_text().split(" (")[0] for t in legend.get_texts()]
                 assert labels[: len(POLICIES)] == POLICIES, name

@@ -145,7 +145,10 @@ def _patients(spec: str, n: int | None):  # type: ignore[no-untyped-def]
         if n < 1:
             raise ValueError(f"--n-patients must be at least 1, got {n}")
         if n > len(pats):
-            raise ValueError(f"--n-patients {n}: {spec!r} has {len(pats)} patients")
+            raise ValueError(
+                f"--n-patients {n}: {spec!r} names {len(pats)} patient"
+                + ("s" if len(pats) != 1 else "")
+            )
         pats = pats[:n]
     return pats
 

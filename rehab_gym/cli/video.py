@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from rehab_gym.cli.common import (
+    add_oracle_cache_argument,
     check_output_file,
     emit_json,
     positive_float,
@@ -66,24 +67,25 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="frames per second (one per decision) (default: %(default)s)",
     )
     p.add_argument("--out", type=Path, required=True, metavar="FILE", help=".mp4 or .gif")
+    add_oracle_cache_argument(
+        p,
+        "with --policy oracle: the oracle circles kept between runs (default: the committed "
+        "table; a missing patient or seed is computed and added)",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
 
 
-def _oracle_center(env_id: str, patient: Any, seed: int, session_s: float) -> Any:
+def _oracle_center(env_id: str, patient: Any, seed: int, session_s: float, cache: Any) -> Any:
     """The oracle's centre for ``patient``, as ``rehab-gym compare`` finds it on
-    ``env_id`` (:func:`rehab_gym.agents.compare.compare`)."""
-    from rehab_gym.agents.registry import (
-        DEFAULT_ORACLE_CACHE,
-        oracle_centers,
-        session_oracle_table,
-    )
+    ``env_id`` (:func:`rehab_gym.agents.compare.compare`), from the table ``cache``."""
+    from rehab_gym.agents.registry import oracle_centers, session_oracle_table
 
     if env_id == "RehabCircle-v1":
         oracles = session_oracle_table(
-            [patient], [seed], DEFAULT_ORACLE_CACHE, env_kwargs={"session_s": session_s}
+            [patient], [seed], cache, env_kwargs={"session_s": session_s}
         )
     else:
-        oracles = oracle_centers([patient], DEFAULT_ORACLE_CACHE)
+        oracles = oracle_centers([patient], cache)
     return oracles[patient.patient_id]["center_m"]
 
 
@@ -119,13 +121,15 @@ def run(args: argparse.Namespace) -> int:
     from rehab_gym.physiology.patient import get_patient
 
     check_output_file(args.out, "--out", (".mp4", ".gif"))
+    if not args.policy.strip():
+        raise ValueError("--policy is empty: name one policy (or leave it out)")
     (name,) = parse_policies(args.policy) if "," not in args.policy else (None,)
     if name is None:
         raise ValueError("--policy takes one policy")
     patient = get_patient(args.patient)
     oracle = None
     if name == "oracle":
-        oracle = _oracle_center(args.env, patient, args.seed, args.session)
+        oracle = _oracle_center(args.env, patient, args.seed, args.session, args.oracle_cache)
     env = make_env(args.env, patient, {"session_s": args.session, "render_mode": "rgb_array"})
     try:
         policy = make_policy(name, env, oracle)

@@ -60,7 +60,8 @@ def run(args: argparse.Namespace) -> int:
             joint_margin=args.joint_margin,
         )
     except ValueError as exc:  # the library's names, as the flags are
-        raise ValueError(str(exc).replace("joint_margin", "--joint-margin")) from None
+        message = str(exc).replace("joint_margin", "--joint-margin")
+        raise ValueError(message.replace("min_relative", "--min-relative-manipulability")) from None
     box = paper.admissible_box()
     out: dict[str, object] = {
         "resolution_m": args.resolution,

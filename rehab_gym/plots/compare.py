@@ -48,14 +48,12 @@ def plot_comparison(comp: Any, folder: Path, max_patients: int = 4) -> list[Path
 
 def _circles(comp: Any, path: Path, max_patients: int) -> None:
     pats = comp.patients[:max_patients]
-    fig = plt.figure(figsize=(4.6 * len(pats), 4.6), layout="constrained")
-    # one subfigure a patient, so that each panel's legend (its labels give that patient's
-    # circles) sits below its own panel, outside the axes, with room reserved for it
-    subfigs = np.atleast_1d(fig.subfigures(1, len(pats)))
+    fig, axes = plt.subplots(
+        1, len(pats), figsize=(4.6 * len(pats), 5.4), squeeze=False, layout="constrained"
+    )
     box = paper.admissible_box()
     theta = np.linspace(0, 2 * np.pi, 100)
-    for sub, pid in zip(subfigs, pats, strict=True):
-        ax = sub.subplots()
+    for ax, pid in zip(axes[0], pats, strict=True):
         rows = [e for e in comp.episodes if e["patient"] == pid]
         emap = rows[0]["oracle_effort_map"]
         oracle = rows[0]["oracle_center_m"]
@@ -66,7 +64,7 @@ def _circles(comp: Any, path: Path, max_patients: int) -> None:
             mesh = ax.pcolormesh(
                 gx * 1e3, gz * 1e3, eff[:, j, :].T, shading="nearest", cmap="magma_r", alpha=0.85
             )
-            sub.colorbar(
+            fig.colorbar(
                 mesh, ax=ax, shrink=0.7, label=f"effort of r=0.05 circles, y={gy[j] * 1e3:+.0f} mm"
             )
         ax.add_patch(
@@ -93,7 +91,9 @@ def _circles(comp: Any, path: Path, max_patients: int) -> None:
         ax.set_xlabel("x (mm)")
         ax.set_ylabel("z (mm)")
         ax.set_aspect("equal")
-        sub.legend(fontsize=7, loc="outside lower center")
+        # below its own panel, clear of the axis label (its labels give this patient's
+        # circles); the constrained layout makes room for it, the same in every panel
+        ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.16))
     fig.suptitle(
         "final circle of each policy on the patient's ground-truth effort field "
         "(star: oracle centre; dotted: admissible box)"
