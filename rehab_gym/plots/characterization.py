@@ -196,7 +196,9 @@ def plot_characterization(c: Characterization, path: Path, *, title: str = "") -
         roles = []
         if h is None or h == y_min:
             m = c.minimum_xyz
-            ax.plot(m[0] * 1e3, m[2] * 1e3, "*", color="gold", mec="k", ms=17, zorder=5)
+            ax.plot(
+                m[0] * 1e3, m[2] * 1e3, "*", color="gold", mec="k", ms=17, zorder=5, clip_on=False
+            )
             roles.append("least effort")
         if h is None or h == y_circle:
             _circles(ax, c)
