@@ -20,7 +20,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from rehab_gym.io_utils import atomic_write_text
+from rehab_gym.io_utils import atomic_write_text, file_in_the_way
 from rehab_gym.physiology.patient import Patient
 from rehab_gym.sources import simulator_hash
 
@@ -160,13 +160,14 @@ class GroundTruthCache:
     def __init__(self, path: Path | None) -> None:
         self.path = path
         self.table: dict[str, Any] = {}
-        if path is not None and path.is_dir():
+        if path is None:
+            return
+        if path.is_dir():
             raise ValueError(f"oracle cache {path} is a folder, not a JSON file")
-        if path is not None:  # where new entries are written, checked before they are computed
-            above = next((q for q in path.parents if q.exists()), None)
-            if above is not None and not above.is_dir():
-                raise ValueError(f"oracle cache {path}: {above} is a file, not a folder")
-        if path is not None and path.exists():
+        above = file_in_the_way(path)  # where new entries go: checked before they are computed
+        if above is not None:
+            raise ValueError(f"oracle cache {path}: {above} is a file, not a folder")
+        if path.exists():
             try:
                 self.table = json.loads(path.read_text("utf-8"))
             except (OSError, json.JSONDecodeError, UnicodeDecodeError) as err:

@@ -74,6 +74,15 @@ def atomic_open(path: str | os.PathLike[str]) -> Iterator[BinaryIO]:
     _fsync_dir(target.parent)
 
 
+def file_in_the_way(path: str | os.PathLike[str]) -> Path | None:
+    """The nearest existing ancestor of ``path`` when it is a file, not a folder (nothing
+    can then be written at ``path``), or ``None``."""
+    for parent in Path(path).parents:
+        if parent.exists():
+            return None if parent.is_dir() else parent
+    return None
+
+
 def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> None:
     """Write ``data`` to ``path`` atomically (see :func:`atomic_open`)."""
     with atomic_open(path) as fh:

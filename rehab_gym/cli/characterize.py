@@ -26,7 +26,6 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from rehab_gym.cli.common import (
-    UserError,
     add_output_arguments,
     check_output_file,
     check_plot_path,
@@ -304,9 +303,7 @@ def run(args: argparse.Namespace) -> int:
     check_plot_path(args.plot)
     save = args.save_polynomial
     if save is not None:
-        check_output_file(save, "--save-polynomial")
-        if save.parent != Path("") and not save.parent.is_dir():
-            raise UserError(f"--save-polynomial {save}: folder {save.parent} does not exist")
+        check_output_file(save, "--save-polynomial", folder_exists=True)
     rec, conv = load_recording(args.file, args)
     c = characterize(rec, degree=args.degree, dims=args.dims, ts=args.ts)
     out = {

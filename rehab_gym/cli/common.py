@@ -9,6 +9,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from rehab_gym.io_utils import file_in_the_way
+
 
 class UserError(Exception):
     """A problem with what the user asked for; reported in one line, exit status 2."""
@@ -96,33 +98,30 @@ def warn(message: str) -> None:
     print(f"warning: {message}", file=sys.stderr)
 
 
-def _file_above(path: Path) -> Path | None:
-    """The nearest existing ancestor of ``path`` that is not a folder, or ``None``."""
-    for parent in path.parents:
-        if parent.exists():
-            return None if parent.is_dir() else parent
-    return None
-
-
 def check_output_folder(path: Path, flag: str) -> None:
     """Fail before the work starts if ``path`` cannot be a folder to write into."""
     if path.exists() and not path.is_dir():
         raise UserError(f"{flag} {path} is a file, not a folder")
-    above = _file_above(path)
+    above = file_in_the_way(path)
     if above is not None:
         raise UserError(f"{flag} {path}: {above} is a file, not a folder")
 
 
-def check_output_file(path: Path, flag: str, suffixes: tuple[str, ...] = ()) -> None:
+def check_output_file(
+    path: Path, flag: str, suffixes: tuple[str, ...] = (), *, folder_exists: bool = False
+) -> None:
     """Fail before the work starts if ``path`` cannot be written as a file (one of
-    ``suffixes``, when given)."""
+    ``suffixes``, when given; with ``folder_exists``, in a folder that exists already:
+    for commands that do not make it)."""
     if suffixes and path.suffix.lower() not in suffixes:
         raise UserError(f"{flag} {path}: use a {' or '.join(suffixes)} file name")
     if path.is_dir():
         raise UserError(f"{flag} {path} is a folder, not a file")
-    above = _file_above(path)
+    above = file_in_the_way(path)
     if above is not None:
         raise UserError(f"{flag} {path}: {above} is a file, not a folder")
+    if folder_exists and not path.parent.is_dir():
+        raise UserError(f"{flag} {path}: folder {path.parent} does not exist")
 
 
 def check_plot_path(path: Path | None) -> None:

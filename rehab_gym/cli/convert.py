@@ -167,10 +167,7 @@ def run(args: argparse.Namespace) -> int:
     if not is_xdf(args.file):
         raise UserError(f"{args.file}: not an XDF file (.xdf, .xdfz, or one that starts XDF:)")
     out_path: Path = args.out
-    check_output_file(out_path, "--out", (".npz",))
-    parent = out_path.parent if str(out_path.parent) else Path(".")
-    if not parent.is_dir():
-        raise UserError(f"--out {out_path}: folder {parent} does not exist")
+    check_output_file(out_path, "--out", (".npz",), folder_exists=True)
     if out_path.exists() and out_path.resolve() == args.file.resolve():
         raise UserError(f"--out {out_path}: would overwrite the XDF file")
     rec, conv = load_recording(args.file, args)
