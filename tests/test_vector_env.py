@@ -59,6 +59,15 @@ def test_make_vec_with_sensor_faults_equals_gymnasiums_sync_vector_env_bit_for_b
     _compare_with_sync("RehabCircle-v1", "NextStep", {**KW, "faults": "mild"})
 
 
+def _two_of_v1(kw: dict) -> tuple[gym.vector.VectorEnv, gym.vector.VectorEnv]:
+    """Two ``RehabCircle-v1`` sessions with ``kw``, batched and in gymnasium's
+    ``SyncVectorEnv``."""
+    batched = gym.make_vec(
+        "RehabCircle-v1", num_envs=2, vectorization_mode="vector_entry_point", **kw
+    )
+    return batched, gym.make_vec("RehabCircle-v1", num_envs=2, vectorization_mode="sync", **kw)
+
+
 def _compare_with_sync(env_id: str, mode: str, kw: dict) -> None:
     batched = gym.make_vec(env_id, num_envs=3, vectorization_mode="vector_entry_point",
                            autoreset_mode=mode, threads=2, **kw)  # fmt: skip
@@ -118,11 +127,7 @@ def test_the_registration_time_limit_truncates_as_timelimit_does() -> None:
     venv = gym.make_vec("RehabCircle-v1", num_envs=2, vectorization_mode="vector_entry_point")
     assert venv.unwrapped.max_episode_steps == spec_steps == 600
     venv.close()
-    kw = {"patients": "default", "session_s": 1.0, "max_episode_steps": 3}
-    batched = gym.make_vec(
-        "RehabCircle-v1", num_envs=2, vectorization_mode="vector_entry_point", **kw
-    )
-    sync = gym.make_vec("RehabCircle-v1", num_envs=2, vectorization_mode="sync", **kw)
+    batched, sync = _two_of_v1({"patients": "default", "session_s": 1.0, "max_episode_steps": 3})
     batched.reset(seed=0)
     sync.reset(seed=0)
     flags = []
@@ -137,11 +142,7 @@ def test_a_reset_called_through_call_starts_the_step_count_again_as_sync() -> No
     """``call("reset")`` resets each environment as ``SyncVectorEnv``'s does: its
     ``TimeLimit`` counts the episode's steps from 0 again, mid-episode or with an
     autoreset pending (which then still resets it, as there)."""
-    kw = {"patients": "default", "session_s": 1.0, "max_episode_steps": 4}
-    batched = gym.make_vec(
-        "RehabCircle-v1", num_envs=2, vectorization_mode="vector_entry_point", **kw
-    )
-    sync = gym.make_vec("RehabCircle-v1", num_envs=2, vectorization_mode="sync", **kw)
+    batched, sync = _two_of_v1({"patients": "default", "session_s": 1.0, "max_episode_steps": 4})
     batched.reset(seed=3)
     sync.reset(seed=3)
     actions = _actions(batched.action_space, 14, seed=1)
@@ -164,10 +165,7 @@ def test_a_reset_called_through_call_starts_the_step_count_again_as_sync() -> No
 def test_the_batchs_generators_are_its_environments_as_syncs() -> None:
     """``np_random_seed`` and ``np_random`` are the environments' own, as
     ``SyncVectorEnv`` gives them (the seeds ``reset(seed=s)`` handed out)."""
-    batched = gym.make_vec(
-        "RehabCircle-v1", num_envs=2, vectorization_mode="vector_entry_point", **KW
-    )
-    sync = gym.make_vec("RehabCircle-v1", num_envs=2, vectorization_mode="sync", **KW)
+    batched, sync = _two_of_v1(KW)
     batched.reset(seed=42)
     sync.reset(seed=42)
     assert batched.np_random_seed == sync.np_random_seed == (42, 43)
