@@ -574,6 +574,83 @@ def _run_all(jobs: list[Any]) -> list[Any]:
     return [run_job(job) for job in jobs]
 
 
+class NumericInfo(gym.vector.VectorWrapper):  # type: ignore[misc]
+    """A vector env whose ``info`` holds numbers only, for clients that turn every entry
+    into an array (TorchRL's ``GymWrapper``, which cannot take text, dictionaries or
+    lists there). Works on any gymnasium vector env; the observations, rewards and ends
+    pass through unchanged. Of ``info`` (gymnasium's vector layout: each ``key`` with
+    its ``_key`` mask):
+
+    * arrays of booleans or numbers stay as they are, with their masks;
+    * arrays of equal-length lists of numbers (``center_m``, ``tracking_rmse_xyz_mm``)
+      become arrays of shape ``(num_envs, length)``, NaN in the rows the mask leaves out;
+    * dictionaries (``reward_terms``, with faults ``faults``) are flattened to
+      ``{key}_{entry}`` keys (``reward_terms_n_emg_mvc``), each with its own mask;
+    * anything else (text: ``patient``, ``truncation_reason``) is left out;
+    * ``final_obs`` stays as it is and ``final_info`` (``autoreset_mode`` ``SameStep``)
+      is made numeric the same way, kept whole under its own key.
+
+    With TorchRL: ``GymWrapper(NumericInfo(gym.make_vec("RehabCircle-v1", num_envs=8,
+    vectorization_mode="vector_entry_point", autoreset_mode=AutoresetMode.DISABLED)))``
+    and ``auto_register_info_dict()`` on it (README, *Clients*).
+    """
+
+    @property
+    def autoreset_mode(self) -> Any:
+        """The wrapped env's (TorchRL reads it to choose how it resets)."""
+        return self.env.autoreset_mode
+
+    def reset(
+        self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[Any, dict[str, Any]]:
+        obs, info = self.env.reset(seed=seed, options=options)
+        return obs, numeric_info(info, self.num_envs)
+
+    def step(self, actions: Any) -> tuple[Any, Any, Any, Any, dict[str, Any]]:
+        obs, rewards, terminations, truncations, info = self.env.step(actions)
+        return obs, rewards, terminations, truncations, numeric_info(info, self.num_envs)
+
+
+def numeric_info(info: dict[str, Any], num_envs: int) -> dict[str, Any]:
+    """``info`` of a vector env of ``num_envs`` with numbers only (:class:`NumericInfo`)."""
+    out: dict[str, Any] = {}
+    for key, value in info.items():
+        if key.startswith("_"):
+            continue
+        mask = info.get(f"_{key}", np.ones(num_envs, np.bool_))
+        if key == "final_obs":
+            out[key], out[f"_{key}"] = value, mask
+        elif isinstance(value, dict):
+            inner = numeric_info(value, num_envs)
+            if key == "final_info":
+                out[key], out[f"_{key}"] = inner, mask
+                continue
+            for name, entry in inner.items():
+                if not name.startswith("_"):
+                    out[f"{key}_{name}"], out[f"_{key}_{name}"] = entry, inner[f"_{name}"]
+        elif isinstance(value, np.ndarray) and value.dtype.kind in "biuf":
+            out[key], out[f"_{key}"] = value, mask
+        elif isinstance(value, np.ndarray) and value.dtype == object:
+            rows = _number_rows(value[mask])
+            if rows is not None:
+                full = np.full((num_envs, *rows.shape[1:]), np.nan)
+                full[mask] = rows
+                out[key], out[f"_{key}"] = full, mask
+    return out
+
+
+def _number_rows(values: NDArray[Any]) -> NDArray[np.float64] | None:
+    """``values`` (lists of numbers, one per environment) stacked as floats, or ``None``
+    if they are not all numbers of one length (text, say)."""
+    if any(isinstance(v, str | bytes) for v in values):
+        return None
+    try:
+        rows = np.array(values.tolist(), dtype=np.float64)
+    except (TypeError, ValueError):
+        return None
+    return rows if rows.ndim >= 1 and rows.shape[0] == len(values) else None
+
+
 def make_v0(num_envs: int = 1, **kwargs: Any) -> RehabCircleVectorEnv:
     """``RehabCircle-v0``'s vector entry point."""
     from rehab_gym.envs.rehab_circle_v0 import RehabCircleEnv
