@@ -4,6 +4,7 @@ kinematics whose distances are known; the argument checks build environments onl
 
 from __future__ import annotations
 
+import math
 from types import SimpleNamespace
 
 import numpy as np
@@ -93,6 +94,20 @@ def test_observation_layout() -> None:
 def test_every_positive_argument_is_checked_by_name(name, bad) -> None:
     with pytest.raises(ValueError, match=f"^{name} must be a positive number, got "):
         RehabCircleV1Env(patients="default", **{name: bad})
+
+
+@pytest.mark.parametrize("env_class", [RehabCircleV1Env, RehabCircleEnv])
+def test_a_kernel_time_constant_too_short_for_floating_point_is_refused(env_class) -> None:
+    # 0.002 samples used to pass the check and fail at the first step, dividing by an
+    # MVC reference whose squares had underflowed to 0
+    for ts in (0.002, 0.0999):
+        with pytest.raises(ValueError, match=f"^ts_samples must be at least 0.1 samples, got {ts}"):
+            env_class(patients="default", ts_samples=ts)
+    env = env_class(patients="default", session_s=0.2, ts_samples=0.1)
+    env.reset(seed=0)
+    obs, reward, *_, info = env.step(np.zeros(env.action_space.shape))
+    assert np.all(np.isfinite(obs)) and math.isfinite(reward)
+    assert info["n_emg_mvc"] > 0 and env._mvc_norm > 0  # the EMG is seen, not lost
 
 
 @pytest.mark.parametrize("name", ["min_radius", "max_radius", "max_radius_rate"])

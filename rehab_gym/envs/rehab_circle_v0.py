@@ -118,7 +118,7 @@ class RehabCircleEnv(TherapySessionEnv):
     | ``max_center_speed`` | ``0.02`` | rate limit of the centre (m/s) |
     | ``max_radius_rate`` | ``0.01`` | rate limit of the radius (m/s) |
     | ``reward_weights`` | ``None`` | ``RewardWeights``, a mapping of term to weight, or ``None`` |
-    | ``ts_samples`` | ``10.0`` | the paper's kernel time constant Ts (EMG samples) |
+    | ``ts_samples`` | ``10.0`` | the paper's kernel time constant Ts (EMG samples), at least 0.1 |
     | ``render_mode`` | ``None`` | ``"rgb_array"`` renders offscreen (MUJOCO_GL=egl) |
     | ``compiled`` | ``True`` | compiled decisions; ``False``: the reference form (same numbers) |
     | ``faults`` | ``None`` | sensor faults: ``None``/``"off"``, ``"mild"``, ``"moderate"``, ``"severe"`` or a ``SensorFaults`` (``rehab_gym.faults``); on, a validity mask of 9 entries goes before the observation's last three (``env.obs_fields`` names them) |

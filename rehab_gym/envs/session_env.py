@@ -57,6 +57,10 @@ SESSION_END = "session_end"
 TICK_S = 0.005
 #: the validity mask the observation carries when faults are on (1 valid, 0 not),
 #: before its last three entries
+#: the shortest kernel time constant the environments take (EMG samples): the kernel's
+#: weight of the last sample, about ``exp(-1/Ts)``, is 4.5e-5 here and underflows the
+#: squares of the filtered EMG below about 0.0025 (the paper's Ts: 10 samples)
+MIN_TS_SAMPLES = 0.1
 MASK_FIELDS = (*((f"emg_valid_{c}", 1.0) for c in range(8)), ("tip_valid", 1.0))
 
 
@@ -177,6 +181,12 @@ class TherapySessionEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
                 isinstance(value, int | float) and np.isfinite(value) and value > 0
             ):
                 raise ValueError(f"{name} must be a positive number, got {value!r}")
+        if ts_samples < MIN_TS_SAMPLES:
+            raise ValueError(
+                f"ts_samples must be at least {MIN_TS_SAMPLES} samples, got {ts_samples!r}: "
+                "below that the kernel weighs the last sample by about exp(-1/Ts), and the "
+                "filtered EMG and its MVC reference vanish in floating point"
+            )
         ticks = decision_s / 0.005
         # a whole number of 5 ms control ticks, at least one (a shorter decision would run
         # no physics at all)
