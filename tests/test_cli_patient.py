@@ -53,6 +53,43 @@ def test_effort_map_json(capsys, tmp_path) -> None:
     assert plot.stat().st_size > 10_000
 
 
+def test_effort_maps_table_gives_every_length_in_mm(capsys) -> None:
+    assert main(["effort-map", "--grid", "2", "2", "2"]) == 0
+    rows = dict(
+        (line[:40].strip(), line[40:].strip()) for line in capsys.readouterr().out.splitlines()
+    )
+    assert rows["circle"] == "r = 50.0 mm at 10.0 rad/s, horizontal"
+    # the centre region of a 50 mm circle in Table 4's box: x and z shrunk by 50 mm
+    assert rows["centres searched"].endswith(
+        "in x -20.0..+20.0, y -60.0..+70.0, z -20.0..+15.0 mm"
+    ), rows["centres searched"]
+
+
+def test_a_radius_too_large_for_the_box_is_refused_before_any_circle(capsys, monkeypatch) -> None:
+    import rehab_gym.oracle
+
+    def never(*_a, **_k):
+        raise AssertionError("the map was started")
+
+    monkeypatch.setattr(rehab_gym.oracle, "effort_map", never)
+    assert main(["effort-map", "--radius", "0.07"]) == 2
+    err = capsys.readouterr().err.strip()
+    # Table 4's box: x -70..+70 mm, z -70..+65 mm, so a horizontal circle of at most 67.5 mm
+    assert err.endswith(
+        "does not fit in the admissible box (x -70..+70 mm, z -70..+65 mm): at most 0.0675 m"
+    ), err
+    assert "Box(" not in err and len(err.splitlines()) == 1
+
+
+def test_assess_prints_its_effort_plainly(capsys, tmp_path) -> None:
+    assert main(["assess", "--out", str(tmp_path / "r.npz"), "--duration", "1"]) == 0
+    rows = dict(
+        line.rsplit("  ", 1) for line in capsys.readouterr().out.splitlines() if "  " in line
+    )
+    value = rows["effort_truth (mean squared activation)"].strip()
+    assert len(value.lstrip("0.")) <= 4 and 0 < float(value) < 1, value  # 4 significant digits
+
+
 def test_assess_writes_a_valid_recording(capsys, tmp_path) -> None:
     path = tmp_path / "session.npz"
     out = run_json(capsys, "assess", "--out", str(path), "--duration", "2", "--seed", "3")

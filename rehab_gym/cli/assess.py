@@ -65,5 +65,10 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         emit_json(out)
     else:
-        print(table([(k, str(v)) for k, v in out.items()]))
+        rows = [(k, f"{v:.4g}" if isinstance(v, float) else str(v)) for k, v in out.items()]
+        rows = [
+            (f"{k} (mean squared activation)", v) if k == "effort_truth" else (k, v)
+            for k, v in rows
+        ]
+        print(table(rows))
     return 0

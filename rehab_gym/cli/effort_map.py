@@ -14,6 +14,7 @@ import argparse
 import numpy as np
 
 from rehab_gym.cli.common import (
+    UserError,
     add_output_arguments,
     check_plot_path,
     emit_json,
@@ -42,6 +43,20 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_output_arguments(p)
 
 
+def check_radius_fits(radius: float) -> None:
+    """Refuse a ``--radius`` whose horizontal circle fits nowhere in the admissible box."""
+    from rehab_gym import paper
+
+    box = paper.admissible_box()
+    widest = 0.5 * float(min(box.hi[0] - box.lo[0], box.hi[2] - box.lo[2]))
+    if radius > widest:
+        raise UserError(
+            f"--radius {radius} m: a horizontal circle that large does not fit in the "
+            f"admissible box (x {1e3 * box.lo[0]:+.0f}..{1e3 * box.hi[0]:+.0f} mm, "
+            f"z {1e3 * box.lo[2]:+.0f}..{1e3 * box.hi[2]:+.0f} mm): at most {widest} m"
+        )
+
+
 def _circle_json(c) -> dict[str, object]:  # type: ignore[no-untyped-def]
     return {
         "center_m": list(c.center),
@@ -57,6 +72,7 @@ def run(args: argparse.Namespace) -> int:
     from rehab_gym.progress import progress
 
     check_plot_path(args.plot)
+    check_radius_fits(args.radius)
     patient = get_patient(args.patient)
     ev = CircleEvaluator(patient, radius=args.radius, omega=args.omega, seed=args.seed)
     grid = tuple(args.grid)
@@ -100,12 +116,15 @@ def run(args: argparse.Namespace) -> int:
 
     rows = [
         ("patient", patient.patient_id),
-        ("circle", f"r = {args.radius} m at {args.omega} rad/s, horizontal"),
+        ("circle", f"r = {1e3 * args.radius:.1f} mm at {args.omega} rad/s, horizontal"),
         (
             "centres searched",
-            f"{len(emap.circles)} in x {emap.region.lower[0]:+.3f}..{emap.region.upper[0]:+.3f},"
-            f" y {emap.region.lower[1]:+.3f}..{emap.region.upper[1]:+.3f},"
-            f" z {emap.region.lower[2]:+.3f}..{emap.region.upper[2]:+.3f} m",
+            f"{len(emap.circles)} in "
+            + ", ".join(
+                f"{a} {1e3 * emap.region.lower[i]:+.1f}..{1e3 * emap.region.upper[i]:+.1f}"
+                for i, a in enumerate("xyz")
+            )
+            + " mm",
         ),
         ("oracle centre (x, y, z)", mm(best)),
         ("oracle distance from origin", f"{out['oracle_distance_from_origin_mm']:.1f} mm"),
