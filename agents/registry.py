@@ -9,7 +9,8 @@ simulator and kept in a JSON table (:class:`GroundTruthCache`, by default the co
 fingerprint, the radius, the angular speed, the session settings, the seed and
 :func:`rehab_gym.sources.simulator_hash` of the simulator's code. A changed simulator or
 setting therefore never gets a stale entry; entries of other simulator versions are
-dropped when the table is written. Effort maps depend on the physics only; the v1 oracle
+kept when the table is written (a changed simulator adds to the table and removes
+nothing). Effort maps depend on the physics only; the v1 oracle
 on the task and the environment too (:data:`SCOPES`).
 """
 
@@ -194,14 +195,14 @@ class GroundTruthCache:
         self.table[key] = {**value, "kind": kind, "simulator": simulator_hash(SCOPES[kind])}
 
     def save(self) -> None:
+        """Write the table: every entry it was read with, and those added. Entries of
+        other simulator versions stay (their keys are never asked for by this one), so
+        a run on a changed simulator adds to a table and loses nothing of it; a table of
+        one version alone is derived into an empty file."""
         if self.path is None:
             return
-        kept = {
-            k: v for k, v in self.table.items()
-            if v.get("kind") in SCOPES and v.get("simulator") == simulator_hash(SCOPES[v["kind"]])
-        }  # fmt: skip
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        atomic_write_text(self.path, json.dumps(kept, indent=1, sort_keys=True))
+        atomic_write_text(self.path, json.dumps(self.table, indent=1, sort_keys=True))
 
 
 def _map_entry(m: Any) -> dict[str, Any]:

@@ -44,7 +44,7 @@ def report(capsys):
     return _print
 
 
-#: committed results no test may rewrite (a run on a changed simulator would prune them)
+#: committed results no test may rewrite (a run on a changed simulator would add to them)
 COMMITTED = (
     "models/oracles.json",
     "rehab_gym/data/population.json",

@@ -176,7 +176,7 @@ def test_the_session_oracle_starts_at_its_maps_centre_and_keeps_each_seed(tmp_pa
     assert sum(v["kind"] == "session_oracle" for v in on_disk.values()) == 5
 
 
-def test_the_table_keeps_only_the_entries_of_this_simulator_and_known_kinds(tmp_path) -> None:
+def test_the_table_is_written_with_every_entry_it_was_read_with(tmp_path) -> None:
     path = tmp_path / "gt.json"
     here = {k: registry.simulator_hash(s) for k, s in registry.SCOPES.items()}
     path.write_text(json.dumps({
@@ -196,7 +196,9 @@ def test_the_table_keeps_only_the_entries_of_this_simulator_and_known_kinds(tmp_
         "simulator": here["session_oracle"],
     }
     store.save()
-    assert set(json.loads(path.read_text("utf-8"))) == {"a", "b", "f"}
+    # nothing read is lost: other versions' entries and unknown kinds stay as they were
+    assert set(json.loads(path.read_text("utf-8"))) == {"a", "b", "c", "d", "e", "f"}
+    assert json.loads(path.read_text("utf-8"))["c"] == {"kind": "effort_map", "simulator": "older"}
     assert path.read_text("utf-8").startswith('{\n "a": {\n  "kind"')  # indented, sorted
 
 
@@ -331,6 +333,24 @@ def test_every_name_of_a_list_is_checked_whatever_comes_before_it(tmp_path) -> N
         registry.parse_policies(f"ppo:{model},random")  # after a model
     with pytest.raises(ValueError, match="would both be reported as PPO"):
         registry.parse_policies(f"fixed,ppo:{model},ppo:{twin}")  # after a built-in
+
+
+def test_a_run_on_a_changed_simulator_adds_to_the_table_and_removes_nothing(
+    tmp_path, monkeypatch
+) -> None:
+    """A session oracle searched on an edited simulator used to prune every entry of
+    the committed table that the edit had made stale (95 of its 96 session oracles)."""
+    path = tmp_path / "gt.json"
+    store = registry.GroundTruthCache(path)
+    store.put("session_oracle", "before", {"x": 1})
+    store.save()
+    monkeypatch.setattr(registry, "simulator_hash", lambda scope="session": "edited")
+    store = registry.GroundTruthCache(path)
+    store.put("session_oracle", "after", {"x": 2})
+    store.save()
+    on_disk = json.loads(path.read_text("utf-8"))
+    assert on_disk["before"]["x"] == 1 and on_disk["after"]["simulator"] == "edited"
+    assert on_disk["before"]["simulator"] != "edited"
 
 
 def test_the_table_is_written_with_sorted_keys(tmp_path) -> None:
