@@ -71,17 +71,17 @@ def test_the_batch_runs_in_torchrl_through_numeric_info(mode) -> None:
         np.testing.assert_allclose(td["next", "reward"][:, k, 0].numpy(), reward, rtol=1e-6)
         if done.any():  # TorchRL resets the ended sessions itself, in both modes (in
             ref.reset(options={"reset_mask": done})  # SameStep after the batch's own reset)
-        if mode == "SameStep" and done.any():  # the step's info is in final_info, which
-            continue  # TorchRL does not read (the Disabled mode has it: README, Clients)
-        # the info as numbers: the sessions' own values
-        for key in ("n_emg_mvc", "effort_truth"):
-            np.testing.assert_array_equal(td["next", key][:, k].numpy(), info[key])
-        np.testing.assert_array_equal(
-            td["next", "reward_terms_tracking"][:, k].numpy(), info["reward_terms"]["tracking"]
-        )
-        np.testing.assert_array_equal(
-            td["next", "center_m"][:, k].numpy(), np.stack(info["center_m"])
-        )
+        # the info as numbers: the sessions' own values (of a session that ended in
+        # SameStep, gymnasium's final_info, which TorchRL reads)
+        ended = info.get("final_info", {}) if mode == "SameStep" else {}
+        for i in range(2):
+            own = ended if done[i] and ended else info
+            for key in ("n_emg_mvc", "effort_truth"):
+                assert td["next", key][i, k].item() == own[key][i]
+            assert td["next", "reward_terms_tracking"][i, k].item() == (
+                own["reward_terms"]["tracking"][i]
+            )
+            np.testing.assert_array_equal(td["next", "center_m"][i, k].numpy(), own["center_m"][i])
     ref.close()
 
 
