@@ -78,9 +78,8 @@ def test_the_batch_runs_in_torchrl_through_numeric_info(mode) -> None:
             own = ended if done[i] and ended else info
             for key in ("n_emg_mvc", "effort_truth"):
                 assert td["next", key][i, k].item() == own[key][i]
-            assert td["next", "reward_terms_tracking"][i, k].item() == (
-                own["reward_terms"]["tracking"][i]
-            )
+            tracking = own["reward_terms"]["tracking"][i]
+            assert td["next", "reward_terms_tracking"][i, k].item() == tracking
             np.testing.assert_array_equal(td["next", "center_m"][i, k].numpy(), own["center_m"][i])
     ref.close()
 
