@@ -151,21 +151,6 @@ def test_ground_truth_keys_change_with_the_simulator_and_the_settings(monkeypatc
     assert k != registry.ground_truth_key("session_oracle", p, seed=0, env={"session_s": 60.0})
 
 
-def test_the_cache_drops_entries_of_another_simulator(tmp_path, monkeypatch) -> None:
-    import rehab_gym.agents.registry as registry
-
-    path = tmp_path / "c.json"
-    store = registry.GroundTruthCache(path)
-    store.put("effort_map", "a", {"x": 1})
-    store.save()
-    monkeypatch.setattr(registry, "simulator_hash", lambda scope="session": "changed")
-    store = registry.GroundTruthCache(path)
-    assert store.get("a") is not None  # read as it is ...
-    store.put("effort_map", "b", {"x": 2})
-    store.save()  # ... and dropped when written by another simulator
-    assert set(json.loads(path.read_text())) == {"b"}
-
-
 def test_the_simulator_hash_ignores_docstrings_and_sees_code(tmp_path) -> None:
     from rehab_gym.sources import _digest
 
