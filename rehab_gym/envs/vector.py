@@ -24,7 +24,9 @@ same step; the last observation and info are in ``info["final_obs"]`` and
 resets the chosen ones). ``max_episode_steps`` truncates as
 :class:`gymnasium.wrappers.TimeLimit` does; ``make_vec`` passes the registration's.
 
-stable-baselines3 drives it through :class:`rehab_gym.agents.vec_env.BatchedVecEnv`.
+stable-baselines3 drives it through :class:`rehab_gym.agents.vec_env.BatchedVecEnv`;
+TorchRL's ``GymWrapper`` through :class:`NumericInfo`, which leaves a vector env's
+``info`` numbers only.
 """
 
 from __future__ import annotations
