@@ -54,6 +54,17 @@ packets had been lost: the run is then a gap under the rule above (:func:`satura
 :attr:`DataUse.saturated_rows` counts them). A lifted electrode (its gain falls, its noise
 rises) is not detected: it biases N_EMG while it lasts.
 
+Flat channels (our rule). A channel that reads one value in every sample (a dead
+electrode, an unplugged pod) carries no signal; it is left out of the saturation test
+(its one value would be its rail) and named in a warning
+(:attr:`DataUse.flat_channels`). When every channel is flat, N_EMG is constant and the
+recording is refused.
+
+Frame (our check). :func:`characterize` warns when more than
+:data:`OUTSIDE_WORKSPACE_WARN` of the tip positions lie where the device cannot take the
+tip (:func:`outside_workspace`): a recording in a shifted frame stays within the
+device's reach (:data:`~rehab_gym.recording.REACH_TOL_M`) but not within its workspace.
+
 Limitation of the paper's pipeline (kept as is): the kernel delays N_EMG by about
 ``2 * ts`` samples (its centroid; 100 ms at the default), so on a fast trajectory each
 N_EMG is paired with a position the hand has already left. On the paper's 10 rad/s
@@ -63,10 +74,12 @@ and its off-axis features are attenuated. Slow explorations are not affected.
 
 from __future__ import annotations
 
+import functools
 import itertools
 import math
 import warnings
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -88,7 +101,7 @@ from rehab_gym.physiology.emg_filter import (
     kernel_dc_gain,
     kernel_filter_streaming,
 )
-from rehab_gym.recording import Gaps, Recording
+from rehab_gym.recording import Gaps, Recording, plain
 
 DIMS: dict[str, tuple[str, ...]] = {"xzy": ("x", "z", "y"), "xz": ("x", "z")}
 """Fitted variables per ``dims`` choice, in the paper's order (columns of MC)."""
@@ -102,7 +115,9 @@ at the default), so filter-correlated neighbours rarely straddle training and te
 POOR_FIT_CV_R2 = 0.3
 """Below this cross-validated R² the polynomial explains less than 30 % of N_EMG's
 variance out of sample, too little to trust its minimum (our threshold; the paper gives
-none). The simulated default patient's 56 s assessment scores about 0.9."""
+none). The simulated default patient's 56 s assessment (``rehab-gym assess --patient
+default``) scores 0.047 and is flagged (training R² 0.534); the slow synthetic helix of
+the tests scores above 0.9."""
 ILL_CONDITIONED = 1e6
 """Condition number of the scaled design above which the fit is called ill-conditioned."""
 EXTRAPOLATION_M = 0.02
@@ -117,12 +132,21 @@ GAP_RESTART_TS = 0.5
 than 5 samples at the default ``ts`` = 10: gaps longer than 25 ms at 200 Hz); see the
 module docstring."""
 GAP_LOSS_WARN = 0.1
+"""Warn when gaps (warm-up after restarts, rows without a position) cost more than this
+fraction of the EMG samples."""
 SATURATED_RUN_S = 0.05
 """A channel at its rail for this long or longer is saturated (module docstring)."""
 RAIL_FRACTION = 0.95
 """A channel's rail: magnitudes at least this fraction of its largest in the recording."""
-"""Warn when gaps (warm-up after restarts, rows without a position) cost more than this
-fraction of the EMG samples."""
+OUTSIDE_WORKSPACE_WARN = 0.5
+"""Warn when more than this fraction of the tip positions lie outside the device's
+workspace (:func:`outside_workspace`): most of the recording where the device cannot
+be is a frame or origin mistake (e.g. positions measured from the device's shoulder,
+0.170 m off in z), not a movement."""
+SHORT_RECORDING_S = CV_FOLDS * CV_BLOCK_S
+"""Training rows spanning less than this (10 s: one 2 s block per cross-validation
+fold) make a short recording: a dimension it does not explore is blamed on its length,
+not taken for a horizontal recording."""
 
 
 class CharacterizationError(ValueError):
@@ -146,6 +170,8 @@ class DataUse:
             saturated (:func:`saturated_rows`); they are not counted in the others.
         emg_gaps: The EMG stream's gaps.
         device_gaps: The device stream's gaps.
+        flat_channels: Columns of ``emg_raw`` (0-based) that read one value in every
+            sample (:func:`flat_channels`); warnings name them by channel number, 1-8.
     """
 
     emg_samples: int
@@ -159,6 +185,7 @@ class DataUse:
     emg_gaps: Gaps
     device_gaps: Gaps
     saturated_rows: int = 0
+    flat_channels: tuple[int, ...] = ()
 
     @property
     def gap_loss_rows(self) -> int:
@@ -193,6 +220,7 @@ class DataUse:
             "dropped_warmup_after_gaps_samples": self.restart_warmup_rows,
             "dropped_no_position_samples": self.no_position_rows,
             "dropped_saturated_samples": self.saturated_rows,
+            "flat_emg_channels": [c + 1 for c in self.flat_channels],
             "emg_gaps": self.emg_gaps.to_dict(),
             "device_gaps": self.device_gaps.to_dict(),
         }
@@ -229,11 +257,44 @@ def filter_segments(
     return np.concatenate([[0], np.flatnonzero(missing > restart_gap_s) + 1]).astype(np.intp)
 
 
+def flat_channels(emg_raw: NDArray[np.generic]) -> tuple[int, ...]:
+    """The columns of ``emg_raw`` (0-based) that hold one value in every sample."""
+    x = np.asarray(emg_raw)
+    if x.shape[0] == 0:
+        return ()
+    return tuple(int(c) for c in np.flatnonzero(np.all(x == x[0], axis=0)))
+
+
+def flat_channel_warning(emg_raw: NDArray[np.generic], channels: tuple[int, ...]) -> str:
+    """One line naming the flat channels (numbered 1-8) and the value each holds."""
+    x = np.asarray(emg_raw)
+    values = [plain(x[0, c]) for c in channels]
+    zero = all(x[0, c] == 0 for c in channels)
+    if len(channels) == 1:
+        return (
+            f"EMG channel {channels[0] + 1} is flat (every sample {values[0]}): it "
+            + ("adds nothing to N_EMG" if zero else "carries no signal, only an offset in N_EMG")
+            + "; check its electrode"
+        )
+    names = ", ".join(str(c + 1) for c in channels)
+    held = (
+        f"every sample {values[0]}"
+        if len(set(values)) == 1
+        else "every sample " + ", ".join(values) + " in turn"
+    )
+    return (
+        f"EMG channels {names} are flat ({held}): they "
+        + ("add nothing to N_EMG" if zero else "carry no signal, only an offset in N_EMG")
+        + "; check their electrodes"
+    )
+
+
 def saturated_rows(
     emg_raw: NDArray[np.generic], emg_rate_hz: float, run_s: float = SATURATED_RUN_S
 ) -> NDArray[np.bool_]:
     """The rows where some channel is saturated: one value at the channel's rail (a
-    magnitude at least :data:`RAIL_FRACTION` of its largest) for ``run_s`` or longer."""
+    magnitude at least :data:`RAIL_FRACTION` of its largest) for ``run_s`` or longer.
+    A flat channel (:func:`flat_channels`) is not saturated: it is left out."""
     x = np.asarray(emg_raw, dtype=np.float64)
     n_run = max(2, math.ceil(run_s * emg_rate_hz - 1e-9))
     out = np.zeros(x.shape[0], np.bool_)
@@ -241,7 +302,10 @@ def saturated_rows(
         return out
     rail = RAIL_FRACTION * np.max(np.abs(x), axis=0)
     same = np.diff(x, axis=0) == 0.0  # same[i]: sample i + 1 repeats sample i
+    flat = set(flat_channels(x))
     for c in range(x.shape[1]):
+        if c in flat:
+            continue
         # repeats[k]: sample k repeats sample k - 1 at the rail (k = 1 .. M - 1)
         repeats = np.r_[False, same[:, c] & (np.abs(x[1:, c]) >= rail[c]), False]
         edges = np.flatnonzero(np.diff(repeats.astype(np.int8)))
@@ -307,9 +371,10 @@ def training_rows(
     except (TypeError, ValueError, OverflowError) as err:
         raise CharacterizationError(str(err)) from None
     if w < 0:
-        raise CharacterizationError(f"warmup must be >= 0 rows, got {warmup!r}")
+        raise CharacterizationError(f"warmup must be >= 0 rows, got {plain(warmup)}")
     if not gap_s >= 0:
-        raise CharacterizationError(f"restart_gap_s must be >= 0 s, got {restart_gap_s!r}")
+        raise CharacterizationError(f"restart_gap_s must be >= 0 s, got {plain(restart_gap_s)}")
+    _check_overlap(recording)
     # rows with a saturated channel are dropped first: the filter sees them as lost
     rows = np.flatnonzero(~saturated_rows(recording.emg_raw, rate))
     if rows.size == 0:
@@ -340,6 +405,7 @@ def training_rows(
         emg_gaps=recording.emg_gaps,
         device_gaps=recording.device_gaps,
         saturated_rows=int(recording.emg_time_s.size - rows.size),
+        flat_channels=flat_channels(recording.emg_raw),
     )
     mc = np.column_stack([pos[kept, 0], pos[kept, 2], pos[kept, 1], n_emg[kept]])
     return TrainingRows(mc=mc, index=rows[kept], segment_starts=rows[starts], warmup=w, use=use)
@@ -418,20 +484,81 @@ def _cv_order(n: int, rate_hz: float) -> NDArray[np.intp]:
     return np.concatenate([np.concatenate(blocks[k::CV_FOLDS]) for k in range(CV_FOLDS)])
 
 
-def _check_spread(x: NDArray[np.float64], names: tuple[str, ...]) -> None:
-    for j, name in enumerate(names):
-        span = float(np.ptp(x[:, j]))
+def _check_overlap(recording: Recording) -> None:
+    """Refuse a recording whose EMG and device streams share no time."""
+    t, te = recording.device_time_s, recording.emg_time_s
+    slack = (1.0 + 1e-9) / recording.device_rate_hz
+    if te[-1] < t[0] - slack or te[0] > t[-1] + slack:
+        raise CharacterizationError(
+            f"the EMG stream [{te[0]:.3f}, {te[-1]:.3f}] s and the device stream "
+            f"[{t[0]:.3f}, {t[-1]:.3f}] s do not overlap in time: no EMG sample has a "
+            "tip position; check that both streams' times are on one clock"
+        )
+
+
+def _check_spread(x: NDArray[np.float64], names: tuple[str, ...], duration_s: float) -> None:
+    spans = {name: float(np.ptp(x[:, j])) for j, name in enumerate(names)}
+    for name, span in spans.items():
         if span < MIN_SPREAD_M:
-            hint = ""
-            if name == "y":
+            explored = all(v >= MIN_SPREAD_M for k, v in spans.items() if k != "y")
+            if duration_s < SHORT_RECORDING_S:
+                hint = (
+                    f"; its training rows span only {duration_s:.1f} s "
+                    f"(< {SHORT_RECORDING_S:g} s): too short to explore the workspace; "
+                    "record longer (the paper's vertical spiral climbs its 7 heights in 56 s)"
+                )
+            elif name == "y" and explored:
                 hint = (
                     "; a horizontal recording (e.g. the horizontal spiral) has no height "
                     "information: fit the x-z polynomial instead (dims='xz', --dims xz)"
                 )
+            elif max(spans.values()) < 0.1 * MIN_SPREAD_M:
+                hint = (
+                    f"; no dimension spans {0.1 * MIN_SPREAD_M * 1e3:g} mm: if the device did "
+                    "move, check the positions' unit (metres read as millimetres are 1000 "
+                    "times too small)"
+                )
+            else:
+                hint = f"; record a movement that covers {name}"
             raise CharacterizationError(
                 f"the recording does not explore {name}: it spans {span * 1e3:.2f} mm "
                 f"(< {MIN_SPREAD_M * 1e3:.0f} mm){hint}"
             )
+
+
+@functools.cache
+def _device_physics() -> Any:
+    from rehab_gym.device.physics import DevicePhysics
+
+    return DevicePhysics()
+
+
+def outside_workspace(positions: NDArray[np.float64]) -> NDArray[np.bool_]:
+    """Whether each tip position (x, y, z; m; device frame) lies outside the device's
+    workspace: no posture of the elbow-up arm within the model's joint ranges puts the
+    tip there (beyond the links' reach, or behind a joint stop)."""
+    physics = _device_physics()
+    q = physics.kinematics.inverse(np.asarray(positions, dtype=float), check=False)
+    reached = np.isfinite(q[:, 0]) & physics.within_limits(np.nan_to_num(q))
+    return ~reached
+
+
+def workspace_warning(recording: Recording) -> str | None:
+    """The warning for a recording most of whose tip positions lie outside the device's
+    workspace (:data:`OUTSIDE_WORKSPACE_WARN`), or ``None``."""
+    p = recording.tip_position_m
+    out = outside_workspace(p)
+    fraction = float(np.mean(out))
+    if fraction <= OUTSIDE_WORKSPACE_WARN:
+        return None
+    median = ", ".join(f"{1e3 * v:+.0f}" for v in np.median(p, axis=0))
+    return (
+        f"{fraction:.0%} of the tip positions lie outside the device's workspace (no "
+        f"posture within its joint ranges reaches them; median (x, y, z) = ({median}) mm): "
+        "check the positions' frame and origin (the device frame's origin is the SDK's, "
+        "0.170 m in front of and 0.025 m below the device's shoulder; --frame for an XDF "
+        "session)"
+    )
 
 
 def _boundary_faces(c: Characterization) -> list[str]:
@@ -471,14 +598,29 @@ def characterize(
         The :class:`Characterization`.
 
     Raises:
-        CharacterizationError: bad arguments, fewer rows left than coefficients (the
-            message says how many were left and where the others went), a fitted
-            dimension with no spread, or constant N_EMG.
+        CharacterizationError: bad arguments, EMG and device streams that do not overlap
+            in time, fewer rows left than coefficients (the message says how many were
+            left and where the others went), a fitted dimension with no spread, or
+            constant N_EMG (every channel flat).
     """
     if dims not in DIMS:
         raise CharacterizationError(f"dims must be one of {sorted(DIMS)}, got {dims!r}")
     rows = training_rows(recording, ts, warmup=warmup, restart_gap_s=restart_gap_s)
-    return characterize_matrix(
+    flat = rows.use.flat_channels
+    if len(flat) == recording.emg_raw.shape[1]:
+        values = sorted({plain(v) for v in recording.emg_raw[0]})
+        raise CharacterizationError(
+            f"N_EMG is constant: every EMG channel is flat (every sample "
+            f"{' or '.join(values)}): the EMG channels carry no signal to fit; check the "
+            "electrodes and the EMG stream"
+        )
+    notes = []
+    if flat:
+        notes.append(flat_channel_warning(recording.emg_raw, flat))
+    frame = workspace_warning(recording)
+    if frame is not None:
+        notes.append(frame)
+    result = characterize_matrix(
         rows.mc,
         degree,
         dims,
@@ -489,6 +631,7 @@ def characterize(
         n_emg_unit=recording.emg_unit,
         data_use=rows.use,
     )
+    return replace(result, warnings=(*notes, *result.warnings))
 
 
 def characterize_matrix(
@@ -520,7 +663,7 @@ def characterize_matrix(
     try:
         n_coef = math.prod(d + 1 for d in normalize_degrees(degree, len(names)))
         if x.shape[0] >= n_coef:
-            _check_spread(x, names)
+            _check_spread(x, names, x.shape[0] / rate_hz)
             if np.ptp(n_emg) == 0.0:
                 raise CharacterizationError(
                     f"N_EMG is constant ({n_emg[0]:g}): the EMG channels carry no signal to fit"

@@ -29,14 +29,21 @@ packet's time by ``1 / rate`` per sample, as LSL does). ``emg_raw`` is
 stored unfiltered and un-rectified in the armband's own units (``emg_unit``, e.g.
 ``"counts"`` for a Myo's int8 values). Every tip position must lie within
 :data:`REACH_RADIUS_M` + :data:`REACH_TOL_M` of the device shoulder
-:data:`REACH_CENTER_M`, a conservative bound on the device's reach.
+:data:`REACH_CENTER_M`, a conservative bound on the device's reach: it catches
+positions stored in the wrong unit, not a frame offset that keeps them within reach
+(:func:`rehab_gym.characterization.characterize` warns about those).
 
-Gaps. An interval between consecutive samples of a stream longer than
-:data:`GAP_FACTOR` nominal intervals is a *gap* (at least one sample is missing; jitter
-of up to a quarter of an interval either way is not taken for one). Its length is the
-time missing from the stream: the interval less one nominal interval (one dropped 200
-Hz sample is a 5 ms gap). :attr:`Recording.emg_gaps` and :attr:`Recording.device_gaps`
-report each stream's gaps (:class:`Gaps`: count, total, longest). Tip positions are
+Gaps. A *gap* is an interval between consecutive samples of a stream where at least one
+sample is missing. Every interval longer than :data:`GAP_CERTAIN` (2) nominal intervals
+is one. A shorter one is a gap when its two samples lie two or more places apart on the
+stream's sample grid (:func:`grid_places`: each time stamp less the grid's local phase,
+in sample periods, rounded), so that time-stamp jitter well below half an interval
+either way (e.g. +-2 ms at 200 Hz) is not taken for a gap while one missing sample
+still is (where the grid does not fit the stamps, :data:`GRID_MISFIT`, an interval over
+:data:`GAP_FACTOR` nominal intervals is a gap). Its length is the time missing from the
+stream: the interval less one nominal interval (one dropped 200 Hz sample is a 5 ms
+gap). :attr:`Recording.emg_gaps` and :attr:`Recording.device_gaps` report each stream's
+gaps (:class:`Gaps`: count, total, longest). Tip positions are
 interpolated to EMG times only where the device stream covers them
 (:meth:`Recording.emg_position_coverage`); how the EMG filter treats a gap is
 :mod:`rehab_gym.characterization`'s rule.
@@ -57,6 +64,7 @@ from __future__ import annotations
 import json
 import os
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
@@ -76,14 +84,29 @@ REACH_RADIUS_M = sum(LINK_LENGTHS_M)
 """Reach of the two 0.135 m links: no tip position can be farther from the shoulder."""
 REACH_TOL_M = 0.01
 """Allowance beyond :data:`REACH_RADIUS_M` for a real device whose frame differs slightly
-from the model's; it still rejects unit or frame mistakes (millimetres stored as
-metres, a missing offset)."""
+from the model's. The reach check still rejects unit mistakes (millimetres or
+centimetres stored as metres: the positions land metres away) and a frame offset that
+puts positions beyond reach; an offset that keeps them within reach (e.g. positions
+measured from the device's shoulder, 0.170 m off in z, which puts them next to it) is
+not rejected here: :func:`rehab_gym.characterization.characterize` warns when most
+positions lie where the device's joints cannot take the tip."""
 RATE_REL_TOL = 0.05
 """Allowed relative mismatch between a stated rate and the median time-stamp interval."""
 GAP_FACTOR = 1.5
-"""An interval longer than this many nominal sample intervals is a gap: at least one
-sample is missing (one missing sample makes the interval 2; jitter of up to +-0.25 of an
-interval keeps it below 1.5)."""
+"""Device intervals up to this many nominal intervals are bridged when positions are
+interpolated to the EMG times (:func:`position_max_interval_s`); where a stream's sample
+grid does not fit its time stamps (:data:`GRID_MISFIT`), an interval longer than this is
+a gap."""
+GAP_CERTAIN = 2.0
+"""An interval longer than this many nominal intervals is a gap whatever the grid says:
+jitter below half an interval either way never makes one."""
+GRID_WINDOW = 400
+"""Samples either side over which :func:`grid_places` estimates the grid's local phase."""
+GRID_MISFIT = 0.01
+"""When more than this fraction of a stream's intervals join two samples on one grid
+place (which no true grid does), the grid does not fit its time stamps (jitter near half
+an interval or more) and :meth:`Gaps.find` falls back on the intervals alone: a gap is
+then an interval over :data:`GAP_FACTOR` nominal intervals."""
 SOURCES = ("simulated", "real")
 TRAINING_COLUMNS = ("x", "z", "y", "n_emg")
 """Column order of :func:`training_matrix` (the paper's MC, eq. 37)."""
@@ -106,7 +129,29 @@ class RecordingError(ValueError):
     """A recording is malformed; the message names the problem in one line."""
 
 
-def _numeric(name: str, value: Any, shape: tuple[int | None, ...]) -> NDArray[Any]:
+def plain(value: Any) -> str:
+    """``value`` as a message shows it: numbers as Python writes them (``5002.505``, not
+    ``np.float64(5002.505)``), strings quoted, arrays as lists."""
+    if isinstance(value, np.ndarray | np.generic):
+        value = value.tolist()
+    return repr(value)
+
+
+def nonfinite_rows(a: NDArray[Any]) -> NDArray[np.intp]:
+    """The rows of ``a`` (first axis) holding a NaN or an inf in any column."""
+    a = np.asarray(a)
+    if a.dtype.kind not in "fc":
+        return np.zeros(0, np.intp)
+    finite = np.isfinite(a).reshape(a.shape[0], -1).all(axis=1)
+    return np.flatnonzero(~finite)
+
+
+def _numeric(
+    name: str,
+    value: Any,
+    shape: tuple[int | None, ...],
+    times: NDArray[np.float64] | None = None,
+) -> NDArray[Any]:
     a = np.asarray(value)
     if a.dtype.kind not in "iuf":
         raise RecordingError(f"{name} must be a real numeric array, got dtype {a.dtype}")
@@ -116,32 +161,66 @@ def _numeric(name: str, value: Any, shape: tuple[int | None, ...]) -> NDArray[An
         dims = ["n" if s is None else str(s) for s in shape]
         want = f"({', '.join(dims)}{',' if len(dims) == 1 else ''})"
         raise RecordingError(f"{name} must have shape {want}, got {a.shape}")
-    if not np.all(np.isfinite(a)):
-        raise RecordingError(f"{name} contains NaN or inf")
+    bad = nonfinite_rows(a)
+    if bad.size:
+        i = int(bad[0])
+        when = f" (t = {plain(float(times[i]))} s)" if times is not None else ""
+        if times is None and a.ndim == 1:
+            remedy = "every sample needs a finite time"
+        else:
+            remedy = (
+                "leave those samples and their times out (a sample left out is a gap, "
+                "which characterize allows for)"
+            )
+        raise RecordingError(
+            f"{name} contains NaN or inf in {bad.size} of {a.shape[0]} samples, the first "
+            f"at sample {i}{when}: {remedy}"
+        )
     return a
 
 
 def _rate(name: str, value: Any) -> float:
     a = np.asarray(value)
     if a.shape != () or a.dtype.kind not in "iuf":
-        raise RecordingError(f"{name} must be a number (Hz), got {value!r}")
+        raise RecordingError(f"{name} must be a number (Hz), got {plain(value)}")
     rate = float(a)
     if not np.isfinite(rate) or rate <= 0:
-        raise RecordingError(f"{name} must be a positive finite rate (Hz), got {rate}")
+        raise RecordingError(f"{name} must be a positive finite rate (Hz), got {plain(rate)}")
     return rate
+
+
+def order_problem(t: NDArray[np.float64], period_s: float | None = None) -> str | None:
+    """``"not strictly increasing (...)"`` with the first pair of samples that do not
+    increase and the remedy, or ``None`` when the time stamps ``t`` increase.
+
+    ``period_s``, the sampling period, goes into the remedy for repeated time stamps.
+    """
+    bad = np.flatnonzero(~(np.diff(t) > 0))
+    if not bad.size:
+        return None
+    i = int(bad[0])
+    a, b = float(t[i]), float(t[i + 1])
+    where = f"samples {i}, {i + 1}: {plain(a)} -> {plain(b)} s"
+    if a == b:
+        n = int(np.count_nonzero(np.diff(t) == 0))
+        period = f" ({plain(period_s)} s)" if period_s is not None else ""
+        remedy = (
+            f"{n} sample{'' if n == 1 else 's'} repeat the time of the one before; give "
+            "each sample its own time, e.g. spread the samples of a packet that share one "
+            f"time stamp at the sampling period{period}"
+        )
+    else:
+        remedy = "sort the samples by time, or check the clock"
+    return f"not strictly increasing ({where}): {remedy}"
 
 
 def _check_times(name: str, t: NDArray[np.float64], rate: float, rate_name: str) -> None:
     if t.size < 2:
         raise RecordingError(f"{name} needs at least 2 samples, got {t.size}")
     dt = np.diff(t)
-    bad = np.flatnonzero(dt <= 0)
-    if bad.size:
-        i = int(bad[0])
-        a, b = float(t[i]), float(t[i + 1])
-        raise RecordingError(
-            f"{name} is not strictly increasing (samples {i}, {i + 1}: {a!r} -> {b!r})"
-        )
+    problem = order_problem(t, 1.0 / rate)
+    if problem is not None:
+        raise RecordingError(f"{name} is {problem}")
     implied = 1.0 / float(np.median(dt))
     if abs(implied / rate - 1.0) > RATE_REL_TOL:
         raise RecordingError(
@@ -166,9 +245,19 @@ class Gaps:
 
     @classmethod
     def find(cls, t: NDArray[np.float64], rate_hz: float) -> Gaps:
-        """The gaps of sample times ``t`` at nominal rate ``rate_hz``."""
-        dt = np.diff(np.asarray(t, dtype=np.float64))
-        after = np.flatnonzero(dt > GAP_FACTOR / rate_hz)
+        """The gaps of sample times ``t`` at nominal rate ``rate_hz`` (module docstring)."""
+        t = np.asarray(t, dtype=np.float64)
+        dt = np.diff(t)
+        x = dt * rate_hz  # intervals in nominal intervals
+        step = np.diff(grid_places(t, rate_hz))
+        if np.count_nonzero(step <= 0) > GRID_MISFIT * step.size:
+            lost = x > GAP_FACTOR  # the grid does not fit the stamps: the intervals decide
+        else:
+            # a step of 2 or more places next to a step of none is one stamp rounded to
+            # its neighbour's place, not a missing sample
+            beside = np.r_[False, step[:-1] <= 0] | np.r_[step[1:] <= 0, False]
+            lost = (x > GAP_CERTAIN) | ((step >= 2) & ~beside & (x > 1.0))
+        after = np.flatnonzero(lost)
         return cls(rate_hz, _frozen(after), _frozen(dt[after] - 1.0 / rate_hz))
 
     @property
@@ -197,6 +286,72 @@ class Gaps:
 
     def to_dict(self) -> dict[str, float | int]:
         return {"count": self.count, "total_s": self.total_s, "longest_s": self.longest_s}
+
+
+def grid_places(t: NDArray[np.float64], rate_hz: float) -> NDArray[np.int64]:
+    """Each sample's place on its stream's sample grid: consecutive places differ by 1
+    where no sample is missing, by ``k + 1`` where ``k`` are.
+
+    A stream's samples fall on a grid of period ``P`` (its actual sample period, close
+    to ``1 / rate_hz``) shifted by a phase; jitter moves each time stamp off its place,
+    a missing sample does not move the others. In units of ``P``, a time stamp's
+    fractional part is the grid's phase plus its jitter, whatever the number of missing
+    samples before it. The grid's local phase is the circular mean of the stamps' phases
+    over up to :data:`GRID_WINDOW` samples either side (not across an interval over
+    :data:`GAP_CERTAIN` nominal ones, after which a stream may resume on another phase),
+    unwrapped along the samples, and a sample's place is its time stamp less that
+    phase, in periods, rounded. ``P`` starts as the median interval; the mean phase
+    advance over lags of 4, 16, 64, ... samples refines it (each lag's advance stays
+    well under half a period with the period of the lag before), and the least-squares
+    slope of the time stamps against their places refines it again, with which the
+    places are found once more. Jitter below half a period, less the uncertainty of the
+    phase (a few hundredths of a period over hundreds of samples), leaves every place
+    exact; the tests check +-0.4 of an interval (+-2 ms at 200 Hz).
+    """
+    t = np.asarray(t, dtype=np.float64)
+    n = t.size
+    if n < 3:
+        return np.arange(n, dtype=np.int64)
+    u = (t - t[0]) * rate_hz  # time in nominal intervals
+    du = np.diff(u)
+    restart = np.flatnonzero(du > GAP_CERTAIN) + 1  # first sample of each later stretch
+    stretch = np.zeros(n, np.intp)
+    stretch[restart] = 1
+    stretch = np.cumsum(stretch)
+    first = np.concatenate([[0], restart])
+    last = np.concatenate([restart, [n]])
+    k = np.arange(n)
+
+    def places(period: float, half: int) -> NDArray[np.float64]:
+        csum = np.concatenate([[0.0], np.cumsum(np.exp(2j * np.pi * u / period))])
+        lo = np.maximum(k - half, first[stretch])
+        hi = np.minimum(k + half + 1, last[stretch])
+        # unwrapped along the samples, so a slow drift of the phase never slips a place
+        phase = np.unwrap(np.angle(csum[hi] - csum[lo])) / (2.0 * np.pi)
+        return np.round(u / period - phase)
+
+    period = float(np.median(du))
+    if not period > 0:
+        return k.astype(np.int64)
+    lag = 4  # the median interval is within a few percent: 4 x its error is well under 1/2
+    while 4 * lag <= n:
+        z = np.exp(2j * np.pi * u / period)
+        same = stretch[lag:] == stretch[:-lag]
+        advance = np.sum(z[lag:][same] * np.conj(z[:-lag][same]))
+        if advance == 0:
+            break
+        period *= 1.0 + float(np.angle(advance)) / (2.0 * np.pi * lag)
+        lag *= 4
+    # then the least-squares slope of the stamps against their places, within stretches
+    # (from a window short enough to follow the phase of a short stream)
+    g = places(period, max(8, min(GRID_WINDOW, n // 8)))
+    count = np.bincount(stretch).astype(float)
+    gc = g - (np.bincount(stretch, g) / count)[stretch]
+    uc = u - (np.bincount(stretch, u) / count)[stretch]
+    if float(gc @ gc) > 0:
+        period = float(gc @ uc) / float(gc @ gc)
+        g = places(period, GRID_WINDOW)
+    return g.astype(np.int64)
 
 
 def _frozen(a: NDArray[Any]) -> NDArray[Any]:
@@ -240,7 +395,9 @@ class Recording:
         put("emg_rate_hz", _rate("emg_rate_hz", self.emg_rate_hz))
         t = _numeric("device_time_s", self.device_time_s, (None,)).astype(np.float64)
         _check_times("device_time_s", t, self.device_rate_hz, "device_rate_hz")
-        p = _numeric("tip_position_m", self.tip_position_m, (None, 3)).astype(np.float64)
+        p = self.tip_position_m
+        times = t if np.shape(p)[:1] == t.shape else None
+        p = _numeric("tip_position_m", p, (None, 3), times).astype(np.float64)
         if p.shape[0] != t.size:
             raise RecordingError(
                 f"tip_position_m has {p.shape[0]} rows but device_time_s has {t.size}"
@@ -258,7 +415,7 @@ class Recording:
         e = np.asarray(self.emg_raw)
         if e.ndim == 2 and e.shape[1] != EMG_CHANNELS:
             raise RecordingError(f"emg_raw has {e.shape[1]} channels, expected {EMG_CHANNELS}")
-        e = _numeric("emg_raw", e, (None, EMG_CHANNELS))
+        e = _numeric("emg_raw", e, (None, EMG_CHANNELS), te if e.shape[:1] == te.shape else None)
         if e.shape[0] != te.size:
             raise RecordingError(f"emg_raw has {e.shape[0]} rows but emg_time_s has {te.size}")
         if not isinstance(self.emg_unit, str) or not self.emg_unit or "\n" in self.emg_unit:
@@ -361,12 +518,12 @@ class Recording:
         p = self.tip_position_m
         return np.column_stack([np.interp(te, t, p[:, j]) for j in range(3)])
 
-    @property
+    @cached_property
     def emg_gaps(self) -> Gaps:
         """The EMG stream's gaps (count, total, longest)."""
         return Gaps.find(self.emg_time_s, self.emg_rate_hz)
 
-    @property
+    @cached_property
     def device_gaps(self) -> Gaps:
         """The device stream's gaps (count, total, longest)."""
         return Gaps.find(self.device_time_s, self.device_rate_hz)
@@ -402,10 +559,10 @@ class Recording:
 def position_max_interval_s(device_rate_hz: float, emg_rate_hz: float) -> float:
     """The longest device interval across which a position is interpolated (s).
 
-    ``max(GAP_FACTOR / device_rate_hz, 1 / emg_rate_hz)``: any interval that is not a
-    device gap, and across device gaps no longer than one EMG sample interval (5 ms at
-    200 Hz), where linear interpolation errs by at most ``a h^2 / 8`` (0.03 mm at the
-    paper's 8 m/s^2 circles).
+    ``max(GAP_FACTOR / device_rate_hz, 1 / emg_rate_hz)``: any device interval up to
+    1.5 nominal ones, and longer ones up to one EMG sample interval (5 ms at 200 Hz),
+    where linear interpolation errs by at most ``a h^2 / 8`` (0.03 mm at the paper's
+    8 m/s^2 circles).
     """
     return max(GAP_FACTOR / device_rate_hz, 1.0 / emg_rate_hz)
 
@@ -476,7 +633,11 @@ def _read_members(path: Path) -> dict[str, Any]:
     if head.startswith(b"\x93NUMPY"):
         raise RecordingError("file is a single .npy array, not a recording (.npz archive)")
     if not head.startswith(b"PK"):
-        raise RecordingError("not a recording: the file is not an .npz (zip) archive")
+        raise RecordingError(
+            "not a recording: the file is not an .npz (zip) archive; build a "
+            "rehab_gym.recording.Recording from its data and save it, or convert an XDF "
+            "session with rehab-gym convert (README: Recordings)"
+        )
     members: dict[str, Any] = {}
     try:
         with np.load(path, allow_pickle=False) as z:
@@ -509,7 +670,7 @@ def _read_members(path: Path) -> dict[str, Any]:
     if version is None:
         raise RecordingError("missing field: format_version")
     if not (isinstance(version, np.ndarray) and version.shape == () and version.dtype.kind in "iu"):
-        raise RecordingError(f"format_version must be an integer, got {version!r}")
+        raise RecordingError(f"format_version must be an integer, got {plain(version)}")
     if int(version) != FORMAT_VERSION:
         raise RecordingError(
             f"unsupported format version {int(version)} "

@@ -23,9 +23,12 @@ position stream's time span (the position stream is kept whole). A stream that d
 no rate (``nominal_srate`` 0) gets the rate of its median sample interval.
 
 Units and frames. Positions end in the project's device frame, metres (x right, y up, z
-toward the patient; origin the SDK's). ``position_unit`` (``"m"`` or ``"mm"``) overrides
-the unit the stream's channels declare; one of the two is required. ``frame`` names the
-frame the stream's (x, y, z) channels are in (:data:`FRAMES`):
+toward the patient; origin the SDK's). ``position_unit`` (``"m"``, ``"cm"`` or ``"mm"``)
+overrides the unit the stream's channels declare; one of the two is required. Positions
+that all lie within :data:`MIN_POSITION_EXTENT_M` of the origin (metres read as
+millimetres) are refused, as are positions beyond the device's reach (millimetres read
+as metres). ``frame`` names the frame the stream's (x, y, z) channels are in
+(:data:`FRAMES`):
 
 * ``"sdk"`` -- the device SDK's (OpenHaptics ``HD_CURRENT_POSITION``): x right, y up,
   z toward the user, the device frame itself;
@@ -33,6 +36,10 @@ frame the stream's (x, y, z) channels are in (:data:`FRAMES`):
   (``omni_common``: ``position = (T[3][0], -T[3][2], T[3][1])`` of the SDK's transform
   ``T``): x right, y away from the user (toward the device), z up, the SDK's origin, so
   device ``(x, y, z) = (x_ros, z_ros, -y_ros)``.
+
+Lost samples. A sample that holds NaN or inf in any channel (some recorders fill a lost
+sample so) is taken for a lost sample: it is left out with its time stamp, so that it
+makes a gap (:mod:`rehab_gym.recording`), and :attr:`XdfConversion.notes` counts them.
 """
 
 from __future__ import annotations
@@ -50,7 +57,7 @@ from numpy.typing import NDArray
 
 from rehab_gym import __version__
 from rehab_gym.paper import EMG_CHANNELS
-from rehab_gym.recording import Recording, RecordingError
+from rehab_gym.recording import Recording, RecordingError, nonfinite_rows, order_problem
 
 __all__ = [
     "EMG_TYPE",
@@ -69,16 +76,23 @@ EMG_TYPE = "EMG"
 """The XDF stream type of an EMG stream (compared case-insensitively)."""
 POSITION_TYPES = ("position", "mocap", "pose", "position3d")
 """Stream types (lower case) that mark a 3-channel stream as positions."""
-POSITION_UNITS: dict[str, float] = {"m": 1.0, "mm": 1e-3}
+POSITION_UNITS: dict[str, float] = {"m": 1.0, "cm": 1e-2, "mm": 1e-3}
 """Position units accepted, with their factor to metres."""
 _UNIT_NAMES = {
     name: unit
     for unit, names in {
         "m": ("m", "meter", "meters", "metre", "metres"),
+        "cm": ("cm", "centimeter", "centimeters", "centimetre", "centimetres"),
         "mm": ("mm", "millimeter", "millimeters", "millimetre", "millimetres"),
     }.items()
     for name in names
 }
+MIN_POSITION_EXTENT_M = 1e-3
+"""Positions that all lie within this (1 mm) of the origin are refused: every point the
+device reaches lies within 0.45 m of the SDK's origin (the shoulder is 0.17 m from it,
+the reach 0.27 m), so metres read as millimetres all lie within 0.45 mm of it, and a
+recording that never leaves a 1 mm ball about the origin explores nothing (the fit needs
+10 mm in each dimension)."""
 FRAMES: dict[str, tuple[tuple[float, float, float], ...]] = {
     "sdk": ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)),
     "ros": ((1.0, 0.0, 0.0), (0.0, 0.0, 1.0), (0.0, -1.0, 0.0)),
@@ -147,6 +161,8 @@ class XdfConversion:
         position_unit_from: ``"argument"`` or ``"stream"``.
         frame: A key of :data:`FRAMES`.
         trimmed: EMG samples cut before and after the position stream's span.
+        lost: Samples left out because they hold NaN or inf, per stream
+            (``"emg"``, ``"position"``).
         reader_messages: pyxdf's warnings and errors while reading, one line each.
         notes: The converter's own remarks (e.g. a unit argument overriding the stream's).
     """
@@ -161,6 +177,7 @@ class XdfConversion:
     trimmed: dict[str, int]
     reader_messages: tuple[str, ...]
     notes: tuple[str, ...]
+    lost: dict[str, int] | None = None
 
 
 def is_xdf(path: str | Path) -> bool:
@@ -358,7 +375,9 @@ def _position_unit(s: StreamInfo, unit: str | None) -> tuple[str, str, list[str]
     declared_unit = declared.pop() if len(declared) == 1 and None not in declared else None
     if unit is not None:
         if unit not in POSITION_UNITS:
-            raise XdfError(f"position unit must be one of {sorted(POSITION_UNITS)}, got {unit!r}")
+            raise XdfError(
+                f"position unit must be one of {', '.join(POSITION_UNITS)}, got {unit!r}"
+            )
         notes = []
         if declared_unit is not None and declared_unit != unit:
             notes.append(
@@ -370,7 +389,7 @@ def _position_unit(s: StreamInfo, unit: str | None) -> tuple[str, str, list[str]
         shown = ", ".join(sorted({u for u in s.units if u})) or "none"
         raise XdfError(
             f"the position stream {s.name!r} declares no usable unit (channel units: "
-            f"{shown}); give --position-unit mm or m"
+            f"{shown}); give --position-unit mm, cm or m"
         )
     return declared_unit, "stream", []
 
@@ -386,13 +405,10 @@ def _times(s: StreamInfo, stream: dict[str, Any]) -> NDArray[np.float64]:
     t = np.asarray(stream["time_stamps"], dtype=np.float64)
     if t.size < 2:
         raise XdfError(f"the stream {s.describe()} has fewer than 2 samples")
-    bad = np.flatnonzero(~(np.diff(t) > 0))
-    if bad.size:
-        i = int(bad[0])
-        raise XdfError(
-            f"the time stamps of the stream {s.name!r} are not strictly increasing "
-            f"(samples {i}, {i + 1}: {t[i]!r} -> {t[i + 1]!r} s)"
-        )
+    period = 1.0 / s.nominal_srate if s.nominal_srate > 0 else None
+    problem = order_problem(t, period)
+    if problem is not None:
+        raise XdfError(f"the time stamps of the stream {s.name!r} are {problem}")
     return t
 
 
@@ -453,7 +469,32 @@ def recording_from_xdf(
         es, ps = streams[infos.index(emg)], streams[infos.index(pos)]
         notes += _clock_notes("EMG", emg, es) + _clock_notes("position", pos, ps)
         te, tp = _times(emg, es), _times(pos, ps)
-        e_keep = (te >= tp[0]) & (te <= tp[-1])
+        e_data, p_data = np.asarray(es["time_series"]), np.asarray(ps["time_series"])
+        lost = {"emg": _lost(e_data), "position": _lost(p_data)}
+        for role, info, rows, t in (
+            ("EMG", emg, lost["emg"], te),
+            ("position", pos, lost["position"], tp),
+        ):
+            if rows.size:
+                notes.append(
+                    f"the {role} stream {info.name!r} has {rows.size} sample"
+                    f"{'' if rows.size == 1 else 's'} with NaN or inf (the first at sample "
+                    f"{int(rows[0])}, t = {t[rows[0]]:.3f} s): left out as lost samples (gaps)"
+                )
+        p_keep = np.ones(tp.size, bool)
+        p_keep[lost["position"]] = False
+        if np.count_nonzero(p_keep) < 2:
+            raise XdfError(
+                f"the position stream {pos.name!r} has fewer than 2 samples without NaN or inf"
+            )
+        tp, p_data = tp[p_keep], p_data[p_keep]
+        e_finite = np.ones(te.size, bool)
+        e_finite[lost["emg"]] = False
+        if np.count_nonzero(e_finite) < 2:
+            raise XdfError(
+                f"the EMG stream {emg.name!r} has fewer than 2 samples without NaN or inf"
+            )
+        e_keep = (te >= tp[0]) & (te <= tp[-1]) & e_finite
         if np.count_nonzero(e_keep) < 2:
             raise XdfError(
                 f"the EMG stream {emg.name!r} [{te[0]:.3f}, {te[-1]:.3f}] s and the position "
@@ -462,8 +503,9 @@ def recording_from_xdf(
             )
         (e_rate, e_rate_from), (p_rate, p_rate_from) = _rate(emg, te), _rate(pos, tp)
         rotation = np.asarray(FRAMES[frame])
-        tip = np.asarray(ps["time_series"], dtype=np.float64) @ rotation.T * POSITION_UNITS[unit]
-        emg_raw = np.asarray(es["time_series"])[e_keep]
+        tip = np.asarray(p_data, dtype=np.float64) @ rotation.T * POSITION_UNITS[unit]
+        _check_extent(pos, tip, unit)
+        emg_raw = e_data[e_keep]
         trimmed = {
             "emg_before": int(np.count_nonzero(te < tp[0])),
             "emg_after": int(np.count_nonzero(te > tp[-1])),
@@ -479,6 +521,7 @@ def recording_from_xdf(
             "frame": frame,
             "frame_mapping": FRAME_MAPPINGS[frame],
             "trimmed_samples": trimmed,
+            "lost_samples": {k: int(v.size) for k, v in lost.items()},
         }
         metadata = {
             "source": "real",
@@ -518,7 +561,26 @@ def recording_from_xdf(
         trimmed=trimmed,
         reader_messages=messages,
         notes=tuple(notes),
+        lost={k: int(v.size) for k, v in lost.items()},
     )
+
+
+def _lost(data: NDArray[Any]) -> NDArray[np.intp]:
+    """The samples (rows) of a stream's data that hold NaN or inf."""
+    return nonfinite_rows(data) if data.ndim == 2 and data.shape[0] else np.zeros(0, np.intp)
+
+
+def _check_extent(s: StreamInfo, tip: NDArray[np.float64], unit: str) -> None:
+    """Refuse positions that never leave :data:`MIN_POSITION_EXTENT_M` of the origin."""
+    extent = float(np.max(np.linalg.norm(tip, axis=1)))
+    if extent < MIN_POSITION_EXTENT_M:
+        larger = [u for u, f in POSITION_UNITS.items() if f > POSITION_UNITS[unit]]
+        maybe = f", as if its values were in {' or '.join(larger)}" if larger else ""
+        raise XdfError(
+            f"every position of the stream {s.name!r} lies within {extent * 1e3:.3g} mm of "
+            f"the origin (read as {unit}): too close for a hand moving the device{maybe} "
+            "(check --position-unit and --frame)"
+        )
 
 
 def _pyxdf_version() -> str:

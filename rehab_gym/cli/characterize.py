@@ -7,12 +7,14 @@ critical point in the explored box (the recorded positions' bounding box) with i
 Sylvester kind, the least-effort point (interior or box-constrained) and the adapted
 circle: the paper's section 6 rules and, beside it, the improved largest-fit variant.
 Warnings (stderr) flag a poor fit (cross-validated R² < 0.3), a minimum that is not
-interior, on the box boundary, or far from any recorded position, and gaps that cost
-more than 10 % of the EMG samples. FILE is a recording (.npz) or an XDF session, which is
-converted first as `rehab-gym convert` does (--emg-stream, --position-stream,
---position-unit, --frame). Gaps: an EMG gap longer than Ts / 2 samples restarts the
-filter, whose warm-up rows are then dropped; rows whose time the device stream does not
-cover are dropped; EMG is never interpolated.
+interior, on the box boundary, or far from any recorded position, gaps that cost more
+than 10 % of the EMG samples, a flat (dead) EMG channel, tip positions mostly outside the
+device's workspace (a frame or origin mistake), and the default Ts at an EMG rate other
+than 200 Hz (with the --ts that keeps 50 ms). FILE is a recording (.npz) or an XDF
+session, which is converted first as `rehab-gym convert` does (--emg-stream,
+--position-stream, --position-unit, --frame). Gaps: an EMG gap longer than Ts / 2
+samples restarts the filter, whose warm-up rows are then dropped; rows whose time the
+device stream does not cover are dropped; EMG is never interpolated.
 """
 
 from __future__ import annotations
@@ -26,10 +28,13 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from rehab_gym.cli.common import (
+    UserError,
     add_output_arguments,
+    check_not_input,
     check_output_file,
     check_plot_path,
     emit_json,
+    make_parent_folder,
     positive_float,
     table,
     warn,
@@ -78,12 +83,17 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--ts",
         type=positive_float,
-        default=DEFAULT_TS_SAMPLES,
+        default=None,
         metavar="SAMPLES",
-        help=f"kernel time constant Ts in EMG samples (default {DEFAULT_TS_SAMPLES:g})",
+        help=f"kernel time constant Ts in EMG samples (default {DEFAULT_TS_SAMPLES:g}: the "
+        "paper's 50 ms at the Myo's 200 Hz; at another EMG rate a warning gives the --ts "
+        "that keeps 50 ms)",
     )
     p.add_argument(
-        "--save-polynomial", type=Path, metavar="PATH", help="write the fitted polynomial (JSON)"
+        "--save-polynomial",
+        type=Path,
+        metavar="PATH",
+        help="write the fitted polynomial (JSON, .json)",
     )
     add_stream_arguments(p)
     add_output_arguments(p)
@@ -203,6 +213,29 @@ def _step_text(s: AdaptationStep) -> str:
     return f"{s.axis} {1e3 * s.delta:+.1f} mm to {1e3 * s.center[j]:+.1f} mm ({why})"
 
 
+def default_ts_warning(emg_rate_hz: float) -> str | None:
+    """The warning for the default Ts at an EMG rate other than the Myo's 200 Hz, where
+    its 10 samples are not the paper's 50 ms; ``None`` within 5 % of 50 ms."""
+    from rehab_gym.paper import EMG_SAMPLE_RATE_HZ
+    from rehab_gym.physiology.emg_filter import DEFAULT_TS_SAMPLES
+    from rehab_gym.recording import RATE_REL_TOL
+
+    paper_s = DEFAULT_TS_SAMPLES / EMG_SAMPLE_RATE_HZ
+    here_s = DEFAULT_TS_SAMPLES / emg_rate_hz
+    if abs(here_s / paper_s - 1.0) <= RATE_REL_TOL:
+        return None
+    return (
+        f"Ts is the default {DEFAULT_TS_SAMPLES:g} samples, which is {1e3 * here_s:.4g} ms at "
+        f"this recording's {emg_rate_hz:g} Hz EMG, not the paper's {1e3 * paper_s:g} ms (at "
+        f"the Myo's {EMG_SAMPLE_RATE_HZ:g} Hz): give --ts {paper_s * emg_rate_hz:.4g} to "
+        f"keep {1e3 * paper_s:g} ms"
+    )
+
+
+def _span(t: Any) -> float:
+    return float(t[-1] - t[0])
+
+
 def _human(
     c: Characterization,
     path: Path,
@@ -218,17 +251,18 @@ def _human(
     md = rec.metadata
     labels = {"patient_id": "patient", "trajectory": "trajectory"}
     who = ", ".join(f"{label} {md[key]}" for key, label in labels.items() if key in md)
-    span = float(rec.device_time_s[-1] - rec.device_time_s[0])
     use = c.data_use
-    samples = (
-        f"{c.emg_samples} EMG at {c.emg_rate_hz:g} Hz over {span:.1f} s; first "
-        f"{c.warmup} dropped (filter warm-up)"
+    streams = (
+        f"{c.emg_samples} EMG at {c.emg_rate_hz:g} Hz over {_span(rec.emg_time_s):.1f} s, "
+        f"{rec.device_time_s.size} positions at {rec.device_rate_hz:g} Hz over "
+        f"{_span(rec.device_time_s):.1f} s"
     )
+    samples = f"{streams}; first {c.warmup} dropped (filter warm-up)"
     if use is not None and (use.segments > 1 or use.no_position_rows):
         samples = (
-            f"{c.emg_samples} EMG at {c.emg_rate_hz:g} Hz over {span:.1f} s; "
-            f"{use.training_rows} used: {use.warmup_rows} dropped as filter warm-up "
-            f"({use.segments} filter runs), {use.no_position_rows} without a device position"
+            f"{streams}; {use.training_rows} used: {use.warmup_rows} dropped as filter "
+            f"warm-up ({use.segments} filter runs), {use.no_position_rows} without a device "
+            "position"
         )
     restart = f"{1e3 * use.restart_gap_s:g} ms" if use is not None else "-"
     rows = [
@@ -292,6 +326,7 @@ def _human(
 def run(args: argparse.Namespace) -> int:
     from rehab_gym.characterization import characterize
     from rehab_gym.cli.convert import (
+        check_input,
         conversion_json,
         conversion_rows,
         conversion_warnings,
@@ -299,13 +334,21 @@ def run(args: argparse.Namespace) -> int:
         load_recording,
     )
     from rehab_gym.effort import save_polynomial
+    from rehab_gym.physiology.emg_filter import DEFAULT_TS_SAMPLES
 
-    check_plot_path(args.plot)
+    check_input(args.file)
     save = args.save_polynomial
+    check_not_input(args.plot, "--plot", args.file)
+    check_not_input(save, "--save-polynomial", args.file)
+    check_plot_path(args.plot)
     if save is not None:
-        check_output_file(save, "--save-polynomial", folder_exists=True)
+        check_output_file(save, "--save-polynomial")  # a folder is named as such
+        if save.suffix.lower() != ".json":
+            raise UserError(f"--save-polynomial {save}: use a .json file name")
     rec, conv = load_recording(args.file, args)
-    c = characterize(rec, degree=args.degree, dims=args.dims, ts=args.ts)
+    ts = DEFAULT_TS_SAMPLES if args.ts is None else args.ts
+    c = characterize(rec, degree=args.degree, dims=args.dims, ts=ts)
+    ts_note = default_ts_warning(rec.emg_rate_hz) if args.ts is None else None
     out = {
         "file": str(args.file),
         "source": rec.metadata["source"],
@@ -318,8 +361,11 @@ def run(args: argparse.Namespace) -> int:
         out["xdf"] = conversion_json(conv)
         head = conversion_rows(conv)
         notes = conversion_warnings(conv)
+    if ts_note is not None:
+        notes.append(ts_note)
     extra: list[tuple[str, str]] = []
     if save is not None:
+        make_parent_folder(save)
         save_polynomial(c.polynomial, save)
         out["polynomial_file"] = str(save)
         extra.append(("polynomial saved", str(save)))

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 from pathlib import Path
 from typing import Any
@@ -122,6 +123,31 @@ def check_output_file(
         raise UserError(f"{flag} {path}: {above} is a file, not a folder")
     if folder_exists and not path.parent.is_dir():
         raise UserError(f"{flag} {path}: folder {path.parent} does not exist")
+
+
+def check_not_input(path: Path | None, flag: str, source: Path) -> None:
+    """Fail before the work starts if writing ``path`` would overwrite the input file
+    ``source``: the same path once resolved (symbolic links followed) or the same file
+    (a hard link)."""
+    if path is None:
+        return
+    same = path.resolve() == source.resolve()
+    if not same and path.exists() and source.exists():
+        try:
+            same = os.path.samefile(path, source)
+        except OSError:
+            same = False
+    if same:
+        raise UserError(
+            f"{flag} {path} is the input file {source}: writing it would overwrite the "
+            "input; give another path"
+        )
+
+
+def make_parent_folder(path: Path) -> None:
+    """Create the folder ``path`` is to be written in, as the commands that write files
+    do (after :func:`check_output_file`, which refuses a file in the way)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
 
 
 def check_plot_path(path: Path | None) -> None:

@@ -5,7 +5,11 @@ default the stream of type EMG with 8 channels) and the position stream (by defa
 one with 3 channels), converts the positions to the device frame in metres (--frame,
 --position-unit) and writes the project's recording format with the source streams'
 names in its metadata. Time stamps are kept as recorded (no dejittering); the gaps of
-each stream are reported. `rehab-gym characterize SESSION.xdf` does the same in one step.
+each stream are reported. Samples holding NaN or inf are left out as lost samples (gaps)
+and counted in a warning. Positions in mm, cm or m (the channels' unit or
+--position-unit); positions that never leave 1 mm of the origin (metres labelled mm) or
+leave the device's reach (millimetres labelled m) are refused. `rehab-gym characterize
+SESSION.xdf` does the same in one step.
 Frames: sdk (OpenHaptics: x right, y up, z toward the user; the device frame) and ros
 (the ROS Omni/Touch drivers' pose: x right, y away from the user, z up; device (x, y, z)
 = (x_ros, z_ros, -y_ros)).
@@ -20,8 +24,10 @@ from typing import TYPE_CHECKING, Any
 from rehab_gym.cli.common import (
     UserError,
     add_output_arguments,
+    check_not_input,
     check_output_file,
     emit_json,
+    make_parent_folder,
     table,
     warn,
 )
@@ -49,7 +55,7 @@ def add_stream_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--position-unit",
-        choices=("mm", "m"),
+        choices=("mm", "cm", "m"),
         help="unit of the position stream (default: the unit its channels declare)",
     )
     p.add_argument(
@@ -120,6 +126,7 @@ def conversion_json(conv: XdfConversion) -> dict[str, Any]:
         "frame": conv.frame,
         "frame_mapping": xdf["frame_mapping"],
         "trimmed_samples": conv.trimmed,
+        "lost_samples": dict(conv.lost or {}),
     }
 
 
@@ -161,23 +168,27 @@ def gap_rows(rec: Recording) -> list[tuple[str, str]]:
 
 
 def run(args: argparse.Namespace) -> int:
+    from rehab_gym.characterization import workspace_warning
     from rehab_gym.xdf import is_xdf
 
     check_input(args.file)
     if not is_xdf(args.file):
         raise UserError(f"{args.file}: not an XDF file (.xdf, .xdfz, or one that starts XDF:)")
     out_path: Path = args.out
-    check_output_file(out_path, "--out", (".npz",), folder_exists=True)
-    if out_path.exists() and out_path.resolve() == args.file.resolve():
-        raise UserError(f"--out {out_path}: would overwrite the XDF file")
+    check_output_file(out_path, "--out", (".npz",))
+    check_not_input(out_path, "--out", args.file)
     rec, conv = load_recording(args.file, args)
     assert conv is not None
+    make_parent_folder(out_path)
     rec.save(out_path)
     span = {
         "emg_span_s": [float(rec.emg_time_s[0]), float(rec.emg_time_s[-1])],
         "device_span_s": [float(rec.device_time_s[0]), float(rec.device_time_s[-1])],
     }
     notes = conversion_warnings(conv)
+    frame = workspace_warning(rec)
+    if frame is not None:
+        notes.append(frame)
     if args.json:
         emit_json(
             {

@@ -7,6 +7,8 @@ predicted N_EMG over the explored box, with arrows along the descent direction -
 is data, not extrapolation), the critical points by kind on the panel nearest their
 height, the least-effort point, the Table 4 admissible box and both adapted circles
 (the paper's, solid; the improved variant, dashed) on the panel at the circle's height.
+The colour scale spans the field's 2nd to 98th percentiles; the colour bar's arrows mark
+the ends beyond which the field is clipped to the end colours.
 """
 
 from __future__ import annotations
@@ -31,6 +33,15 @@ _MARKERS = {
 }
 _GRID = 80
 _ARROWS = 11
+
+
+def colorbar_extend(values: np.ndarray, vmin: float, vmax: float) -> str:
+    """The colour bar's ``extend``: the ends at which ``values`` go beyond the colour
+    scale ``[vmin, vmax]`` (drawn as arrows, so the clipped regions show as such)."""
+    below, above = bool(np.any(values < vmin)), bool(np.any(values > vmax))
+    return {(True, True): "both", (True, False): "min", (False, True): "max"}.get(
+        (below, above), "neither"
+    )
 
 
 def _heights(c: Characterization, n: int = 3) -> list[float]:
@@ -151,7 +162,9 @@ def plot_characterization(c: Characterization, path: Path, *, title: str = "") -
     three_d = "y" in c.variables
     heights: list[float | None] = list(_heights(c)) if three_d else [None]
     fields = [_field(c, h)[2] for h in heights]
-    vmin, vmax = np.percentile(np.concatenate([f.ravel() for f in fields]), [2, 98])
+    values = np.concatenate([f.ravel() for f in fields])
+    vmin, vmax = np.percentile(values, [2, 98])
+    extend = colorbar_extend(values, vmin, vmax)
     ncol = 1 if len(heights) == 1 else 2 if len(heights) == 4 else 3
     nrow = int(np.ceil(len(heights) / ncol))
     fig, axes = plt.subplots(
@@ -208,7 +221,14 @@ def plot_characterization(c: Characterization, path: Path, *, title: str = "") -
         ax.set_xlim(*xlim)
         ax.set_ylim(*zlim)
     assert mesh is not None
-    fig.colorbar(mesh, ax=axes, shrink=0.8, label=f"fitted N_EMG ({c.n_emg_unit})")
+    clipped = {"both": " (clipped both ends)", "min": " (clipped below)", "max": " (clipped above)"}
+    fig.colorbar(
+        mesh,
+        ax=axes,
+        shrink=0.8,
+        extend=extend,
+        label=f"fitted N_EMG ({c.n_emg_unit}){clipped.get(extend, '')}",
+    )
     fig.legend(handles=_legend_handles(c, three_d), loc="outside lower center", ncol=3, fontsize=8)
     report = c.polynomial.fit_report
     fit = f"R² {report.r2:.2f}, cross-validated R² {c.cv_r2:.2f}" if report is not None else ""
