@@ -335,21 +335,80 @@ def _choose_emg(infos: Sequence[StreamInfo], key: str | None) -> StreamInfo:
     return s
 
 
+def position_columns(i: StreamInfo) -> tuple[int, int, int] | None:
+    """The channels of stream ``i`` that hold x, y and z, or ``None``: the three of a
+    3-channel stream; of a wider one (a pose: the position and an orientation
+    quaternion), the channels labelled x, y and z (case-insensitive), alone or after one
+    prefix shared by the three (``pos_x``, ``position.x``), a prefix that also labels a
+    ``w`` channel being a quaternion's (``qx``, ``qy``, ``qz``, ``qw``)."""
+    if i.channel_count == 3:
+        return (0, 1, 2)
+    labels = [x.strip().lower() for x in i.labels]
+    if len(labels) != i.channel_count:
+        return None
+    found = []
+    for prefix in sorted({x[:-1] for x in labels if x and x[-1] in "xyz"}):
+        names = [prefix + a for a in "xyz"]
+        if all(labels.count(n) == 1 for n in names) and prefix + "w" not in labels:
+            found.append(tuple(labels.index(n) for n in names))
+    return found[0] if len(found) == 1 else None  # type: ignore[return-value]
+
+
+def chosen_columns(i: StreamInfo, channels: Sequence[str]) -> tuple[int, int, int]:
+    """The x, y, z channels of stream ``i`` named by ``channels`` (``--position-channels``):
+    three labels (case-insensitive), or three channel numbers counted from 1."""
+    if len(channels) != 3:
+        raise XdfError(
+            f"--position-channels needs 3 channels (x, y, z), got {len(channels)}: "
+            f"{', '.join(channels)}"
+        )
+    labels = [x.strip().lower() for x in i.labels]
+    cols = []
+    for c in channels:
+        key = c.strip().lower()
+        if key in labels and labels.count(key) == 1:
+            cols.append(labels.index(key))
+        elif key.isdigit() and 1 <= int(key) <= i.channel_count:
+            cols.append(int(key) - 1)
+        else:
+            shown = ", ".join(i.labels) if any(i.labels) else "none"
+            raise XdfError(
+                f"--position-channels {c!r} is neither a channel label of {i.name!r} "
+                f"(labels: {shown}) nor a channel number 1..{i.channel_count}"
+            )
+    if len(set(cols)) != 3:
+        raise XdfError(f"--position-channels names a channel twice: {', '.join(channels)}")
+    return (cols[0], cols[1], cols[2])
+
+
 def _looks_like_position(i: StreamInfo) -> bool:
     labels = tuple(x.lower() for x in i.labels)
     return i.type.lower() in POSITION_TYPES or labels == ("x", "y", "z")
 
 
-def _choose_position(infos: Sequence[StreamInfo], key: str | None, emg: StreamInfo) -> StreamInfo:
+def _choose_position(
+    infos: Sequence[StreamInfo],
+    key: str | None,
+    emg: StreamInfo,
+    channels: Sequence[str] | None = None,
+) -> tuple[StreamInfo, tuple[int, int, int]]:
     rest = [i for i in infos if i.stream_id != emg.stream_id]
     if key is not None:
         s = _by_choice(rest, key, "position", "--position-stream")
     else:
-        three = [i for i in rest if i.numeric and i.channel_count == 3 and i.samples >= 2]
+        three = [
+            i for i in rest
+            if i.numeric and i.samples >= 2
+            and (i.channel_count == 3 or position_columns(i) is not None
+                 or (channels is not None and i.channel_count > 3))
+        ]  # fmt: skip
         if not three:
+            wide = any(i.numeric and i.channel_count > 3 for i in rest)
             raise XdfError(
-                f"no position stream (a numeric stream with 3 channels, x, y, z) besides "
-                f"the EMG; streams: {_listing(rest)}; choose one with --position-stream NAME"
+                f"no position stream (a numeric stream with 3 channels x, y, z, or a pose "
+                f"with channels labelled x, y, z) besides the EMG; streams: {_listing(rest)}; "
+                "choose one with --position-stream NAME"
+                + (" and name its x, y, z channels with --position-channels" if wide else "")
             )
         if len(three) > 1:
             marked = [i for i in three if _looks_like_position(i)]
@@ -362,16 +421,24 @@ def _choose_position(infos: Sequence[StreamInfo], key: str | None, emg: StreamIn
         s = three[0]
     if not s.numeric:
         raise XdfError(f"the position stream {s.describe()} holds strings, not samples")
-    if s.channel_count != 3:
+    if channels is not None:
+        return s, chosen_columns(s, channels)
+    cols = position_columns(s)
+    if cols is None:
+        shown = ", ".join(s.labels) if any(s.labels) else "none"
         raise XdfError(
-            f"the position stream {s.describe()} has {s.channel_count} channels, "
-            "expected 3 (x, y, z)"
+            f"the position stream {s.describe()} has {s.channel_count} channels and none "
+            f"labelled x, y, z (labels: {shown}): name its x, y, z channels with "
+            "--position-channels (labels, or numbers from 1)"
         )
-    return s
+    return s, cols
 
 
-def _position_unit(s: StreamInfo, unit: str | None) -> tuple[str, str, list[str]]:
-    declared = {_UNIT_NAMES.get(u.lower()) for u in s.units if u}
+def _position_unit(
+    s: StreamInfo, unit: str | None, cols: tuple[int, int, int] = (0, 1, 2)
+) -> tuple[str, str, list[str]]:
+    units = [s.units[c] for c in cols if c < len(s.units)]
+    declared = {_UNIT_NAMES.get(u.lower()) for u in units if u}
     declared_unit = declared.pop() if len(declared) == 1 and None not in declared else None
     if unit is not None:
         if unit not in POSITION_UNITS:
@@ -386,7 +453,7 @@ def _position_unit(s: StreamInfo, unit: str | None) -> tuple[str, str, list[str]
             )
         return unit, "argument", notes
     if declared_unit is None:
-        shown = ", ".join(sorted({u for u in s.units if u})) or "none"
+        shown = ", ".join(sorted({u for u in units if u})) or "none"
         raise XdfError(
             f"the position stream {s.name!r} declares no usable unit (channel units: "
             f"{shown}); give --position-unit mm, cm or m"
@@ -441,6 +508,7 @@ def recording_from_xdf(
     position_stream: str | None = None,
     position_unit: str | None = None,
     frame: str = "sdk",
+    position_channels: Sequence[str] | None = None,
 ) -> XdfConversion:
     """Convert an XDF session into a recording (see the module docstring).
 
@@ -448,8 +516,12 @@ def recording_from_xdf(
         path: The ``.xdf`` (or ``.xdfz``) file.
         emg_stream: The EMG stream's name or type; default: the type-EMG 8-channel one.
         position_stream: The position stream's name or type; default: the 3-channel one.
-        position_unit: ``"m"`` or ``"mm"``; default: the unit the channels declare.
+        position_unit: ``"m"``, ``"cm"`` or ``"mm"``; default: the unit the position
+            channels declare.
         frame: The position stream's frame, a key of :data:`FRAMES`.
+        position_channels: The position stream's x, y, z channels, by label or by
+            number from 1; default: all three of a 3-channel stream, or the ones
+            labelled x, y, z (:func:`position_columns`).
 
     Returns:
         The :class:`XdfConversion`; its ``recording`` is valid (checked as any other).
@@ -463,13 +535,14 @@ def recording_from_xdf(
             raise XdfError(f"frame must be one of {sorted(FRAMES)}, got {frame!r}")
         streams, infos, messages = read_xdf_streams(p)
         emg = _choose_emg(infos, emg_stream)
-        pos = _choose_position(infos, position_stream, emg)
+        pos, cols = _choose_position(infos, position_stream, emg, position_channels)
         others = tuple(i for i in infos if i not in (emg, pos))
-        unit, unit_from, notes = _position_unit(pos, position_unit)
+        unit, unit_from, notes = _position_unit(pos, position_unit, cols)
         es, ps = streams[infos.index(emg)], streams[infos.index(pos)]
         notes += _clock_notes("EMG", emg, es) + _clock_notes("position", pos, ps)
         te, tp = _times(emg, es), _times(pos, ps)
-        e_data, p_data = np.asarray(es["time_series"]), np.asarray(ps["time_series"])
+        e_data = np.asarray(es["time_series"])
+        p_data = np.asarray(ps["time_series"])[:, list(cols)]  # x, y, z of a pose too
         lost = {"emg": _lost(e_data), "position": _lost(p_data)}
         for role, info, rows, t in (
             ("EMG", emg, lost["emg"], te),
@@ -516,6 +589,9 @@ def recording_from_xdf(
             "emg": {**emg.to_dict(), "rate_from": e_rate_from},
             "position": {**pos.to_dict(), "rate_from": p_rate_from},
             "other_streams": [i.name for i in others],
+            "position_channels": [
+                pos.labels[c] if c < len(pos.labels) and pos.labels[c] else str(c + 1) for c in cols
+            ],
             "position_unit": unit,
             "position_unit_from": unit_from,
             "frame": frame,

@@ -248,6 +248,8 @@ def test_messages_of_these_modules_format_no_numpy_value_with_repr() -> None:
         "pos.name",
         "s.name",
         "info.name",
+        "i.name",
+        "c",  # a channel as the user named it (--position-channels)
         "EMG_TYPE",
         "FORMAT_NAME",
         "shown",

@@ -380,3 +380,54 @@ def test_not_xdf_and_npz_options(tmp_path, session, capsys) -> None:
     capsys.readouterr()
     code, _, err = run_cli(["characterize", str(rec), "--frame", "ros"], capsys)
     assert code == 2 and "--frame: for XDF input only" in err
+
+
+def _pose_session(path: Path, truth: Truth, labels: tuple[str, ...], units: tuple[str, ...]):
+    """``truth`` with its positions (mm) in a 7-channel pose stream: x, y, z where
+    ``labels`` puts them (the ROS drivers' PoseStamped as a bridge sends it: the position
+    and an orientation quaternion), the quaternion (0, 0, 0, 1) in the other channels."""
+    n = truth.device_time_s.size
+    order = [i for i, lab in enumerate(labels) if lab in ("x", "y", "z", "pos_x", "pos_y", "pos_z")]
+    order = order or [0, 1, 2]  # unlabelled: the position first, as the ROS message has it
+    pose = np.zeros((n, 7))
+    pose[:, 6 if 6 not in order else 3] = 1.0  # a unit quaternion, w last or among the rest
+    pose[:, order] = truth.tip_position_m * 1e3
+    emg = Stream("Myo", "EMG", "float32", EMG_RATE, truth.emg_time_s, truth.emg_raw,
+                 units=("microvolts",) * 8)  # fmt: skip
+    device = Stream("Touch", "Pose", "double64", DEVICE_RATE, truth.device_time_s, pose,
+                    labels=labels, units=units)  # fmt: skip
+    write_xdf(path, [emg, device])
+    return path
+
+
+@pytest.mark.parametrize(
+    "labels",
+    [("x", "y", "z", "qx", "qy", "qz", "qw"), ("qx", "qy", "qz", "qw", "pos_x", "pos_y", "pos_z")],
+)
+def test_a_pose_streams_x_y_z_channels_are_found_by_their_labels(tmp_path, short, labels) -> None:
+    units = tuple("mm" if lab in ("x", "y", "z") or lab.startswith("pos") else "" for lab in labels)
+    path = _pose_session(tmp_path / "pose.xdf", short, labels, units)
+    conv = recording_from_xdf(path)
+    np.testing.assert_allclose(conv.recording.tip_position_m, short.tip_position_m, atol=1e-12)
+    want = [lab for lab in labels if lab in ("x", "y", "z") or lab.startswith("pos")]
+    assert conv.recording.metadata["xdf"]["position_channels"] == want
+    assert conv.position_unit == "mm"  # the position channels' unit; the quaternion has none
+
+
+def test_a_pose_without_labels_needs_its_channels_named(tmp_path, short, capsys) -> None:
+    path = _pose_session(tmp_path / "pose.xdf", short, ("", "", "", "", "", "", ""), ("mm",) * 7)
+    with pytest.raises(XdfError, match="name its x, y, z channels with --position-channels"):
+        recording_from_xdf(path)  # found by no label
+    with pytest.raises(XdfError, match=r"has 7 channels and none labelled x, y, z .*--position-ch"):
+        recording_from_xdf(path, position_stream="Touch")  # chosen, but which channels?
+    # the same channels by number: the positions come back
+    rec = recording_from_xdf(path, position_channels=["1", "2", "3"]).recording
+    np.testing.assert_allclose(rec.tip_position_m, short.tip_position_m, atol=1e-12)
+    out = tmp_path / "pose.npz"
+    assert main(["convert", str(path), "--out", str(out), "--position-channels", "1,2,3"]) == 0
+    assert "x, y, z from channels 1, 2, 3" in capsys.readouterr().out
+    assert main(["convert", str(path), "--out", str(out), "--position-channels", "1,9,3"]) == 2
+    assert "'9' is neither a channel label" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["convert", str(path), "--out", str(out), "--position-channels", "1,2"])
+    assert "needs 3 channels" in capsys.readouterr().err

@@ -41,6 +41,16 @@ HELP = "convert an XDF session (EMG + device position streams) into a recording 
 DEFAULT_FRAME = "sdk"
 
 
+def _channel_list(text: str) -> list[str]:
+    """``--position-channels``: three channels, comma-separated."""
+    channels = [c.strip() for c in text.split(",")]
+    if len(channels) != 3 or not all(channels):
+        raise argparse.ArgumentTypeError(
+            f"needs 3 channels, x, y, z, comma-separated; got {text!r}"
+        )
+    return channels
+
+
 def add_stream_arguments(p: argparse.ArgumentParser) -> None:
     """The XDF stream-choice options, shared with ``characterize``."""
     p.add_argument(
@@ -51,7 +61,15 @@ def add_stream_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--position-stream",
         metavar="NAME",
-        help="position stream, by name or type (default: the stream with 3 channels)",
+        help="position stream, by name or type (default: the stream with 3 channels, or "
+        "a pose whose channels are labelled x, y, z)",
+    )
+    p.add_argument(
+        "--position-channels",
+        type=_channel_list,
+        metavar="X,Y,Z",
+        help="the position stream's x, y, z channels, by label or number from 1 (default: "
+        "all three of a 3-channel stream, the ones labelled x, y, z of a pose)",
     )
     p.add_argument(
         "--position-unit",
@@ -76,7 +94,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def _xdf_options_given(args: argparse.Namespace) -> list[str]:
-    names = ("emg_stream", "position_stream", "position_unit", "frame")
+    names = ("emg_stream", "position_stream", "position_unit", "frame", "position_channels")
     return ["--" + n.replace("_", "-") for n in names if getattr(args, n, None) is not None]
 
 
@@ -100,6 +118,7 @@ def load_recording(path: Path, args: argparse.Namespace) -> tuple[Recording, Xdf
             position_stream=args.position_stream,
             position_unit=args.position_unit,
             frame=args.frame or DEFAULT_FRAME,
+            position_channels=args.position_channels,
         )
         return conv.recording, conv
     given = _xdf_options_given(args)
@@ -121,6 +140,7 @@ def conversion_json(conv: XdfConversion) -> dict[str, Any]:
         "position_stream": conv.position.to_dict(),
         "other_streams": [s.to_dict() for s in conv.others],
         "clock_offsets": xdf["clock_offsets"],
+        "position_channels": xdf["position_channels"],
         "position_unit": conv.position_unit,
         "position_unit_from": conv.position_unit_from,
         "frame": conv.frame,
@@ -139,11 +159,14 @@ def conversion_rows(conv: XdfConversion) -> list[tuple[str, str]]:
     xdf = conv.recording.metadata["xdf"]
     offsets = xdf["clock_offsets"]
     tr = conv.trimmed
+    picked = ""
+    if conv.position.channel_count != 3:  # a pose: say which channels are x, y, z
+        picked = f"x, y, z from channels {', '.join(xdf['position_channels'])}; "
     rows = [
         ("EMG stream", f"{conv.emg.describe()}, {offsets['emg']} clock offsets"),
         (
             "position stream",
-            f"{conv.position.describe()}, {offsets['position']} clock offsets; "
+            f"{conv.position.describe()}, {offsets['position']} clock offsets; {picked}"
             f"{conv.position_unit} ({conv.position_unit_from}), frame {conv.frame}: "
             f"{xdf['frame_mapping']}",
         ),
