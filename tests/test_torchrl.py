@@ -4,6 +4,7 @@ checked against the same sessions stepped through gymnasium's own API."""
 
 from __future__ import annotations
 
+import multiprocessing
 import warnings
 
 import gymnasium as gym
@@ -12,10 +13,19 @@ import pytest
 
 from rehab_gym.envs.vector import NumericInfo, numeric_info
 
-torchrl_envs = pytest.importorskip("torchrl.envs")
-from torchrl.envs.utils import check_env_specs  # noqa: E402
-
 SHORT = {"session_s": 0.5}  # sessions of 5 decisions: a rollout of 12 crosses two ends
+
+
+@pytest.fixture(scope="module")
+def torchrl_envs():
+    """``torchrl.envs``, imported here rather than when the tests are collected:
+    importing TorchRL sets multiprocessing's start method to "spawn" for the whole
+    process, which the tests that run process pools on a patched simulator cannot
+    have. The method is put back after this module's tests."""
+    method = multiprocessing.get_start_method(allow_none=True)
+    envs = pytest.importorskip("torchrl.envs")
+    yield envs
+    multiprocessing.set_start_method(method, force=True)
 
 
 @pytest.fixture(autouse=True)
@@ -25,8 +35,21 @@ def _quiet():
         yield
 
 
+def check_env_specs(env) -> None:  # type: ignore[no-untyped-def]
+    from torchrl.envs.utils import check_env_specs as check
+
+    check(env)
+
+
+def test_importing_torchrl_sets_the_spawn_start_method(torchrl_envs) -> None:
+    # what the fixture (and the README's note for TorchRL users) guards against
+    assert multiprocessing.get_start_method(allow_none=True) == "spawn"
+
+
 @pytest.mark.parametrize("env_id", ["rehab_gym:RehabCircle-v1", "rehab_gym:RehabCircle-v0"])
-def test_torchrls_gym_env_passes_its_checker_and_plays_gymnasiums_sessions(env_id) -> None:
+def test_torchrls_gym_env_passes_its_checker_and_plays_gymnasiums_sessions(
+    torchrl_envs, env_id
+) -> None:
     env = torchrl_envs.GymEnv(env_id, **SHORT)
     check_env_specs(env)
     env.set_seed(7)
@@ -50,7 +73,7 @@ def _batch(mode: str):
 
 
 @pytest.mark.parametrize("mode", ["Disabled", "SameStep"])
-def test_the_batch_runs_in_torchrl_through_numeric_info(mode) -> None:
+def test_the_batch_runs_in_torchrl_through_numeric_info(torchrl_envs, mode) -> None:
     env = torchrl_envs.GymWrapper(NumericInfo(_batch(mode)))
     if mode == "Disabled":  # TorchRL reads the info only when asked, in this mode
         env.auto_register_info_dict()
