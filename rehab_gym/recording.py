@@ -40,11 +40,17 @@ stream's sample grid (:func:`grid_places`: each time stamp less the grid's local
 in sample periods, rounded), so that time-stamp jitter well below half an interval
 either way (e.g. +-2 ms at 200 Hz) is not taken for a gap while one missing sample
 still is (where the grid does not fit the stamps, :data:`GRID_MISFIT`, an interval over
-:data:`GAP_FACTOR` nominal intervals is a gap). Its length is the time missing from the
-stream: the interval less one nominal interval (one dropped 200 Hz sample is a 5 ms
-gap). :attr:`Recording.emg_gaps` and :attr:`Recording.device_gaps` report each stream's
-gaps (:class:`Gaps`: count, total, longest). Tip positions are
-interpolated to EMG times only where the device stream covers them
+:data:`GAP_FACTOR` nominal intervals is a gap). Bounded jitter is meant: Gaussian
+jitter with a spread of a fifth of an interval or more (1 ms at 200 Hz) puts more than
+:data:`GRID_MISFIT` of the stamps on a neighbour's place, and the interval rule then
+decides for the whole stream. Its length is the time missing from the stream: the
+missing samples' nominal intervals on the grid (one dropped 200 Hz sample is a 5 ms
+gap, however the jitter moved its neighbours), or, where the grid does not fit, the
+interval less one nominal interval. A stream whose rate changes part-way by more than
+about 0.1 % while it jitters breaks the grid there (its period is estimated once).
+:attr:`Recording.emg_gaps` and :attr:`Recording.device_gaps` report each stream's gaps
+(:class:`Gaps`: count, total, longest). Tip positions are interpolated to EMG times only
+where the device stream covers them
 (:meth:`Recording.emg_position_coverage`); how the EMG filter treats a gap is
 :mod:`rehab_gym.characterization`'s rule.
 
@@ -236,7 +242,10 @@ class Gaps:
     Attributes:
         rate_hz: The stream's nominal rate (Hz).
         after: Index ``i`` of each gap: it lies between samples ``i`` and ``i + 1``.
-        missing_s: Each gap's length: the interval less one nominal interval (s).
+        missing_s: Each gap's length (s): where the sample grid fits the stamps, the
+            missing samples' nominal intervals (one missing 200 Hz sample is 5 ms,
+            however the jitter moved its neighbours; a pause, to the nearest half
+            interval); otherwise the interval less one nominal interval.
     """
 
     rate_hz: float
@@ -250,7 +259,8 @@ class Gaps:
         dt = np.diff(t)
         x = dt * rate_hz  # intervals in nominal intervals
         step = np.diff(grid_places(t, rate_hz))
-        if np.count_nonzero(step <= 0) > GRID_MISFIT * step.size:
+        misfit = np.count_nonzero(step <= 0) > GRID_MISFIT * step.size
+        if misfit:
             lost = x > GAP_FACTOR  # the grid does not fit the stamps: the intervals decide
         else:
             # a step of 2 or more places next to a step of none is one stamp rounded to
@@ -258,7 +268,10 @@ class Gaps:
             beside = np.r_[False, step[:-1] <= 0] | np.r_[step[1:] <= 0, False]
             lost = (x > GAP_CERTAIN) | ((step >= 2) & ~beside & (x > 1.0))
         after = np.flatnonzero(lost)
-        return cls(rate_hz, _frozen(after), _frozen(dt[after] - 1.0 / rate_hz))
+        missing = dt[after] - 1.0 / rate_hz
+        if not misfit:  # the grid counts the missing samples, whatever the jitter
+            missing = (step[after] - 1) / rate_hz
+        return cls(rate_hz, _frozen(after), _frozen(missing))
 
     @property
     def count(self) -> int:
@@ -531,10 +544,11 @@ class Recording:
     def emg_position_coverage(self) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
         """Tip positions at the EMG times where the device stream covers them.
 
-        An EMG time is covered when it lies between two device samples no farther apart
-        than :func:`position_max_interval_s` (a device gap longer than that leaves the
-        EMG times inside it without a position), or up to one device sample before the
-        first or after the last device sample (these take the end position, as in
+        An EMG time is covered when it lies between two device samples that are not a
+        device gap (:attr:`device_gaps`), or that are no farther apart than one EMG
+        interval (:func:`position_max_interval_s`: a device gap longer than that leaves
+        the EMG times inside it without a position), or up to one device sample before
+        the first or after the last device sample (these take the end position, as in
         :meth:`emg_positions`). Covered positions are interpolated linearly.
 
         Returns:
@@ -545,9 +559,13 @@ class Recording:
         slack = (1.0 + 1e-9) / self.device_rate_hz
         right = np.searchsorted(t, te, side="right")  # t[right - 1] <= te < t[right]
         inside = (right > 0) & (right < t.size)
+        gap = np.zeros(max(t.size - 1, 0), np.bool_)
+        gap[self.device_gaps.after] = True
         interval = np.full(te.shape, np.inf)
         interval[inside] = t[right[inside]] - t[right[inside] - 1]
-        covered = interval <= position_max_interval_s(self.device_rate_hz, self.emg_rate_hz)
+        covered = np.zeros(te.shape, np.bool_)
+        covered[inside] = ~gap[right[inside] - 1]  # jitter is no gap (the grid rule)
+        covered |= interval <= position_max_interval_s(self.device_rate_hz, self.emg_rate_hz)
         covered |= (right > 0) & (t[np.maximum(right - 1, 0)] == te)  # on a device sample
         covered |= ((te >= t[0] - slack) & (te <= t[0])) | ((te >= t[-1]) & (te <= t[-1] + slack))
         pos = np.full((te.size, 3), np.nan)

@@ -279,8 +279,8 @@ def test_two_ms_of_jitter_is_not_a_gap_and_a_missing_sample_still_is(seed) -> No
     keep[[1000, 2500, 2501]] = False
     gaps = Gaps.find(t[keep], EMG_RATE)
     np.testing.assert_array_equal(gaps.after, [999, 2498])  # 999|1001 and 2499|2502
-    expected = np.array([t[1001] - t[999], t[2502] - t[2499]]) - 1.0 / EMG_RATE
-    np.testing.assert_allclose(gaps.missing_s, expected, rtol=0, atol=1e-12)
+    # one sample and two samples missing: 5 and 10 ms, whatever the jitter did
+    np.testing.assert_allclose(gaps.missing_s, [0.005, 0.010], rtol=0, atol=1e-12)
 
 
 def test_a_missing_sample_whose_interval_jitter_shortened_below_one_and_a_half() -> None:
@@ -292,7 +292,34 @@ def test_a_missing_sample_whose_interval_jitter_shortened_below_one_and_a_half()
     keep[1001] = False
     gaps = Gaps.find(t[keep], EMG_RATE)
     np.testing.assert_array_equal(gaps.after, [1000])
-    assert gaps.missing_s[0] == pytest.approx(0.002)
+    assert gaps.missing_s[0] == pytest.approx(0.005)  # one 200 Hz sample
+
+
+def test_a_jittered_device_stream_with_no_sample_missing_gives_every_emg_time_a_position() -> None:
+    """+-0.4 interval of jitter on a 100 Hz device stream: no device sample is missing,
+    so every EMG time within its span has a position (the old interval rule dropped the
+    EMG rows inside its longest intervals while the gaps row said none)."""
+    rng = np.random.default_rng(5)
+    td = np.arange(2000) / 100.0 + rng.uniform(-0.004, 0.004, 2000)
+    te = np.arange(0.05, 19.9, 1.0 / EMG_RATE)
+    arrays = helix_arrays()
+    pos = np.column_stack(
+        [np.interp(td, arrays["device_time_s"], c) for c in arrays["tip_position_m"].T]
+    )
+    rec = recording(device_time_s=td, tip_position_m=pos, device_rate_hz=100.0, emg_time_s=te,
+                    emg_raw=np.ones((te.size, 8)))  # fmt: skip
+    assert rec.device_gaps.count == 0
+    _, covered = rec.emg_position_coverage()
+    assert covered.all()
+    # and a device sample truly missing still leaves the EMG times beside it uncovered
+    keep = np.ones(td.size, bool)
+    keep[[700, 701, 702]] = False  # 30 ms missing, longer than the 5 ms EMG interval
+    gappy = recording(device_time_s=td[keep], tip_position_m=pos[keep], device_rate_hz=100.0,
+                      emg_time_s=te, emg_raw=np.ones((te.size, 8)))  # fmt: skip
+    _, covered = gappy.emg_position_coverage()
+    assert gappy.device_gaps.count == 1
+    inside = (te > td[699]) & (te < td[703])
+    assert not covered[inside].any() and covered[~inside].all()
 
 
 def test_jitter_beyond_half_an_interval_falls_back_to_the_interval_rule() -> None:

@@ -5,6 +5,8 @@ checked against the same sessions stepped through gymnasium's own API."""
 from __future__ import annotations
 
 import multiprocessing
+import subprocess
+import sys
 import warnings
 
 import gymnasium as gym
@@ -42,8 +44,12 @@ def check_env_specs(env) -> None:  # type: ignore[no-untyped-def]
 
 
 def test_importing_torchrl_sets_the_spawn_start_method(torchrl_envs) -> None:
-    # what the fixture (and the README's note for TorchRL users) guards against
-    assert multiprocessing.get_start_method(allow_none=True) == "spawn"
+    # what the fixture (and the README's note for TorchRL users) guards against, in a
+    # fresh interpreter: one where a process pool has run has its method set already,
+    # and TorchRL keeps a method that is set
+    code = "import multiprocessing as m, torchrl.envs; print(m.get_start_method(allow_none=True))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.split()[-1] == "spawn"
 
 
 @pytest.mark.parametrize("env_id", ["rehab_gym:RehabCircle-v1", "rehab_gym:RehabCircle-v0"])
