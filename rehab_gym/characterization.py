@@ -131,6 +131,11 @@ GAP_RESTART_TS = 0.5
 """An EMG gap missing more than this many ``ts`` of samples restarts the filter (more
 than 5 samples at the default ``ts`` = 10: gaps longer than 25 ms at 200 Hz); see the
 module docstring."""
+MIN_TS_SAMPLES = 0.1
+"""The shortest kernel time constant Ts the fit takes (EMG samples), as the environments
+(:data:`rehab_gym.envs.session_env.MIN_TS_SAMPLES`): the kernel weighs the last sample by
+about ``exp(-1/Ts)``, so below about 0.0025 samples the filtered EMG underflows to 0 and
+N_EMG reads constant (the paper's Ts: 10 samples)."""
 GAP_LOSS_WARN = 0.1
 """Warn when gaps (warm-up after restarts, rows without a position) cost more than this
 fraction of the EMG samples."""
@@ -370,6 +375,12 @@ def training_rows(
         w = math.ceil(WARMUP_TS * ts_f) if warmup is None else int(warmup)
     except (TypeError, ValueError, OverflowError) as err:
         raise CharacterizationError(str(err)) from None
+    if ts_f < MIN_TS_SAMPLES:
+        raise CharacterizationError(
+            f"Ts must be at least {MIN_TS_SAMPLES:g} samples, got {plain(ts_f)}: below that "
+            "the kernel weighs the last sample by about exp(-1/Ts), and the filtered EMG "
+            "vanishes in floating point"
+        )
     if w < 0:
         raise CharacterizationError(f"warmup must be >= 0 rows, got {plain(warmup)}")
     if not gap_s >= 0:

@@ -8,8 +8,10 @@ conversion's details under ``xdf``).
 Stream choice. A stream is chosen by name or by type (a name matches first, exactly; a
 type matches case-insensitively). Without a choice, the EMG stream is the numeric stream
 of type ``EMG`` with 8 channels, and the position stream the numeric stream with 3
-channels other than it; when several 3-channel streams remain, the one whose type is in
-:data:`POSITION_TYPES` or whose channel labels are x, y, z. No EMG stream, a wrong
+channels other than it, or a pose whose x, y, z channels its labels name
+(:func:`position_columns`; ``position_channels`` names them otherwise); when several
+remain, the one whose type is in :data:`POSITION_TYPES` or whose channel labels are x,
+y, z. No EMG stream, a wrong
 channel count, an ambiguous choice (the message lists the candidates) and streams that
 do not overlap in time raise :class:`XdfError`, with one line naming the problem.
 
@@ -19,7 +21,8 @@ handling), so both streams end on the recorder's clock. The time stamps are othe
 kept as recorded: pyxdf's dejittering is off, because it fits one line through each
 stretch of samples it does not split (it splits only at breaks over 1 s), which would
 spread a short gap's missing time over its neighbours. The EMG is trimmed to the
-position stream's time span (the position stream is kept whole). A stream that declares
+position stream's time span (the position stream is kept whole, but for its lost
+samples, below). A stream that declares
 no rate (``nominal_srate`` 0) gets the rate of its median sample interval.
 
 Units and frames. Positions end in the project's device frame, metres (x right, y up, z
@@ -93,6 +96,9 @@ device reaches lies within 0.45 m of the SDK's origin (the shoulder is 0.17 m fr
 the reach 0.27 m), so metres read as millimetres all lie within 0.45 mm of it, and a
 recording that never leaves a 1 mm ball about the origin explores nothing (the fit needs
 10 mm in each dimension)."""
+MAX_REACH_FROM_ORIGIN_M = 0.45
+"""No point the device reaches lies farther than this from the SDK's origin (the
+shoulder 0.17 m from it, the links' reach 0.27 m)."""
 FRAMES: dict[str, tuple[tuple[float, float, float], ...]] = {
     "sdk": ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)),
     "ros": ((1.0, 0.0, 0.0), (0.0, 0.0, 1.0), (0.0, -1.0, 0.0)),
@@ -338,9 +344,10 @@ def _choose_emg(infos: Sequence[StreamInfo], key: str | None) -> StreamInfo:
 def position_columns(i: StreamInfo) -> tuple[int, int, int] | None:
     """The channels of stream ``i`` that hold x, y and z, or ``None``: the three of a
     3-channel stream; of a wider one (a pose: the position and an orientation
-    quaternion), the channels labelled x, y and z (case-insensitive), alone or after one
-    prefix shared by the three (``pos_x``, ``position.x``), a prefix that also labels a
-    ``w`` channel being a quaternion's (``qx``, ``qy``, ``qz``, ``qw``)."""
+    quaternion), the channels labelled x, y and z (case-insensitive), alone or after a
+    prefix starting ``pos`` (``pos_x``, ``position.x``), a set whose prefix also labels a
+    ``w`` channel being a quaternion's (``qx``, ``qy``, ``qz``, ``qw``). Anything less
+    sure (``acc_x``; a lone ``w`` beside a prefixed set) is for ``--position-channels``."""
     if i.channel_count == 3:
         return (0, 1, 2)
     labels = [x.strip().lower() for x in i.labels]
@@ -349,8 +356,11 @@ def position_columns(i: StreamInfo) -> tuple[int, int, int] | None:
     found = []
     for prefix in sorted({x[:-1] for x in labels if x and x[-1] in "xyz"}):
         names = [prefix + a for a in "xyz"]
-        if all(labels.count(n) == 1 for n in names) and prefix + "w" not in labels:
-            found.append(tuple(labels.index(n) for n in names))
+        if not all(labels.count(n) == 1 for n in names) or prefix + "w" in labels:
+            continue
+        if prefix and (not prefix.startswith("pos") or "w" in labels):
+            continue  # acc_x..., or a lone w that may be this set's: not surely a position
+        found.append(tuple(labels.index(n) for n in names))
     return found[0] if len(found) == 1 else None  # type: ignore[return-value]
 
 
@@ -647,9 +657,14 @@ def _lost(data: NDArray[Any]) -> NDArray[np.intp]:
 
 
 def _check_extent(s: StreamInfo, tip: NDArray[np.float64], unit: str) -> None:
-    """Refuse positions that never leave :data:`MIN_POSITION_EXTENT_M` of the origin."""
+    """Refuse positions that never leave :data:`MIN_POSITION_EXTENT_M` of the origin,
+    or, read as cm, :data:`MAX_REACH_FROM_ORIGIN_M` of it scaled to centimetres (metres
+    labelled cm: every reachable point in metres lies within 4.5 mm once read as cm)."""
     extent = float(np.max(np.linalg.norm(tip, axis=1)))
-    if extent < MIN_POSITION_EXTENT_M:
+    limit = MIN_POSITION_EXTENT_M
+    if unit == "cm":
+        limit = max(limit, MAX_REACH_FROM_ORIGIN_M * POSITION_UNITS["cm"])
+    if extent < limit:
         larger = [u for u, f in POSITION_UNITS.items() if f > POSITION_UNITS[unit]]
         maybe = f", as if its values were in {' or '.join(larger)}" if larger else ""
         raise XdfError(

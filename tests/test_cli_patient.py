@@ -87,7 +87,9 @@ def test_assess_prints_its_effort_plainly(capsys, tmp_path) -> None:
         line.rsplit("  ", 1) for line in capsys.readouterr().out.splitlines() if "  " in line
     )
     value = rows["effort_truth (mean squared activation)"].strip()
-    assert len(value.lstrip("0.")) <= 4 and 0 < float(value) < 1, value  # 4 significant digits
+    exact = run_json(capsys, "assess", "--out", str(tmp_path / "j.npz"), "--duration", "1")
+    # the same session's effort (same seed), to 4 significant digits: 0.005912, not 0.0059123...
+    assert value == f"{exact['effort_truth']:.4g}" != str(exact["effort_truth"]), value
 
 
 def test_assess_writes_a_valid_recording(capsys, tmp_path) -> None:

@@ -481,3 +481,18 @@ def test_positions_a_thousand_times_too_small_point_at_the_unit() -> None:
     with pytest.raises(CharacterizationError) as info:
         characterize(rec)
     assert "check the positions' unit (metres read as millimetres" in str(info.value)
+
+
+def test_a_kernel_time_constant_too_short_for_floating_point_is_refused(helix) -> None:
+    # 0.002 samples passed and the fit then blamed the electrodes: "N_EMG is constant"
+    for ts in (0.002, 0.0999):
+        with pytest.raises(CharacterizationError, match=r"Ts must be at least 0\.1 samples"):
+            characterize(helix, ts=ts)
+    assert characterize(helix, ts=0.1).cv_r2 is not None  # the bound itself is taken
+
+
+def test_the_fit_and_the_environments_take_the_same_shortest_ts() -> None:
+    from rehab_gym.characterization import MIN_TS_SAMPLES as FIT
+    from rehab_gym.envs.session_env import MIN_TS_SAMPLES as ENV
+
+    assert FIT == ENV

@@ -431,3 +431,48 @@ def test_a_pose_without_labels_needs_its_channels_named(tmp_path, short, capsys)
     with pytest.raises(SystemExit):
         main(["convert", str(path), "--out", str(out), "--position-channels", "1,2"])
     assert "needs 3 channels" in capsys.readouterr().err
+
+
+def _info(labels: tuple[str, ...]):
+    from rehab_gym.xdf import StreamInfo
+
+    return StreamInfo(1, "Touch", "Pose", len(labels), "double64", 1000.0, 10, labels, ())
+
+
+@pytest.mark.parametrize(
+    "labels, want",
+    [
+        (("x", "y", "z", "qx", "qy", "qz", "qw"), (0, 1, 2)),
+        (("qx", "qy", "qz", "qw", "pos_x", "pos_y", "pos_z"), (4, 5, 6)),
+        (("X", "Y", "Z", "W"), None),  # a quaternion alone: no position in it
+        (("x", "y", "z", "w", "qx", "qy", "qz"), None),  # whose is the w? ask
+        (("qx", "qy", "qz", "w", "x", "y", "z"), None),
+        (("acc_x", "acc_y", "acc_z", "temp"), None),  # an IMU is no position
+    ],
+)
+def test_a_pose_gives_its_position_channels_only_when_sure(labels, want) -> None:
+    from rehab_gym.xdf import position_columns
+
+    assert position_columns(_info(labels)) == want
+
+
+def test_metres_labelled_centimetres_are_refused(tmp_path, short) -> None:
+    # positions 0.3 m behind the origin, toward the device's shoulder (0.17 m behind it):
+    # within reach as metres, and 3 to 4 mm from the origin read as centimetres
+    far = short.tip_position_m + np.array([0.0, 0.0, -0.3])
+    emg = Stream("Myo", "EMG", "float32", EMG_RATE, short.emg_time_s, short.emg_raw)
+    device = Stream(
+        "Touch",
+        "Position",
+        "double64",
+        DEVICE_RATE,
+        short.device_time_s,
+        far,
+        units=("centimeters",) * 3,
+    )  # metres, labelled cm
+    write_xdf(tmp_path / "cm.xdf", [emg, device])
+    with pytest.raises(XdfError, match=r"\(read as cm\).*as if its values were in m"):
+        recording_from_xdf(tmp_path / "cm.xdf")
+    # the same values declared as metres are the truth
+    rec = recording_from_xdf(tmp_path / "cm.xdf", position_unit="m").recording
+    np.testing.assert_allclose(rec.tip_position_m, far, atol=1e-12)

@@ -12,9 +12,9 @@ than 10 % of the EMG samples, a flat (dead) EMG channel, tip positions mostly ou
 device's workspace (a frame or origin mistake), and the default Ts at an EMG rate other
 than 200 Hz (with the --ts that keeps 50 ms). FILE is a recording (.npz) or an XDF
 session, which is converted first as `rehab-gym convert` does (--emg-stream,
---position-stream, --position-unit, --frame). Gaps: an EMG gap longer than Ts / 2
-samples restarts the filter, whose warm-up rows are then dropped; rows whose time the
-device stream does not cover are dropped; EMG is never interpolated.
+--position-stream, --position-channels, --position-unit, --frame). Gaps: an EMG gap
+longer than Ts / 2 samples restarts the filter, whose warm-up rows are then dropped;
+rows whose time the device stream does not cover are dropped; EMG is never interpolated.
 """
 
 from __future__ import annotations

@@ -108,12 +108,10 @@ def check_output_folder(path: Path, flag: str) -> None:
         raise UserError(f"{flag} {path}: {above} is a file, not a folder")
 
 
-def check_output_file(
-    path: Path, flag: str, suffixes: tuple[str, ...] = (), *, folder_exists: bool = False
-) -> None:
+def check_output_file(path: Path, flag: str, suffixes: tuple[str, ...] = ()) -> None:
     """Fail before the work starts if ``path`` cannot be written as a file (one of
-    ``suffixes``, when given; with ``folder_exists``, in a folder that exists already:
-    for commands that do not make it)."""
+    ``suffixes``, when given); a missing folder is made when the file is written
+    (:func:`make_parent_folder`)."""
     if suffixes and path.suffix.lower() not in suffixes:
         raise UserError(f"{flag} {path}: use a {' or '.join(suffixes)} file name")
     if path.is_dir():
@@ -121,8 +119,6 @@ def check_output_file(
     above = file_in_the_way(path)
     if above is not None:
         raise UserError(f"{flag} {path}: {above} is a file, not a folder")
-    if folder_exists and not path.parent.is_dir():
-        raise UserError(f"{flag} {path}: folder {path.parent} does not exist")
 
 
 def check_not_input(path: Path | None, flag: str, source: Path) -> None:

@@ -160,8 +160,9 @@ def conversion_rows(conv: XdfConversion) -> list[tuple[str, str]]:
     offsets = xdf["clock_offsets"]
     tr = conv.trimmed
     picked = ""
-    if conv.position.channel_count != 3:  # a pose: say which channels are x, y, z
-        picked = f"x, y, z from channels {', '.join(xdf['position_channels'])}; "
+    default = [lab or str(c + 1) for c, lab in enumerate(conv.position.labels[:3])]
+    if conv.position.channel_count != 3 or xdf["position_channels"] != default:
+        picked = f"x, y, z from channels {', '.join(xdf['position_channels'])}; "  # a pose
     rows = [
         ("EMG stream", f"{conv.emg.describe()}, {offsets['emg']} clock offsets"),
         (

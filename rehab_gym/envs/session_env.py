@@ -55,12 +55,12 @@ REACH_SLACK_M = 0.005
 SESSION_END = "session_end"
 #: the patient's control and EMG tick (s)
 TICK_S = 0.005
-#: the validity mask the observation carries when faults are on (1 valid, 0 not),
-#: before its last three entries
 #: the shortest kernel time constant the environments take (EMG samples): the kernel's
 #: weight of the last sample, about ``exp(-1/Ts)``, is 4.5e-5 here and underflows the
 #: squares of the filtered EMG below about 0.0025 (the paper's Ts: 10 samples)
 MIN_TS_SAMPLES = 0.1
+#: the validity mask the observation carries when faults are on (1 valid, 0 not),
+#: before its last three entries
 MASK_FIELDS = (*((f"emg_valid_{c}", 1.0) for c in range(8)), ("tip_valid", 1.0))
 
 
