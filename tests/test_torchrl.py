@@ -159,3 +159,39 @@ def test_numeric_info_fills_the_rows_an_entry_is_missing_from_and_keeps_the_fina
     assert out["final_obs"] is info["final_obs"]
     assert set(out["final_info"]) == {"n", "_n"}
     np.testing.assert_array_equal(out["final_info"]["n"], [0.0, 4.0])
+
+
+def _v1_short():  # type: ignore[no-untyped-def]
+    from torchrl.envs import GymEnv
+
+    return GymEnv("rehab_gym:RehabCircle-v1", **SHORT)
+
+
+def _still(td):  # type: ignore[no-untyped-def]
+    """A policy that holds the circle where it is (zero action)."""
+    import torch
+
+    td["action"] = torch.zeros((*td.batch_size, 3))
+    return td
+
+
+@pytest.mark.slow
+def test_a_parallel_env_of_two_plays_what_a_serial_env_plays(torchrl_envs) -> None:
+    """TorchRL's ParallelEnv spawns its workers, which import the package through the
+    id's module prefix: they play the sessions the same environments play in this
+    process (TorchRL's SerialEnv, seeded the same way), bit for bit."""
+    runs = []
+    for kind in (torchrl_envs.ParallelEnv, torchrl_envs.SerialEnv):
+        env = kind(2, _v1_short)
+        try:
+            env.set_seed(11)
+            runs.append(env.rollout(4, policy=_still))
+        finally:
+            env.close()
+    parallel, serial = runs
+    assert parallel.batch_size == serial.batch_size == (2, 4)
+    for key in (("next", "observation"), ("next", "reward")):
+        np.testing.assert_array_equal(parallel[key].numpy(), serial[key].numpy())
+    assert not np.array_equal(
+        parallel["next", "observation"][0], parallel["next", "observation"][1]
+    )
