@@ -66,7 +66,7 @@ class BatchedVecEnv(VecEnv):  # type: ignore[misc]
         and ``max_episode_steps`` go to the batch). Built from the class, as
         ``DummyVecEnv`` of ``env_class(...)`` would be, not from the registration: no
         ``max_episode_steps`` unless given, so an episode ends at its session's end
-        (``make_vec_env("RehabCircle-v1", ...)`` adds the registration's 600)."""
+        (as with ``make_vec_env("RehabCircle-v1", ...)``: the registration sets none)."""
         return cls(RehabCircleVectorEnv(n_envs, env_class=env_class, **kwargs), monitor)
 
     @property

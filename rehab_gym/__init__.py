@@ -9,7 +9,10 @@ __version__ = "0.2.0"
 
 ENV_ID = "RehabCircle-v0"
 ENV_ID_V1 = "RehabCircle-v1"
-#: decisions in a default session (60 s at 0.1 s): the registrations' ``max_episode_steps``
+#: decisions in a default session (60 s at 0.1 s). The registrations set no
+#: ``max_episode_steps``: a session ends itself after its own number of decisions, with
+#: ``info["truncation_reason"]`` (a registration limit of 600 cut any longer session at
+#: 60 s, without a reason)
 MAX_EPISODE_STEPS = 600
 
 
@@ -44,10 +47,7 @@ def register_envs() -> None:
          "rehab_gym.envs.vector:make_v1"),
     ):  # fmt: skip
         if env_id not in registry:
-            register(
-                id=env_id, entry_point=entry, vector_entry_point=vector_entry,
-                max_episode_steps=MAX_EPISODE_STEPS,
-            )  # fmt: skip
+            register(id=env_id, entry_point=entry, vector_entry_point=vector_entry)
 
 
 _default_offscreen_gl()

@@ -17,14 +17,48 @@ SHORT = {"patients": "default", "session_s": 2.0}
 NAMES = [name for name, _ in OBS_FIELDS]
 
 
-def test_registered_with_the_default_horizon() -> None:
+def test_registered_without_a_time_limit_the_session_ending_itself() -> None:
     env = gym.make("RehabCircle-v1", **SHORT)
     assert isinstance(env.unwrapped, RehabCircleV1Env)
-    assert env.spec.max_episode_steps == rehab_gym.MAX_EPISODE_STEPS == 600
+    assert env.spec.max_episode_steps is None
+    assert "TimeLimit" not in str(env)
     # 600 decisions of 0.1 s is the default session of 60 s
     default = RehabCircleV1Env(patients="default")
-    assert default.max_decisions == 600
+    assert default.max_decisions == rehab_gym.MAX_EPISODE_STEPS == 600
     assert gym.make("rehab_gym:RehabCircle-v1", **SHORT).spec.id == "RehabCircle-v1"
+
+
+def _steps_to_the_end(env: gym.Env) -> tuple[int, dict]:
+    env.reset(seed=0)
+    action = np.zeros(env.action_space.shape, dtype=np.float32)
+    for n in range(1, 10_000):
+        _, _, terminated, truncated, info = env.step(action)
+        assert not terminated
+        if truncated:
+            return n, info
+        assert "truncation_reason" not in info
+    raise AssertionError("the session did not end")
+
+
+@pytest.mark.parametrize("env_id", ["RehabCircle-v0", "RehabCircle-v1"])
+def test_a_session_longer_than_a_minute_made_by_id_runs_whole(env_id) -> None:
+    """``gym.make`` of a 60.3 s session plays its 603 decisions and ends with the
+    session's own reason. A registration limit of 600 decisions cut it at 600 with
+    ``truncated`` True and no ``truncation_reason``, against the documented rule that
+    ``truncated`` is True exactly when there is one."""
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", ".*RehabCircle-v0 is out of date")
+        env = gym.make(env_id, patients="default", session_s=60.3)
+    n, info = _steps_to_the_end(env)
+    assert (n, info["truncation_reason"]) == (603, "session_end")
+
+
+def test_a_time_limit_given_to_make_still_truncates_there() -> None:
+    """A user's own ``max_episode_steps`` is gymnasium's ``TimeLimit``, as for any id."""
+    env = gym.make("RehabCircle-v1", max_episode_steps=3, **SHORT)
+    assert env.spec.max_episode_steps == 3
+    n, info = _steps_to_the_end(env)
+    assert n == 3 and "truncation_reason" not in info
 
 
 def test_both_check_envs_pass_without_warnings() -> None:

@@ -247,7 +247,7 @@ def test_the_faults_argument_is_checked_and_survives_a_spec_round_trip() -> None
     spec = gym.spec("RehabCircle-v1")
     again = gym.make(gym.envs.registration.EnvSpec.from_json(env.spec.to_json()))
     assert again.unwrapped.faults == PRESETS["moderate"] == env.unwrapped.faults
-    assert spec.max_episode_steps == 600
+    assert spec.max_episode_steps is None  # a session ends itself
 
 
 @pytest.mark.parametrize("name", ["baseline", "dwell", "bo", "esc"])

@@ -63,4 +63,4 @@ def test_a_spawned_worker_makes_the_env_by_its_module_prefixed_id() -> None:
     worker.start()
     worker.join(300)
     assert worker.exitcode == 0
-    assert queue.get(timeout=5) == ("RehabCircle-v1", (23,), 600)
+    assert queue.get(timeout=5) == ("RehabCircle-v1", (23,), None)

@@ -27,7 +27,7 @@ def _decisions_until_the_end(env: RehabCircleV1Env) -> tuple[int, dict]:
 
 def test_a_session_ends_after_exactly_its_max_episode_steps_even_at_a_tie_of_the_clock() -> None:
     """A session of ``session_s`` lasts ``ceil(session_s / decision_s - 1e-9)`` decisions
-    (``max_decisions``, the registration's ``max_episode_steps``), and the environment
+    (``max_decisions``), and the environment
     ends it there itself. The hard case: a session 1e-9 s longer than two decisions'
     physics clock (MuJoCo's accumulated ``data.time``), where a clock-based end with a
     1e-9 s tolerance stopped after 2 decisions while ``max_decisions`` said 3
@@ -74,7 +74,7 @@ def test_a_long_session_ends_on_its_count_of_decisions_whatever_the_clock_says()
     """With the physics clock behind by the lag a 600 s session accumulates, a session
     still ends after exactly ``max_decisions`` decisions. The old end, read off the clock
     with a 1e-9 s tolerance, ran one decision more: 6001 of a 600 s session's 6000
-    (``max_episode_steps``)."""
+    (``max_decisions``)."""
     assert _clock_lag_of_a_600_s_session() > 7e-9
     env = _lagging_session(_clock_lag_of_a_600_s_session())
     action = np.zeros(env.action_space.shape, dtype=np.float32)

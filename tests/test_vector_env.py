@@ -120,12 +120,13 @@ def test_the_batchs_infos_are_gymnasiums_add_info_key_for_key() -> None:
     venv.close()
 
 
-def test_the_registration_time_limit_truncates_as_timelimit_does() -> None:
-    """``make_vec`` hands the registration's ``max_episode_steps`` to the batch; a smaller
-    one truncates where gymnasium's TimeLimit would."""
-    spec_steps = gym.spec("RehabCircle-v1").max_episode_steps
+def test_a_time_limit_given_to_make_vec_truncates_as_timelimit_does() -> None:
+    """The registration sets no ``max_episode_steps`` (a session ends itself), so
+    ``make_vec`` gives the batch none; one given to ``make_vec`` truncates where
+    gymnasium's TimeLimit would."""
+    assert gym.spec("RehabCircle-v1").max_episode_steps is None
     venv = gym.make_vec("RehabCircle-v1", num_envs=2, vectorization_mode="vector_entry_point")
-    assert venv.unwrapped.max_episode_steps == spec_steps == 600
+    assert venv.unwrapped.max_episode_steps is None
     venv.close()
     batched, sync = _two_of_v1({"patients": "default", "session_s": 1.0, "max_episode_steps": 3})
     batched.reset(seed=0)

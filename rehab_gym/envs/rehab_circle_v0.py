@@ -98,9 +98,9 @@ class RehabCircleEnv(TherapySessionEnv):
     * Termination: never (a session has no failure state).
     * Truncation: after ``ceil(session_s / decision_s - 1e-9)`` decisions, counted (the
       last may run past ``session_s`` when ``decision_s`` does not divide it;
-      ``info["truncation_reason"] == "session_end"``; 600 decisions by default, the
-      registration's ``max_episode_steps``: pass ``max_episode_steps`` to ``gym.make``
-      with another ``session_s``), or at once if the physics fails
+      ``info["truncation_reason"] == "session_end"``; 600 decisions by default; the
+      registration sets no ``max_episode_steps``, so any ``session_s`` runs whole), or
+      at once if the physics fails
       (``info["truncation_reason"]`` says why, ``info["failed"]`` is True; observations
       stay finite). ``truncated`` is True exactly when ``info`` has a
       ``truncation_reason``.
@@ -127,8 +127,10 @@ class RehabCircleEnv(TherapySessionEnv):
     * v0 (0.2): bug fixes: every commandable circle is in reach (the radius cap above);
       a failure costs at least the worst completed step per step left, and sets
       ``truncated``; ``info["truncation_reason"] = "session_end"`` at a normal end;
-      ``reward_weights`` may be a mapping (a spec's JSON round trip); registered with
-      ``max_episode_steps=600``; copies and pickles continue as the original.
+      ``reward_weights`` may be a mapping (a spec's JSON round trip); registered without
+      ``max_episode_steps`` (a session ends itself, whatever its length: a limit of 600
+      had cut longer ones at 60 s with no ``truncation_reason``); copies and pickles
+      continue as the original.
     * v0 (0.1): initial version.
     * See ``RehabCircle-v1`` for the contest at the prescribed radius.
     """  # noqa: E501

@@ -92,9 +92,9 @@ class RehabCircleV1Env(TherapySessionEnv):
     * Termination: never (a session has no failure state).
     * Truncation: after ``ceil(session_s / decision_s - 1e-9)`` decisions, counted (the
       last may run past ``session_s`` when ``decision_s`` does not divide it;
-      ``info["truncation_reason"] == "session_end"``; 600 decisions by default, the
-      registration's ``max_episode_steps``: pass ``max_episode_steps`` to ``gym.make``
-      with another ``session_s``), or at once if the physics fails
+      ``info["truncation_reason"] == "session_end"``; 600 decisions by default; the
+      registration sets no ``max_episode_steps``, so any ``session_s`` runs whole), or
+      at once if the physics fails
       (``info["truncation_reason"]`` says why, ``info["failed"]`` is True; observations
       stay finite). ``truncated`` is True exactly when ``info`` has a
       ``truncation_reason``.
@@ -118,7 +118,9 @@ class RehabCircleV1Env(TherapySessionEnv):
     * v1: the radius is the prescription and the action the centre only (mapped onto
       the centres whose whole circle lies in Table 4's box); the reward has no range or
       box terms (neither can be violated). Same session, patients and observation as
-      v0, less the radius entry.
+      v0, less the radius entry. Registered without ``max_episode_steps`` (a session
+      ends itself, whatever its length; a limit of 600 had cut longer ones at 60 s with
+      no ``truncation_reason``).
     * v0: the action also chose the radius (see ``RehabCircle-v0``).
     """  # noqa: E501
 

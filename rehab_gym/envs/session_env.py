@@ -200,7 +200,7 @@ class TherapySessionEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self.session_s = float(session_s)
         self.decision_s = float(decision_s)
         self.ticks_per_decision = round(ticks)
-        #: decisions in a full session (the registration's ``max_episode_steps``)
+        #: decisions in a full session (600 by default: ``rehab_gym.MAX_EPISODE_STEPS``)
         self.max_decisions = math.ceil(self.session_s / self.decision_s - 1e-9)
         self.prescribed_radius = float(prescribed_radius)
         self.omega = float(omega)
@@ -408,7 +408,7 @@ class TherapySessionEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         assert self.session is not None
         obs, reward, info = self._score(summary, reason)
         # the session ends after its whole number of decisions, counted, not read off the
-        # accumulated physics time, so it ends exactly where ``max_episode_steps`` says
+        # accumulated physics time, so it ends exactly after ``max_decisions``
         if "truncation_reason" not in info and self._n_decisions >= self.max_decisions:
             info["truncation_reason"] = SESSION_END
         truncated = "truncation_reason" in info

@@ -22,7 +22,8 @@ returns its first observation with reward 0), ``SameStep`` (the reset happens in
 same step; the last observation and info are in ``info["final_obs"]`` and
 ``info["final_info"]``) or ``Disabled`` (``reset(options={"reset_mask": mask})``
 resets the chosen ones). ``max_episode_steps`` truncates as
-:class:`gymnasium.wrappers.TimeLimit` does; ``make_vec`` passes the registration's.
+:class:`gymnasium.wrappers.TimeLimit` does; ``make_vec`` passes one it is given (the
+registrations set none: a session ends itself).
 
 stable-baselines3 drives it through :class:`rehab_gym.agents.vec_env.BatchedVecEnv`;
 TorchRL's ``GymWrapper`` through :class:`NumericInfo`, which leaves a vector env's
