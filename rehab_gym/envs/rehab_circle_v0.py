@@ -8,6 +8,7 @@ from rehab_gym.envs.session_env import (
     MAX_CACHED_SESSIONS,
     OBS_BOUND,
     TherapySessionEnv,
+    check_positive,
     observation_fields,
 )
 from rehab_gym.faults import SensorFaults
@@ -47,6 +48,9 @@ class RehabCircleEnv(TherapySessionEnv):
     | 3 | radius | [``min_radius``, ``max_radius``] = [0.01, 0.07] | m |
 
     Out-of-range actions are clipped; NaN or infinite actions raise ``ValueError``. The
+    centre is then clipped in x and z so that the smallest circle (``min_radius``) lies
+    within 0.004 m of the box: with the defaults to [-0.064, 0.064] and [-0.064, 0.059]
+    (so an x action beyond about ±0.91, and z's ends, give the same centre). The
     radius is then capped so the whole circle stays within 0.004 m of the box in x and z
     (:data:`~rehab_gym.task.action_map.REACH_MARGIN_M`), a region the device and every
     built-in patient reach: no action commands an unreachable circle. The commanded
@@ -103,7 +107,8 @@ class RehabCircleEnv(TherapySessionEnv):
       at once if the physics fails
       (``info["truncation_reason"]`` says why, ``info["failed"]`` is True; observations
       stay finite). ``truncated`` is True exactly when ``info`` has a
-      ``truncation_reason``.
+      ``truncation_reason``, unless a ``max_episode_steps`` given to ``gym.make`` or
+      ``make_vec`` cuts the episode (gymnasium's ``TimeLimit``, which gives no reason).
 
     ## Arguments
     | argument | default | description |
@@ -163,8 +168,9 @@ class RehabCircleEnv(TherapySessionEnv):
             compiled=compiled, faults=faults,
         )  # fmt: skip
         for name, value in (("min_radius", min_radius), ("max_radius", max_radius)):
-            if isinstance(value, bool) or not (isinstance(value, int | float) and value > 0):
-                raise ValueError(f"{name} must be a positive number, got {value!r}")
+            check_positive(name, value)
+        if min_radius > max_radius:
+            raise ValueError(f"min_radius {min_radius} exceeds max_radius {max_radius}")
         if not min_radius <= prescribed_radius <= max_radius:
             raise ValueError(
                 f"prescribed_radius {prescribed_radius} must lie in [min_radius, max_radius]"

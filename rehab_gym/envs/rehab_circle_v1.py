@@ -97,7 +97,8 @@ class RehabCircleV1Env(TherapySessionEnv):
       at once if the physics fails
       (``info["truncation_reason"]`` says why, ``info["failed"]`` is True; observations
       stay finite). ``truncated`` is True exactly when ``info`` has a
-      ``truncation_reason``.
+      ``truncation_reason``, unless a ``max_episode_steps`` given to ``gym.make`` or
+      ``make_vec`` cuts the episode (gymnasium's ``TimeLimit``, which gives no reason).
 
     ## Arguments
     | argument | default | description |

@@ -17,8 +17,11 @@ cost for every step cut short.
 
 from __future__ import annotations
 
+import dataclasses
 import math
+import numbers
 from collections import OrderedDict
+from collections.abc import Mapping
 from typing import Any, ClassVar
 
 import gymnasium as gym
@@ -96,6 +99,40 @@ def _scaled_observation(  # type: ignore[no-untyped-def]
     return out
 
 
+#: the keys ``reset``'s ``options`` may hold (``reset_mask`` is the vector env's own)
+RESET_OPTIONS = ("patient",)
+
+
+def patient_of(spec: Any) -> Any:
+    """``spec`` as :func:`resolve_patients` takes it: a mapping of :class:`Patient`'s
+    fields (what a spec's JSON round trip makes of a ``Patient``; its lists as tuples)
+    becomes that ``Patient``; anything else is passed on as it is."""
+    if not isinstance(spec, Mapping):
+        return spec
+    names = {f.name for f in dataclasses.fields(Patient)}
+    unknown = sorted(set(spec) - names)
+    problems = [f"unknown field(s) {', '.join(map(repr, unknown))}"] if unknown else []
+    if "patient_id" not in spec:
+        problems.append("no patient_id")
+    if problems:
+        raise ValueError(
+            "a patient given as a mapping takes Patient's fields (patient_id and any of "
+            f"the others); this one has {' and '.join(problems)}"
+        )
+    return Patient(**{k: tuple(v) if isinstance(v, list) else v for k, v in spec.items()})
+
+
+def check_positive(name: str, value: Any) -> None:
+    """Refuse ``value`` unless it is a finite real number above 0 (a Python or NumPy
+    int or float; not a bool), naming ``name``."""
+    if (
+        isinstance(value, bool | np.bool_)
+        or not isinstance(value, numbers.Real)
+        or not (math.isfinite(value) and value > 0)
+    ):
+        raise ValueError(f"{name} must be a positive number, got {value!r}")
+
+
 def run_job(job: IntervalJob) -> tuple[int, bool, int, int] | Exception:
     """The compiled call of an interval's ``job``
     (:func:`rehab_gym.compiled.session_loop.run_interval`, which holds no GIL but for
@@ -171,16 +208,13 @@ class TherapySessionEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         faults: Any = None,
     ) -> None:
         """Check and keep the arguments both versions take (before anything is built)."""
-        self._pool = resolve_patients(patients)
+        self._pool = resolve_patients(patient_of(patients))
         for name, value in (
             ("session_s", session_s), ("decision_s", decision_s), ("omega", omega),
             ("prescribed_radius", prescribed_radius), ("max_center_speed", max_center_speed),
             ("max_radius_rate", max_radius_rate), ("ts_samples", ts_samples),
         ):  # fmt: skip
-            if isinstance(value, bool) or not (
-                isinstance(value, int | float) and np.isfinite(value) and value > 0
-            ):
-                raise ValueError(f"{name} must be a positive number, got {value!r}")
+            check_positive(name, value)
         if ts_samples < MIN_TS_SAMPLES:
             raise ValueError(
                 f"ts_samples must be at least {MIN_TS_SAMPLES} samples, got {ts_samples!r}: "
@@ -197,6 +231,8 @@ class TherapySessionEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         self.reward_weights = RewardWeights.coerce(reward_weights, self.REWARD_TERMS)
+        # a frame per decision: a video of the session plays at its own speed
+        self.metadata = {**self.metadata, "render_fps": 1.0 / float(decision_s)}
         self.session_s = float(session_s)
         self.decision_s = float(decision_s)
         self.ticks_per_decision = round(ticks)
@@ -248,8 +284,22 @@ class TherapySessionEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         patient = (
             self._pool[int(rng.integers(len(self._pool)))] if len(self._pool) > 1 else self._pool[0]
         )
+        if options:
+            unknown = sorted(set(options) - set(RESET_OPTIONS))
+            if unknown:
+                raise ValueError(
+                    f"unknown reset option(s) {', '.join(map(repr, unknown))}; the options "
+                    f"are {', '.join(map(repr, RESET_OPTIONS))}"
+                )
         if options and "patient" in options:
-            patient = resolve_patients(options["patient"])[0]
+            chosen = resolve_patients(patient_of(options["patient"]))
+            if len(chosen) != 1:
+                raise ValueError(
+                    f"options['patient'] must name one patient, got {options['patient']!r}, "
+                    f"a set of {len(chosen)} (give the set as the env's patients to draw "
+                    "from it)"
+                )
+            patient = chosen[0]
         self._check_reach(patient)
         self.patient = patient
         self.session = self._session_for(patient)
@@ -291,7 +341,9 @@ class TherapySessionEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         recently used patients (compiling one takes ~10 ms; keeping all of a large set would
         let memory grow with the set). A new, a kept and a rebuilt session behave alike: the
         episode's generator is handed over only by the reset that follows."""
-        key = patient.patient_id
+        # by every parameter: two patients of one id (a custom patient named like a
+        # built-in one, or a sweep of one id) are two scenes
+        key = patient.fingerprint
         if key in self._sessions:
             self._sessions.move_to_end(key)
         else:

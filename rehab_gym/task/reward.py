@@ -24,9 +24,13 @@ failure cut short, so an agent is never paid for breaking the simulation.
 
 from __future__ import annotations
 
+import math
+import numbers
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, fields
 from typing import Any
+
+import numpy as np
 
 #: the terms of each environment version's reward
 V0_TERMS = ("n_emg_mvc", "tracking", "range_shortfall", "outside_box")
@@ -49,9 +53,8 @@ class RewardWeights:
 
     def __post_init__(self) -> None:
         for name, value in asdict(self).items():
-            if isinstance(value, bool) or not (
-                isinstance(value, int | float) and value >= 0 and value == value
-                and value != float("inf")
+            if isinstance(value, bool | np.bool_) or not (
+                isinstance(value, numbers.Real) and value >= 0 and math.isfinite(value)
             ):  # fmt: skip
                 raise ValueError(
                     f"reward weight {name} must be a non-negative number, got {value!r}"
@@ -61,13 +64,18 @@ class RewardWeights:
     def coerce(cls, value: Any, terms: tuple[str, ...] = V0_TERMS) -> RewardWeights:
         """``value`` as weights: ``None`` (the defaults), a :class:`RewardWeights`, or a
         mapping of term names to numbers (what a spec's JSON round trip gives; missing
-        names keep their defaults). Anything else, or a name that is not one of
+        names keep their defaults; a mapping of every field, as a round trip writes a
+        :class:`RewardWeights`, is taken whole). Anything else, or a name that is not one of
         ``terms``, is refused with a ``ValueError``/``TypeError`` naming it."""
         if value is None:
             return cls()
         if isinstance(value, cls):  # the weights of terms a version lacks go unused
             return value
         if isinstance(value, Mapping):
+            if set(value) == {f.name for f in fields(cls)}:
+                # every field: a RewardWeights written out whole (a spec's JSON round trip
+                # of one), whose weights of terms a version lacks go unused, as above
+                return cls(**{str(k): v for k, v in value.items()})
             unknown = [k for k in value if k not in terms]
             if unknown:
                 raise ValueError(
