@@ -15,6 +15,10 @@ from rehab_gym.agents.episodes import CENTER, N_EMG, TIME, EpisodeStates
 from rehab_gym.wrappers.residual_action import DEFAULT_SCALE, ResidualMap
 from rehab_gym.wrappers.visit_summary import MIN_VISITS, VisitMemory, check_cells
 
+#: the decision length of a model saved before training recorded it (``env_decision_s``):
+#: the envs' default, at which every such committed model was trained
+UNRECORDED_DECISION_S = 0.1
+
 
 def algorithm_class(algo: str) -> Any:
     """The stable-baselines3 (or sb3-contrib) class of ``algo`` (:data:`ALGORITHMS`)."""
@@ -102,9 +106,10 @@ class TrainedPolicy:
         self.visit_cells = None if cells is None else check_cells(cells)
         self.visit_min_visits = int(getattr(model, "visit_summary_min_visits", MIN_VISITS))
         self._visits: EpisodeStates[VisitMemory] | None = None
-        #: the decision length the model was trained at (saved with it), or ``None``
+        #: the decision length the model was trained at (saved with it; a model saved
+        #: before it was recorded trained at the envs' default, :data:`UNRECORDED_DECISION_S`)
         decision = getattr(model, "env_decision_s", None)
-        self.trained_decision_s = None if decision is None else float(decision)
+        self.trained_decision_s = UNRECORDED_DECISION_S if decision is None else float(decision)
         #: set by :meth:`for_env`: the env's decisions per model decision, and the
         #: observation entries averaged over them
         self.hold = 1
@@ -137,9 +142,7 @@ class TrainedPolicy:
         decision is shorter than the env's, or not a whole number of them."""
         from rehab_gym.agents.episodes import as_action_map
 
-        ratio = 1.0
-        if self.trained_decision_s is not None:
-            ratio = self.trained_decision_s / as_action_map(env).decision_s
+        ratio = self.trained_decision_s / as_action_map(env).decision_s
         hold = round(ratio)
         if hold < 1 or abs(ratio - hold) > 1e-6:
             raise ValueError(

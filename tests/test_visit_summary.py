@@ -471,9 +471,18 @@ def test_coarse_play_refusals() -> None:
     for decision in (0.15, 0.05):
         with pytest.raises(ValueError, match=f"decisions of {decision} s, which is not a whole"):
             TrainedPolicy(_Recorder(DIM, decision), name="M").for_env(env)
-    # trained at the env's own decisions (or unknown): plays every decision
+    # trained at the env's own decisions (or unrecorded: the default 0.1 s): plays every
+    # decision
     assert TrainedPolicy(_Recorder(DIM, 0.1)).for_env(env).hold == 1
     assert TrainedPolicy(_Recorder(DIM, None)).for_env(env.action_map).hold == 1
+    # a model saved before its decision was recorded trained at 0.1 s: refused in an env
+    # of 0.3 s, and holds its action for two of an env's 0.05 s (it played every one)
+    with pytest.raises(ValueError, match=r"decisions of 0\.1 s, which is not a whole"):
+        TrainedPolicy(_Recorder(DIM, None), name="M").for_env(
+            RehabCircleV1Env(patients="validation-000", session_s=3.0, decision_s=0.3)
+        )
+    fine = RehabCircleV1Env(patients="validation-000", session_s=3.0, decision_s=0.05)
+    assert TrainedPolicy(_Recorder(DIM, None)).for_env(fine).hold == 2
     with pytest.raises(TypeError, match="names its observation entries; got CenterActionMap"):
         TrainedPolicy(_Recorder(DIM, 1.0)).for_env(env.action_map)
     policy = TrainedPolicy(_Recorder(DIM, 0.2), name="M").for_env(env)
