@@ -140,6 +140,62 @@ def test_video_refuses_a_zero_frame_rate(tmp_path) -> None:
     assert "Traceback" not in proc.stderr
 
 
+def test_video_refuses_a_gif_beyond_memory_before_any_frame(tmp_path, capsys, monkeypatch) -> None:
+    """A GIF is encoded from every frame at once: one that would not fit is refused
+    before the session plays (it ran to the end, then failed), with the .mp4 remedy."""
+    from rehab_gym.cli import video
+
+    monkeypatch.setattr(video, "_free_memory_bytes", lambda: 2**27)  # 128 MiB free
+    steps = []
+    monkeypatch.setattr(video._FrameSink, "add", lambda self, frame: steps.append(1))
+    out = tmp_path / "long.gif"
+    out.write_bytes(b"earlier")
+    assert main(["video", "--policy", "fixed", "--session", "60", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "holds 600 frames, about 1.0 GiB" in err and "record an .mp4" in err, err
+    assert steps == [] and out.read_bytes() == b"earlier"
+
+
+@pytest.mark.parametrize("suffix", [".gif", ".mp4"])
+def test_video_cut_short_leaves_no_file_and_an_earlier_one_as_it_was(
+    tmp_path, capsys, monkeypatch, suffix
+) -> None:
+    from rehab_gym.cli import video
+
+    real_add = video._FrameSink.add
+
+    def add(self, frame):  # type: ignore[no-untyped-def]
+        if self.count == 4:
+            raise ValueError("cut short")
+        real_add(self, frame)
+
+    monkeypatch.setattr(video._FrameSink, "add", add)
+    out = tmp_path / f"v{suffix}"
+    out.write_bytes(b"earlier")
+    assert main(["video", "--policy", "fixed", "--session", "1", "--out", str(out)]) == 2
+    assert "cut short" in capsys.readouterr().err
+    assert out.read_bytes() == b"earlier"
+    assert [q.name for q in tmp_path.iterdir()] == [out.name]  # no temporary file left
+
+
+def test_an_mp4s_frames_go_to_the_encoder_as_they_come(tmp_path, monkeypatch) -> None:
+    """An .mp4 keeps no frames: each goes to the encoder when it is drawn, so a long
+    session's video needs no more memory than a short one's."""
+    from rehab_gym.cli import video
+
+    held = []
+    real_add = video._FrameSink.add
+
+    def add(self, frame):  # type: ignore[no-untyped-def]
+        real_add(self, frame)
+        held.append(len(self._frames))
+
+    monkeypatch.setattr(video._FrameSink, "add", add)
+    out = tmp_path / "v.mp4"
+    assert main(["video", "--policy", "fixed", "--session", "1", "--out", str(out)]) == 0
+    assert held == [0] * 10
+
+
 #: committed models of each environment version (v0: 24 observations and 4 actions; v1:
 #: a frame stack of 8 observations of 23 entries, and 3 actions)
 MODELS = Path(__file__).resolve().parents[1] / "models"

@@ -111,13 +111,11 @@ def _check_fits(policy: Any, env: Any, env_id: str, spec: str) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    import imageio.v3 as iio
     import numpy as np
     from PIL import Image, ImageDraw
 
     from rehab_gym.agents.compare import make_env
     from rehab_gym.agents.registry import make_policy, parse_policies
-    from rehab_gym.io_utils import atomic_write_bytes
     from rehab_gym.physiology.patient import get_patient
 
     check_output_file(args.out, "--out", (".mp4", ".gif"))
@@ -136,33 +134,35 @@ def run(args: argparse.Namespace) -> int:
         _check_fits(policy, env, args.env, name)
         label = getattr(policy, "name", name)
         obs, _ = env.reset(seed=args.seed)
-        frames, done, start = [], False, np.array([True])
-        state = None
-        while not done:
-            action, state = policy.predict(obs, state, start, deterministic=True)
-            start = np.array([False])
-            obs, _, terminated, truncated, info = env.step(action)
-            done = terminated or truncated
-            img = Image.fromarray(env.render())
-            ImageDraw.Draw(img).text(
-                (8, 8),
-                f"{label}  t = {info['session_time_s']:5.1f} s  "
-                f"N_EMG {info['n_emg_mvc']:.2f} MVC  effort {info['effort_truth']:.3f}  "
-                f"r = {info['radius_m'] * 1e3:.0f} mm",
-                fill=(255, 255, 255),
-            )
-            frames.append(np.asarray(img))
+        suffix = args.out.suffix.lower()
+        n_frames = getattr(env, "unwrapped", env).max_decisions
+        if suffix == ".gif":  # encoded from every frame at once, in memory
+            _check_gif_fits(n_frames, np.asarray(env.render()).nbytes, args.session)
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        with _FrameSink(args.out, args.fps) as sink:
+            done, start = False, np.array([True])
+            state = None
+            while not done:
+                action, state = policy.predict(obs, state, start, deterministic=True)
+                start = np.array([False])
+                obs, _, terminated, truncated, info = env.step(action)
+                done = terminated or truncated
+                img = Image.fromarray(env.render())
+                ImageDraw.Draw(img).text(
+                    (8, 8),
+                    f"{label}  t = {info['session_time_s']:5.1f} s  "
+                    f"N_EMG {info['n_emg_mvc']:.2f} MVC  effort {info['effort_truth']:.3f}  "
+                    f"r = {info['radius_m'] * 1e3:.0f} mm",
+                    fill=(255, 255, 255),
+                )
+                sink.add(np.asarray(img))
     finally:
         env.close()
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    suffix = args.out.suffix.lower()
-    timing = {"fps": args.fps} if suffix == ".mp4" else {"duration": 1000 / args.fps, "loop": 0}
-    encoded = iio.imwrite("<bytes>", np.stack(frames), extension=suffix, **timing)
-    atomic_write_bytes(args.out, encoded)
+    frames = sink.count
     out = {
         "out": str(args.out),
         "env": args.env,
-        "frames": len(frames),
+        "frames": frames,
         "policy": label,
         "patient": patient.patient_id,
         "duration_s": args.session,
@@ -172,3 +172,85 @@ def run(args: argparse.Namespace) -> int:
     else:
         print(table([(k, str(v)) for k, v in out.items()]))
     return 0
+
+
+#: the share of the machine's free memory a GIF's frames may take (they are held twice:
+#: as frames, then stacked for the encoder)
+GIF_MEMORY_SHARE = 0.5
+
+
+def _free_memory_bytes() -> int | None:
+    """The memory available to this process now (``None`` where the OS does not say)."""
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return None
+
+
+def _check_gif_fits(n_frames: int, frame_bytes: int, session_s: float) -> None:
+    """Refuse, before any frame, a GIF whose frames would not fit in memory: a GIF is
+    encoded from all its frames at once (an .mp4 is written as the session plays)."""
+    need = 2 * n_frames * frame_bytes
+    free = _free_memory_bytes()
+    if free is not None and need > GIF_MEMORY_SHARE * free:
+        raise ValueError(
+            f"a GIF of --session {session_s:g} s holds {n_frames} frames, about "
+            f"{need / 2**30:.1f} GiB in memory while it is encoded, and {free / 2**30:.1f} GiB "
+            "is free: record an .mp4 (written as the session plays) or a shorter session"
+        )
+
+
+class _FrameSink:
+    """Frames written to ``out`` as they come: an .mp4 is encoded on the fly to a
+    temporary file beside ``out`` (memory stays flat whatever the session's length), a
+    GIF is kept and encoded at the end; either appears at ``out`` whole, and only if
+    every frame was written (an error leaves no file, and an earlier ``out`` as it was)."""
+
+    def __init__(self, out: Path, fps: float) -> None:
+        self.out, self.fps, self.count = out, fps, 0
+        self._frames: list[Any] = []
+        self._tmp: Path | None = None
+        self._writer: Any = None
+
+    def __enter__(self) -> _FrameSink:
+        if self.out.suffix.lower() == ".mp4":
+            import imageio.v2 as imageio
+
+            self._tmp = self.out.with_name(f".{self.out.stem}.partial.mp4")
+            self._writer = imageio.get_writer(self._tmp, format="FFMPEG", mode="I", fps=self.fps)
+        return self
+
+    def add(self, frame: Any) -> None:
+        if self._writer is not None:
+            self._writer.append_data(frame)
+        else:
+            self._frames.append(frame)
+        self.count += 1
+
+    def __exit__(self, kind: Any, *_: Any) -> None:
+        import os
+
+        if self._writer is not None:
+            assert self._tmp is not None
+            try:
+                self._writer.close()
+                if kind is None:
+                    os.replace(self._tmp, self.out)
+            finally:
+                if self._tmp.exists():
+                    self._tmp.unlink()
+            return
+        if kind is None:
+            import imageio.v3 as iio
+            import numpy as np
+
+            from rehab_gym.io_utils import atomic_write_bytes
+
+            timing = {"duration": 1000 / self.fps, "loop": 0}
+            atomic_write_bytes(
+                self.out, iio.imwrite("<bytes>", np.stack(self._frames), extension=".gif", **timing)
+            )
