@@ -23,10 +23,14 @@ from rehab_gym.agents.bo import BayesianOptimization
 from rehab_gym.agents.dwell import DwellDesignFit
 from rehab_gym.agents.esc import ExtremumSeeking
 from rehab_gym.agents.policies import FixedCircle, OracleCircle, PopulationCircle
+from rehab_gym.envs.rehab_circle_v0 import RehabCircleEnv
 from rehab_gym.envs.rehab_circle_v1 import RehabCircleV1Env
 from rehab_gym.physiology.patient import get_patient, patient_set
 
 PATIENTS = patient_set("validation")[:3]
+
+#: the v0 agent's environment (a model is played for an env: its decision length)
+_V0_ENV = RehabCircleEnv(patients="default", session_s=1.0)
 
 
 class _FakeMap:
@@ -264,7 +268,7 @@ def test_each_name_makes_its_policy_for_the_env() -> None:
 
 def test_a_model_name_loads_the_model_with_its_statistics() -> None:
     run = Path(__file__).resolve().parents[1] / "models" / "ppo_rehab_circle" / "best"
-    policy = registry.make_policy(f"ppo:{run / 'best_model.zip'}", None)
+    policy = registry.make_policy(f"ppo:{run / 'best_model.zip'}", _V0_ENV)
     assert policy.name == "PPO(best_model)" and policy.normalization is not None
     assert type(policy.model).__name__ == "PPO"
 
@@ -316,7 +320,7 @@ def test_a_model_path_may_hold_a_colon(tmp_path) -> None:
         (folder / name).write_bytes((best / name).read_bytes())
     spec = f"ppo:{folder / 'best_model.zip'}"
     assert registry.parse_policies(f"fixed,{spec}") == ["fixed", spec]
-    policy = registry.make_policy(spec, None)
+    policy = registry.make_policy(spec, _V0_ENV)
     assert policy.name == "PPO(best_model)" and policy.normalization is not None
     other = tmp_path / "best_model.zip"  # a second model that would print alike
     _empty_zip(other)
