@@ -13,6 +13,7 @@ import pytest
 
 import rehab_gym
 from rehab_gym.envs.rehab_circle_v0 import OBS_FIELDS, RehabCircleEnv
+from rehab_gym.physiology.patient import get_patient
 from rehab_gym.task.action_map import REACH_MARGIN_M
 from rehab_gym.task.reward import RewardWeights
 
@@ -273,7 +274,7 @@ def test_the_scene_cache_is_bounded_and_a_rebuilt_scene_gives_the_same_episode(
     for k in range(1, MAX_CACHED_SESSIONS + 2):  # push train-000 out of the cache
         env.reset(seed=k, options={"patient": f"train-{k:03d}"})
     assert len(env._sessions) == MAX_CACHED_SESSIONS
-    assert "train-000" not in env._sessions
+    assert get_patient("train-000").fingerprint not in env._sessions
     assert episode(env, "train-000") == first
 
 

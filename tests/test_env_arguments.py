@@ -75,11 +75,17 @@ def test_a_weights_mapping_still_names_only_the_versions_terms() -> None:
         RehabCircleV1Env(patients="default", reward_weights={"n_emg": 3.0, "tracking": 1.0})
 
 
-def test_a_patient_mapping_names_its_problem() -> None:
-    with pytest.raises(ValueError, match=r"this one has unknown field\(s\) 'hieght_m'$"):
+def test_a_patient_mapping_is_whole_or_an_id_alone() -> None:
+    """A mapping of every field is that patient; ``patient_id`` alone is the built-in
+    patient of that id. A partial one is refused: it made a patient of defaults under a
+    built-in name, whose results would be credited to the real one."""
+    whole = {k: v for k, v in WEAK.to_dict().items()}
+    assert RehabCircleV1Env(patients=whole)._pool == [WEAK]
+    assert RehabCircleV1Env(patients={"patient_id": "test-003"})._pool == [get_patient("test-003")]
+    with pytest.raises(ValueError, match=r"this one has no co_contraction, comfort_hand_m, .*, strength$"):
+        RehabCircleV1Env(patients={"patient_id": "test-003", "height_m": 1.6})
+    with pytest.raises(ValueError, match=r"unknown field\(s\) 'hieght_m' and no "):
         RehabCircleV1Env(patients={"patient_id": "x", "hieght_m": 1.6})
-    with pytest.raises(ValueError, match=r"this one has no patient_id$"):
-        RehabCircleV1Env(patients={"height_m": 1.6})
 
 
 @pytest.mark.parametrize("env_class", CLASSES)
@@ -94,6 +100,8 @@ def test_numpy_numbers_are_numbers(env_class) -> None:
                       reward_weights={"tracking": 0.5})  # fmt: skip
     assert env.max_decisions == plain.max_decisions == 10
     assert env.omega == plain.omega and env.reward_weights == plain.reward_weights
+    # kept as Python floats: a float32 weight computed the reward in float32
+    assert type(env.reward_weights.tracking) is float and type(env.omega) is float
     with pytest.raises(ValueError, match=r"^session_s must be a positive number, got np.True_"):
         env_class(patients="default", session_s=np.True_)
     with pytest.raises(ValueError, match=r"^reward weight tracking must be a non-negative"):
@@ -116,8 +124,16 @@ def test_reset_options_are_checked(env_class) -> None:
         env.reset(seed=0, options={"patinet": "test-003"})
     with pytest.raises(ValueError, match=r"must name one patient, got 'validation', a set of 8"):
         env.reset(seed=0, options={"patient": "validation"})
+    with pytest.raises(ValueError, match=r"^options\['patient'\]: patients must be a set name"):
+        env.reset(seed=0, options={"patient": 3})
     _, info = env.reset(seed=0, options={"patient": "test-003"})
     assert info["patient"] == "test-003"
+    # a refused reset changes nothing: the episode goes on as if it had not been asked
+    env.reset(seed=5)
+    state = env.np_random.bit_generator.state
+    with pytest.raises(ValueError, match="unknown reset option"):
+        env.reset(seed=9, options={"patinet": "test-003"})
+    assert env.np_random.bit_generator.state == state
 
 
 @pytest.mark.parametrize("decision_s", [0.1, 0.5])

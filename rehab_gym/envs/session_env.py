@@ -104,20 +104,25 @@ RESET_OPTIONS = ("patient",)
 
 
 def patient_of(spec: Any) -> Any:
-    """``spec`` as :func:`resolve_patients` takes it: a mapping of :class:`Patient`'s
-    fields (what a spec's JSON round trip makes of a ``Patient``; its lists as tuples)
-    becomes that ``Patient``; anything else is passed on as it is."""
+    """``spec`` as :func:`resolve_patients` takes it: a mapping of every field of
+    :class:`Patient` (what a spec's JSON round trip makes of a ``Patient``; its lists as
+    tuples) becomes that ``Patient``, and one of ``patient_id`` alone that id; anything
+    else is passed on as it is. A partial mapping is refused: it would make a patient of
+    defaults under a built-in patient's name."""
     if not isinstance(spec, Mapping):
         return spec
-    names = {f.name for f in dataclasses.fields(Patient)}
-    unknown = sorted(set(spec) - names)
+    if set(spec) == {"patient_id"}:  # the id alone: that patient, as its name would
+        return spec["patient_id"]
+    names = {f.name for f in dataclasses.fields(Patient)} - {"extra"}
+    unknown = sorted(set(spec) - names - {"extra"})
+    missing = sorted(names - set(spec))
     problems = [f"unknown field(s) {', '.join(map(repr, unknown))}"] if unknown else []
-    if "patient_id" not in spec:
-        problems.append("no patient_id")
+    if missing:
+        problems.append(f"no {', '.join(missing)}")
     if problems:
         raise ValueError(
-            "a patient given as a mapping takes Patient's fields (patient_id and any of "
-            f"the others); this one has {' and '.join(problems)}"
+            "a patient given as a mapping takes every field of Patient (as a spec's JSON "
+            f"writes it) or patient_id alone; this one has {' and '.join(problems)}"
         )
     return Patient(**{k: tuple(v) if isinstance(v, list) else v for k, v in spec.items()})
 
@@ -186,6 +191,7 @@ class TherapySessionEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     :attr:`REWARD_TERMS`, and call :meth:`_setup` at the end of their ``__init__``.
     """
 
+    #: the class's; each instance's ``render_fps`` is its own 1 / ``decision_s``
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 10}
     OBS_FIELDS: ClassVar[tuple[tuple[str, float], ...]]
     REWARD_TERMS: ClassVar[tuple[str, ...]]
@@ -215,6 +221,10 @@ class TherapySessionEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             ("max_radius_rate", max_radius_rate), ("ts_samples", ts_samples),
         ):  # fmt: skip
             check_positive(name, value)
+        # Python floats from here on: a NumPy float32 would keep its own arithmetic
+        session_s, decision_s, omega = float(session_s), float(decision_s), float(omega)
+        prescribed_radius, ts_samples = float(prescribed_radius), float(ts_samples)
+        max_center_speed, max_radius_rate = float(max_center_speed), float(max_radius_rate)
         if ts_samples < MIN_TS_SAMPLES:
             raise ValueError(
                 f"ts_samples must be at least {MIN_TS_SAMPLES} samples, got {ts_samples!r}: "
@@ -232,7 +242,7 @@ class TherapySessionEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         self.reward_weights = RewardWeights.coerce(reward_weights, self.REWARD_TERMS)
         # a frame per decision: a video of the session plays at its own speed
-        self.metadata = {**self.metadata, "render_fps": 1.0 / float(decision_s)}
+        self.metadata = {**self.metadata, "render_fps": 1.0 / decision_s}  # type: ignore[misc]
         self.session_s = float(session_s)
         self.decision_s = float(decision_s)
         self.ticks_per_decision = round(ticks)
@@ -279,27 +289,14 @@ class TherapySessionEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[NDArray[np.float32], dict[str, Any]]:
+        chosen = self._option_patient(options)  # checked before anything changes
         super().reset(seed=seed)
         rng = self.np_random
         patient = (
             self._pool[int(rng.integers(len(self._pool)))] if len(self._pool) > 1 else self._pool[0]
         )
-        if options:
-            unknown = sorted(set(options) - set(RESET_OPTIONS))
-            if unknown:
-                raise ValueError(
-                    f"unknown reset option(s) {', '.join(map(repr, unknown))}; the options "
-                    f"are {', '.join(map(repr, RESET_OPTIONS))}"
-                )
-        if options and "patient" in options:
-            chosen = resolve_patients(patient_of(options["patient"]))
-            if len(chosen) != 1:
-                raise ValueError(
-                    f"options['patient'] must name one patient, got {options['patient']!r}, "
-                    f"a set of {len(chosen)} (give the set as the env's patients to draw "
-                    "from it)"
-                )
-            patient = chosen[0]
+        if chosen is not None:
+            patient = chosen
         self._check_reach(patient)
         self.patient = patient
         self.session = self._session_for(patient)
@@ -325,6 +322,31 @@ class TherapySessionEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
                 rng.spawn(1)[0], self.session_s, TICK_S, self.decision_s
             )
         return self._observation(), {"patient": patient.patient_id}
+
+    @staticmethod
+    def _option_patient(options: dict[str, Any] | None) -> Patient | None:
+        """The patient ``reset``'s ``options`` name (``None``: none), or the error that
+        reset raises for options it does not take."""
+        if not options:
+            return None
+        unknown = sorted(set(options) - set(RESET_OPTIONS))
+        if unknown:
+            raise ValueError(
+                f"unknown reset option(s) {', '.join(map(repr, unknown))}; the options "
+                f"are {', '.join(map(repr, RESET_OPTIONS))}"
+            )
+        if "patient" not in options:
+            return None
+        try:
+            chosen = resolve_patients(patient_of(options["patient"]))
+        except ValueError as err:
+            raise ValueError(f"options['patient']: {err}") from None
+        if len(chosen) != 1:
+            raise ValueError(
+                f"options['patient'] must name one patient, got {options['patient']!r}, "
+                f"a set of {len(chosen)} (give the set as the env's patients to draw from it)"
+            )
+        return chosen[0]
 
     def _check_reach(self, patient: Patient) -> None:
         """Refuse a patient whose arm cannot reach every commandable circle."""

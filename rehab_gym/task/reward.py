@@ -59,6 +59,7 @@ class RewardWeights:
                 raise ValueError(
                     f"reward weight {name} must be a non-negative number, got {value!r}"
                 )
+            object.__setattr__(self, name, float(value))  # a NumPy float32 reckons apart
 
     @classmethod
     def coerce(cls, value: Any, terms: tuple[str, ...] = V0_TERMS) -> RewardWeights:
