@@ -109,6 +109,8 @@ class TrainedPolicy:
         #: the decision length the model was trained at (saved with it; a model saved
         #: before it was recorded trained at the envs' default, :data:`UNRECORDED_DECISION_S`)
         decision = getattr(model, "env_decision_s", None)
+        #: whether the model recorded it (``False``: taken as the default)
+        self.decision_recorded = decision is not None
         self.trained_decision_s = UNRECORDED_DECISION_S if decision is None else float(decision)
         #: set by :meth:`for_env`: the env's decisions per model decision, and the
         #: observation entries averaged over them
@@ -145,9 +147,16 @@ class TrainedPolicy:
         ratio = self.trained_decision_s / as_action_map(env).decision_s
         hold = round(ratio)
         if hold < 1 or abs(ratio - hold) > 1e-6:
+            trained = f"was trained at decisions of {self.trained_decision_s} s"
+            if not self.decision_recorded:
+                trained = (
+                    f"records no decision length (env_decision_s), so it counts as trained at "
+                    f"decisions of {self.trained_decision_s} s (if it was not, set "
+                    "model.env_decision_s and save it again)"
+                )
             raise ValueError(
-                f"{self.name} was trained at decisions of {self.trained_decision_s} s, which is "
-                f"not a whole number of this environment's {as_action_map(env).decision_s} s"
+                f"{self.name} {trained}, which is not a whole number of this environment's "
+                f"{as_action_map(env).decision_s} s"
             )
         self.hold = hold
         if self.lead_in_scale is not None:

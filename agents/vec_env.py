@@ -52,6 +52,9 @@ class BatchedVecEnv(VecEnv):  # type: ignore[misc]
             )
         self.batch = batch
         super().__init__(batch.num_envs, batch.single_observation_space, batch.single_action_space)
+        # SB3's VecVideoRecorder reads the frame rate here: the sessions' own, a frame a
+        # decision (SB3's base class sets only the render modes)
+        self.metadata = {**self.metadata, "render_fps": batch.envs[0].metadata["render_fps"]}
         self._actions: np.ndarray | None = None
         self._obs = np.zeros((self.num_envs, *self.observation_space.shape), np.float32)
         self.monitor = monitor

@@ -16,12 +16,12 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import BinaryIO
 
-__all__ = ["atomic_open", "atomic_write_bytes", "atomic_write_text"]
+__all__ = ["atomic_open", "atomic_path", "atomic_write_bytes", "atomic_write_text"]
 
 
-def _create_temp(target: Path) -> tuple[Path, int]:
+def _create_temp(target: Path, suffix: str = ".tmp") -> tuple[Path, int]:
     for _ in range(100):
-        tmp = target.with_name(f".{target.name}.{secrets.token_hex(6)}.tmp")
+        tmp = target.with_name(f".{target.name}.{secrets.token_hex(6)}{suffix}")
         try:
             # 0o666 filtered by the umask: the new file gets ordinary permissions.
             flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_BINARY", 0)
@@ -66,6 +66,36 @@ def atomic_open(path: str | os.PathLike[str]) -> Iterator[BinaryIO]:
             yield fh
             fh.flush()
             os.fsync(fh.fileno())
+        os.replace(tmp, target)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+    _fsync_dir(target.parent)
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
+    """A temporary file's path beside ``path``, for writers that take a file name (an
+    encoder run as another program): when the ``with`` block ends without error, the
+    file written there is ``fsync``-ed and replaces ``path`` as :func:`atomic_open`'s
+    does (an overwritten file keeps its permissions); on any error it is removed and
+    ``path`` is left as it was. The temporary name ends as ``path`` does (a writer may
+    choose its format by it) and is unique to this call."""
+    target = Path(path)
+    if target.is_dir():
+        raise IsADirectoryError(f"{target} is a directory")
+    tmp, fd = _create_temp(target, "".join(target.suffixes[-1:]) or ".tmp")
+    os.close(fd)
+    try:
+        yield tmp
+        if target.exists():
+            os.chmod(tmp, target.stat().st_mode & 0o777)
+        fd = os.open(tmp, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
         os.replace(tmp, target)
     except BaseException:
         with contextlib.suppress(OSError):

@@ -152,7 +152,8 @@ def test_video_refuses_a_gif_beyond_memory_before_any_frame(tmp_path, capsys, mo
     out.write_bytes(b"earlier")
     assert main(["video", "--policy", "fixed", "--session", "60", "--out", str(out)]) == 2
     err = capsys.readouterr().err
-    assert "holds 600 frames, about 1.0 GiB" in err and "record an .mp4" in err, err
+    assert "holds 600 frames and needs about 2.1 GiB of memory to encode" in err, err
+    assert "record an .mp4" in err
     assert steps == [] and out.read_bytes() == b"earlier"
 
 
@@ -179,21 +180,45 @@ def test_video_cut_short_leaves_no_file_and_an_earlier_one_as_it_was(
 
 
 def test_an_mp4s_frames_go_to_the_encoder_as_they_come(tmp_path, monkeypatch) -> None:
-    """An .mp4 keeps no frames: each goes to the encoder when it is drawn, so a long
-    session's video needs no more memory than a short one's."""
+    """An .mp4 keeps no frames: each goes to the encoder when it is drawn (one
+    ``append_data`` per frame, none held), so a long session's video needs no more
+    memory than a short one's."""
+    import imageio.v2 as imageio
+
     from rehab_gym.cli import video
 
-    held = []
-    real_add = video._FrameSink.add
+    sent, held = [], []
+    real_writer, real_add = imageio.get_writer, video._FrameSink.add
+
+    def get_writer(*args, **kwargs):  # type: ignore[no-untyped-def]
+        writer = real_writer(*args, **kwargs)
+        append = writer.append_data
+        writer.append_data = lambda frame: (sent.append(1), append(frame))
+        return writer
 
     def add(self, frame):  # type: ignore[no-untyped-def]
         real_add(self, frame)
-        held.append(len(self._frames))
+        held.append((len(sent), self._frames))
 
+    monkeypatch.setattr(imageio, "get_writer", get_writer)
     monkeypatch.setattr(video._FrameSink, "add", add)
     out = tmp_path / "v.mp4"
     assert main(["video", "--policy", "fixed", "--session", "1", "--out", str(out)]) == 0
-    assert held == [0] * 10
+    assert held == [(k, None) for k in range(1, 11)]
+
+
+@pytest.mark.parametrize("suffix", [".gif", ".mp4"])
+def test_a_video_written_over_an_earlier_one_keeps_its_permissions(tmp_path, suffix) -> None:
+    import imageio.v3 as iio
+
+    out = tmp_path / f"v{suffix}"
+    out.write_bytes(b"earlier")
+    out.chmod(0o640)
+    assert main(["video", "--policy", "fixed", "--session", "0.5", "--out", str(out)]) == 0
+    assert out.stat().st_mode & 0o777 == 0o640
+    frames = iio.imread(out, index=None) if suffix == ".gif" else list(iio.imiter(out))
+    assert len(frames) == 5
+    assert [q.name for q in tmp_path.iterdir()] == [out.name]
 
 
 #: committed models of each environment version (v0: 24 observations and 4 actions; v1:

@@ -477,7 +477,9 @@ def test_coarse_play_refusals() -> None:
     assert TrainedPolicy(_Recorder(DIM, None)).for_env(env.action_map).hold == 1
     # a model saved before its decision was recorded trained at 0.1 s: refused in an env
     # of 0.3 s, and holds its action for two of an env's 0.05 s (it played every one)
-    with pytest.raises(ValueError, match=r"decisions of 0\.1 s, which is not a whole"):
+    with pytest.raises(ValueError, match=r"^M records no decision length \(env_decision_s\), so it "
+                       r"counts as trained at decisions of 0\.1 s \(if it was not, set model\."
+                       r"env_decision_s and save it again\), which is not a whole"):  # fmt: skip
         TrainedPolicy(_Recorder(DIM, None), name="M").for_env(
             RehabCircleV1Env(patients="validation-000", session_s=3.0, decision_s=0.3)
         )

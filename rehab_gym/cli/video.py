@@ -14,6 +14,7 @@ trained model must have been trained on that version.
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -139,7 +140,7 @@ def run(args: argparse.Namespace) -> int:
         if suffix == ".gif":  # encoded from every frame at once, in memory
             _check_gif_fits(n_frames, np.asarray(env.render()).nbytes, args.session)
         args.out.parent.mkdir(parents=True, exist_ok=True)
-        with _FrameSink(args.out, args.fps) as sink:
+        with _FrameSink(args.out, args.fps, n_frames) as sink:
             done, start = False, np.array([True])
             state = None
             while not done:
@@ -174,83 +175,104 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-#: the share of the machine's free memory a GIF's frames may take (they are held twice:
-#: as frames, then stacked for the encoder)
-GIF_MEMORY_SHARE = 0.5
+#: what a GIF's encoding holds in memory, in raw frames: the frames themselves, and
+#: Pillow's copies of each while it converts and quantises them (measured: 150 frames of
+#: 640x480 peaked at 4.3 times their size when they were also stacked, a copy this
+#: writer no longer makes)
+GIF_MEMORY_FACTOR = 4.0
+#: the share of the machine's free memory a GIF's encoding may take
+GIF_MEMORY_SHARE = 0.8
 
 
 def _free_memory_bytes() -> int | None:
-    """The memory available to this process now (``None`` where the OS does not say)."""
+    """The memory this process may still take (``None`` where the OS does not say): the
+    machine's available memory, or what its control group's limit leaves if less."""
+    free = None
     try:
         with open("/proc/meminfo") as fh:
             for line in fh:
                 if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except OSError:
+                    free = int(line.split()[1]) * 1024
+    except (OSError, ValueError):
         pass
-    return None
+    try:
+        limit = Path("/sys/fs/cgroup/memory.max").read_text().strip()
+        used = int(Path("/sys/fs/cgroup/memory.current").read_text())
+        if limit != "max":
+            left = max(int(limit) - used, 0)
+            free = left if free is None else min(free, left)
+    except (OSError, ValueError):
+        pass
+    return free
 
 
 def _check_gif_fits(n_frames: int, frame_bytes: int, session_s: float) -> None:
-    """Refuse, before any frame, a GIF whose frames would not fit in memory: a GIF is
+    """Refuse, before any frame, a GIF whose encoding would not fit in memory: a GIF is
     encoded from all its frames at once (an .mp4 is written as the session plays)."""
-    need = 2 * n_frames * frame_bytes
+    need = GIF_MEMORY_FACTOR * n_frames * frame_bytes
     free = _free_memory_bytes()
     if free is not None and need > GIF_MEMORY_SHARE * free:
         raise ValueError(
-            f"a GIF of --session {session_s:g} s holds {n_frames} frames, about "
-            f"{need / 2**30:.1f} GiB in memory while it is encoded, and {free / 2**30:.1f} GiB "
-            "is free: record an .mp4 (written as the session plays) or a shorter session"
+            f"a GIF of --session {session_s:g} s holds {n_frames} frames and needs about "
+            f"{need / 2**30:.1f} GiB of memory to encode, and {free / 2**30:.1f} GiB is "
+            "free: record an .mp4 (written as the session plays) or a shorter session"
         )
 
 
 class _FrameSink:
     """Frames written to ``out`` as they come: an .mp4 is encoded on the fly to a
     temporary file beside ``out`` (memory stays flat whatever the session's length), a
-    GIF is kept and encoded at the end; either appears at ``out`` whole, and only if
-    every frame was written (an error leaves no file, and an earlier ``out`` as it was)."""
+    GIF's frames are kept in one array of the session's size and encoded at the end;
+    either appears at ``out`` whole, and only if every frame was written (an error
+    leaves no file, and an earlier ``out`` as it was, permissions included)."""
 
-    def __init__(self, out: Path, fps: float) -> None:
-        self.out, self.fps, self.count = out, fps, 0
-        self._frames: list[Any] = []
-        self._tmp: Path | None = None
+    def __init__(self, out: Path, fps: float, n_frames: int) -> None:
+        self.out, self.fps, self.n_frames, self.count = out, fps, n_frames, 0
+        self._frames: Any = None
         self._writer: Any = None
+        self._place: Any = None
 
     def __enter__(self) -> _FrameSink:
         if self.out.suffix.lower() == ".mp4":
             import imageio.v2 as imageio
 
-            self._tmp = self.out.with_name(f".{self.out.stem}.partial.mp4")
-            self._writer = imageio.get_writer(self._tmp, format="FFMPEG", mode="I", fps=self.fps)
+            from rehab_gym.io_utils import atomic_path
+
+            self._place = atomic_path(self.out)
+            tmp = self._place.__enter__()
+            try:
+                self._writer = imageio.get_writer(tmp, format="FFMPEG", mode="I", fps=self.fps)
+            except BaseException:
+                self._place.__exit__(*sys.exc_info())
+                raise
         return self
 
     def add(self, frame: Any) -> None:
         if self._writer is not None:
             self._writer.append_data(frame)
         else:
-            self._frames.append(frame)
+            import numpy as np
+
+            if self._frames is None:
+                self._frames = np.empty((self.n_frames, *frame.shape), frame.dtype)
+            self._frames[self.count] = frame
         self.count += 1
 
-    def __exit__(self, kind: Any, *_: Any) -> None:
-        import os
-
+    def __exit__(self, kind: Any, value: Any, trace: Any) -> None:
         if self._writer is not None:
-            assert self._tmp is not None
             try:
                 self._writer.close()
-                if kind is None:
-                    os.replace(self._tmp, self.out)
-            finally:
-                if self._tmp.exists():
-                    self._tmp.unlink()
+            except Exception:
+                if kind is None:  # an error already on its way is the one to see
+                    self._place.__exit__(*sys.exc_info())
+                    raise
+            self._place.__exit__(kind, value, trace)
             return
-        if kind is None:
+        if kind is None and self.count:
             import imageio.v3 as iio
-            import numpy as np
 
             from rehab_gym.io_utils import atomic_write_bytes
 
             timing = {"duration": 1000 / self.fps, "loop": 0}
-            atomic_write_bytes(
-                self.out, iio.imwrite("<bytes>", np.stack(self._frames), extension=".gif", **timing)
-            )
+            frames = self._frames[: self.count]
+            atomic_write_bytes(self.out, iio.imwrite("<bytes>", frames, extension=".gif", **timing))
