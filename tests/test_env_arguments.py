@@ -82,7 +82,9 @@ def test_a_patient_mapping_is_whole_or_an_id_alone() -> None:
     whole = {k: v for k, v in WEAK.to_dict().items()}
     assert RehabCircleV1Env(patients=whole)._pool == [WEAK]
     assert RehabCircleV1Env(patients={"patient_id": "test-003"})._pool == [get_patient("test-003")]
-    with pytest.raises(ValueError, match=r"this one has no co_contraction, comfort_hand_m, .*, strength$"):
+    with pytest.raises(
+        ValueError, match=r"this one has no co_contraction, comfort_hand_m, .*, strength$"
+    ):
         RehabCircleV1Env(patients={"patient_id": "test-003", "height_m": 1.6})
     with pytest.raises(ValueError, match=r"unknown field\(s\) 'hieght_m' and no "):
         RehabCircleV1Env(patients={"patient_id": "x", "hieght_m": 1.6})
@@ -143,3 +145,14 @@ def test_a_video_plays_at_the_sessions_own_speed(decision_s) -> None:
     env = gym.make("RehabCircle-v1", patients="default", session_s=1.0, decision_s=decision_s)
     assert env.metadata["render_fps"] == pytest.approx(1.0 / decision_s)
     assert RehabCircleV1Env.metadata["render_fps"] == 10  # the class's stays as it was
+
+
+def test_sb3s_video_recorder_gets_the_sessions_frame_rate() -> None:
+    """SB3's ``VecVideoRecorder`` reads ``render_fps`` from the VecEnv: the batch's
+    adapter passes its sessions' own (SB3's base class left it out, so videos took 30)."""
+    from rehab_gym.agents.vec_env import BatchedVecEnv
+
+    venv = BatchedVecEnv.make(RehabCircleV1Env, 2, patients="default", session_s=1.0,
+                              decision_s=0.25)  # fmt: skip
+    assert venv.metadata["render_fps"] == 4.0
+    venv.close()
