@@ -44,6 +44,28 @@ def _fsync_dir(directory: Path) -> None:
 
 
 @contextlib.contextmanager
+def _replacing(path: str | os.PathLike[str], suffix: str = ".tmp") -> Iterator[tuple[Path, int]]:
+    """A new temporary file beside ``path`` (its path and open descriptor, which the
+    block closes once it has written and ``fsync``-ed it); when the block ends without
+    error the file takes an overwritten file's permissions and replaces ``path``, and
+    the directory is ``fsync``-ed; on any error it is removed and ``path`` left as it was."""
+    target = Path(path)
+    if target.is_dir():
+        raise IsADirectoryError(f"{target} is a directory")
+    tmp, fd = _create_temp(target, suffix)
+    try:
+        yield tmp, fd
+        if target.exists():  # an overwritten file keeps its permissions
+            os.chmod(tmp, target.stat().st_mode & 0o777)
+        os.replace(tmp, target)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+    _fsync_dir(target.parent)
+
+
+@contextlib.contextmanager
 def atomic_open(path: str | os.PathLike[str]) -> Iterator[BinaryIO]:
     """Open ``path`` for binary writing so that it appears only complete.
 
@@ -55,23 +77,10 @@ def atomic_open(path: str | os.PathLike[str]) -> Iterator[BinaryIO]:
         ``with`` block ends without error it replaces ``path``. A new file gets the
         usual permissions (0o666 less the umask); an overwritten one keeps its own.
     """
-    target = Path(path)
-    if target.is_dir():
-        raise IsADirectoryError(f"{target} is a directory")
-    tmp, fd = _create_temp(target)
-    try:
-        if target.exists():  # an overwritten file keeps its permissions
-            os.chmod(tmp, target.stat().st_mode & 0o777)
-        with os.fdopen(fd, "wb") as fh:
-            yield fh
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, target)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
-    _fsync_dir(target.parent)
+    with _replacing(path) as (_, fd), os.fdopen(fd, "wb") as fh:
+        yield fh
+        fh.flush()
+        os.fsync(fh.fileno())
 
 
 @contextlib.contextmanager
@@ -82,26 +91,14 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
     does (an overwritten file keeps its permissions); on any error it is removed and
     ``path`` is left as it was. The temporary name ends as ``path`` does (a writer may
     choose its format by it) and is unique to this call."""
-    target = Path(path)
-    if target.is_dir():
-        raise IsADirectoryError(f"{target} is a directory")
-    tmp, fd = _create_temp(target, "".join(target.suffixes[-1:]) or ".tmp")
-    os.close(fd)
-    try:
+    with _replacing(path, "".join(Path(path).suffixes[-1:]) or ".tmp") as (tmp, fd):
+        os.close(fd)  # the writer opens the file by its name
         yield tmp
-        if target.exists():
-            os.chmod(tmp, target.stat().st_mode & 0o777)
         fd = os.open(tmp, os.O_RDONLY)
         try:
             os.fsync(fd)
         finally:
             os.close(fd)
-        os.replace(tmp, target)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
-    _fsync_dir(target.parent)
 
 
 def file_in_the_way(path: str | os.PathLike[str]) -> Path | None:
