@@ -95,3 +95,42 @@ def acts_as_the_model_on(policy, mine, theirs, through=None) -> None:
         start = terminated or truncated
         if start:
             obs, _ = mine.reset()
+
+
+def main_status(argv: list[str]) -> int:
+    """``rehab-gym``'s exit status for ``argv``, argparse's refusals (``SystemExit``)
+    included."""
+    from rehab_gym.cli import main
+
+    try:
+        return main(argv)
+    except SystemExit as exc:
+        return int(exc.code or 0)
+
+
+def one_line_error(capsys, code: int, *needles: str) -> str:  # type: ignore[no-untyped-def]
+    """The one line a refused command wrote on stderr (exit status 2, no traceback),
+    checked to hold every one of ``needles``."""
+    err = capsys.readouterr().err
+    assert code == 2, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert "Traceback" not in err
+    for needle in needles:
+        assert needle in lines[0], lines[0]
+    return lines[0]
+
+
+def steps_to_the_end(env) -> tuple[int, dict]:  # type: ignore[no-untyped-def]
+    """Reset ``env`` (seed 0) and step it at action 0 until it is truncated: the number
+    of steps and the last info. It must never terminate, and no step before the last
+    may give a ``truncation_reason``."""
+    env.reset(seed=0)
+    action = np.zeros(env.action_space.shape, dtype=np.float32)
+    for n in range(1, 10_000):
+        _, _, terminated, truncated, info = env.step(action)
+        assert not terminated
+        if truncated:
+            return n, info
+        assert "truncation_reason" not in info
+    raise AssertionError("the session did not end")

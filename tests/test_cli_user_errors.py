@@ -13,6 +13,7 @@ import pytest
 import yaml
 
 from rehab_gym.cli import main
+from tests.conftest import main_status, one_line_error
 
 ROOT = Path(__file__).resolve().parents[1]
 PPO_V1 = ROOT / "models" / "ppo_stack_rehab_circle_v1" / "seed_0" / "best" / "best_model.zip"
@@ -22,25 +23,6 @@ TINY = {
     "checkpoint_freq": 64, "env": {"session_s": 1.0},
     "hyperparameters": {"n_steps": 32, "batch_size": 32, "n_epochs": 1},
 }  # fmt: skip
-
-
-def _run(argv: list[str]) -> int:
-    """``main``'s exit status, argparse's refusals (``SystemExit``) included."""
-    try:
-        return main(argv)
-    except SystemExit as exc:
-        return int(exc.code or 0)
-
-
-def _one_line_error(capsys, code: int, *needles: str) -> str:
-    err = capsys.readouterr().err
-    assert code == 2, err
-    lines = err.strip().splitlines()
-    assert len(lines) == 1, err
-    assert "Traceback" not in err
-    for needle in needles:
-        assert needle in lines[0], lines[0]
-    return lines[0]
 
 
 def _snapshot(folder: Path) -> dict[str, tuple[int, int]]:
@@ -82,20 +64,20 @@ def test_a_config_the_algorithm_refuses_leaves_an_earlier_run_untouched(
         data["hyperparameters"] = {**TINY["hyperparameters"], **change["hyperparameters"]}
     config.write_text(yaml.safe_dump(data))
     code = main(["train", "--config", str(config), "--out", str(run)])
-    _one_line_error(capsys, code, *needles)
+    one_line_error(capsys, code, *needles)
     assert _snapshot(run) == before
 
 
 def test_train_names_a_folder_given_as_its_config_or_a_file_as_its_out(tmp_path, capsys) -> None:
-    _one_line_error(capsys, main(["train", "--config", str(tmp_path)]), "is a folder, not a YAML")
+    one_line_error(capsys, main(["train", "--config", str(tmp_path)]), "is a folder, not a YAML")
     config = tmp_path / "ok.yaml"
     config.write_text(yaml.safe_dump(TINY))
     taken = tmp_path / "taken"
     taken.write_text("a file")
     code = main(["train", "--config", str(config), "--out", str(taken / "run")])
-    _one_line_error(capsys, code, f"{taken} is a file, not a folder")
+    one_line_error(capsys, code, f"{taken} is a file, not a folder")
     code = main(["train", "--config", str(config), "--seeds", "0,-1"])
-    _one_line_error(capsys, code, "--seeds must be non-negative")
+    one_line_error(capsys, code, "--seeds must be non-negative")
 
 
 # -- compare -------------------------------------------------------------------------
@@ -128,8 +110,8 @@ def test_compare_refuses_where_its_results_cannot_go_before_any_session(
     file = tmp_path / "a_file"
     file.write_text("x")
     args = [a.format(dir=tmp_path, file=file) for a in extra]
-    code = _run(["compare", "--patients", "test", "--policies", "fixed,oracle", *args])
-    _one_line_error(capsys, code, needle)
+    code = main_status(["compare", "--patients", "test", "--policies", "fixed,oracle", *args])
+    one_line_error(capsys, code, needle)
 
 
 @pytest.mark.parametrize(
@@ -145,7 +127,7 @@ def test_a_model_named_with_another_algorithm_is_refused_by_name(
     capsys, no_sessions, name, needle
 ) -> None:
     code = main(["compare", "--env", "RehabCircle-v1", "--patients", "test", "--policies", name])
-    _one_line_error(capsys, code, needle)
+    one_line_error(capsys, code, needle)
 
 
 def test_the_95_percent_interval_of_one_patient_says_why_it_is_missing() -> None:
@@ -192,7 +174,7 @@ def test_user_errors_of_the_other_subcommands_are_one_line(tmp_path, capsys, arg
     xdf = tmp_path / "session.xdf"  # an XDF by its name: the --out check comes before its reading
     xdf.write_bytes(b"XDF:")
     argv = [a.format(dir=tmp_path, file=file, xdf=xdf) for a in args]
-    line = _one_line_error(capsys, _run(argv), needle)
+    line = one_line_error(capsys, main_status(argv), needle)
     if argv[0] == "convert" and argv[-1].endswith(".txt"):
         assert "use a .npz file name" in line
 
@@ -204,7 +186,7 @@ def test_a_size_beyond_memory_is_one_line_not_a_traceback(capsys, monkeypatch) -
         raise MemoryError("Unable to allocate 7.28 TiB for an array with shape (1000000000000,)")
 
     monkeypatch.setattr(track, "run", too_big)
-    _one_line_error(capsys, main(["track"]), "not enough memory for what was asked", "7.28 TiB")
+    one_line_error(capsys, main(["track"]), "not enough memory for what was asked", "7.28 TiB")
 
 
 def test_the_committed_table_is_found_from_any_working_folder(tmp_path, monkeypatch) -> None:

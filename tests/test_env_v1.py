@@ -12,6 +12,7 @@ import pytest
 
 import rehab_gym
 from rehab_gym.envs.rehab_circle_v1 import OBS_FIELDS, RehabCircleV1Env
+from tests.conftest import steps_to_the_end
 
 SHORT = {"patients": "default", "session_s": 2.0}
 NAMES = [name for name, _ in OBS_FIELDS]
@@ -28,18 +29,6 @@ def test_registered_without_a_time_limit_the_session_ending_itself() -> None:
     assert gym.make("rehab_gym:RehabCircle-v1", **SHORT).spec.id == "RehabCircle-v1"
 
 
-def _steps_to_the_end(env: gym.Env) -> tuple[int, dict]:
-    env.reset(seed=0)
-    action = np.zeros(env.action_space.shape, dtype=np.float32)
-    for n in range(1, 10_000):
-        _, _, terminated, truncated, info = env.step(action)
-        assert not terminated
-        if truncated:
-            return n, info
-        assert "truncation_reason" not in info
-    raise AssertionError("the session did not end")
-
-
 @pytest.mark.parametrize("env_id", ["RehabCircle-v0", "RehabCircle-v1"])
 def test_a_session_longer_than_a_minute_made_by_id_runs_whole(env_id) -> None:
     """``gym.make`` of a 60.3 s session plays its 603 decisions and ends with the
@@ -49,7 +38,7 @@ def test_a_session_longer_than_a_minute_made_by_id_runs_whole(env_id) -> None:
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", ".*RehabCircle-v0 is out of date")
         env = gym.make(env_id, patients="default", session_s=60.3)
-    n, info = _steps_to_the_end(env)
+    n, info = steps_to_the_end(env)
     assert (n, info["truncation_reason"]) == (603, "session_end")
 
 
@@ -57,7 +46,7 @@ def test_a_time_limit_given_to_make_still_truncates_there() -> None:
     """A user's own ``max_episode_steps`` is gymnasium's ``TimeLimit``, as for any id."""
     env = gym.make("RehabCircle-v1", max_episode_steps=3, **SHORT)
     assert env.spec.max_episode_steps == 3
-    n, info = _steps_to_the_end(env)
+    n, info = steps_to_the_end(env)
     assert n == 3 and "truncation_reason" not in info
 
 

@@ -14,27 +14,10 @@ import pytest
 from matplotlib.figure import Figure
 
 import rehab_gym.cli.convert as convert_module
-from rehab_gym.cli import main
 from rehab_gym.plots.characterization import colorbar_extend
 from rehab_gym.recording import Recording
+from tests.conftest import main_status, one_line_error
 from tests.test_lab_data_library import EMG_RATE, _session, helix_arrays, recording
-
-
-def _run(argv: list[str]) -> int:
-    try:
-        return main(argv)
-    except SystemExit as exc:
-        return int(exc.code or 0)
-
-
-def _one_line_error(capsys, code: int, *needles: str) -> str:
-    err = capsys.readouterr().err
-    assert code == 2, err
-    lines = err.strip().splitlines()
-    assert len(lines) == 1 and "Traceback" not in err, err
-    for needle in needles:
-        assert needle in lines[0], lines[0]
-    return lines[0]
 
 
 @pytest.fixture(scope="module")
@@ -76,8 +59,8 @@ def test_an_output_that_is_the_input_is_refused_before_any_work(
         out = tmp_path / f"other{suffix}"
         (out.symlink_to if how == "symlink" else out.hardlink_to)(source)
     _no_work(monkeypatch)
-    line = _one_line_error(
-        capsys, _run(["characterize", str(source), flag, str(out)]), "is the input file"
+    line = one_line_error(
+        capsys, main_status(["characterize", str(source), flag, str(out)]), "is the input file"
     )
     assert f"{flag} {out} is the input file {source}" in line
     assert source.read_bytes() == before
@@ -90,16 +73,17 @@ def test_convert_refuses_an_out_that_is_the_input(tmp_path, capsys, xdf_file) ->
     link.hardlink_to(source)
     before = source.read_bytes()
     for out in (source, link):
-        _one_line_error(
-            capsys, _run(["convert", str(source), "--out", str(out)]), "is the input file"
+        one_line_error(
+            capsys, main_status(["convert", str(source), "--out", str(out)]), "is the input file"
         )
     assert source.read_bytes() == before
 
 
 def test_save_polynomial_takes_only_a_json_file_name(tmp_path, capsys, monkeypatch, rec_file):
     _no_work(monkeypatch)
-    code = _run(["characterize", str(rec_file), "--save-polynomial", str(tmp_path / "p.npz")])
-    _one_line_error(capsys, code, "--save-polynomial", "use a .json file name")
+    argv = ["characterize", str(rec_file), "--save-polynomial", str(tmp_path / "p.npz")]
+    code = main_status(argv)
+    one_line_error(capsys, code, "--save-polynomial", "use a .json file name")
     assert not (tmp_path / "p.npz").exists()
 
 
@@ -111,14 +95,14 @@ def test_save_polynomial_and_plot_make_their_missing_folders(tmp_path, capsys, r
     probe-fit, video, train): --save-polynomial no longer refuses a missing folder."""
     poly, plot = tmp_path / "a" / "b" / "p.json", tmp_path / "c" / "d" / "p.png"
     argv = ["characterize", str(rec_file), "--save-polynomial", str(poly), "--plot", str(plot)]
-    assert _run(argv) == 0, capsys.readouterr().err
+    assert main_status(argv) == 0, capsys.readouterr().err
     assert json.loads(poly.read_text())["variables"] == ["x", "z", "y"]
     assert plot.stat().st_size > 10_000
 
 
 def test_convert_makes_the_missing_folder_of_out(tmp_path, capsys, xdf_file) -> None:
     out = tmp_path / "new" / "sub" / "rec.npz"
-    assert _run(["convert", str(xdf_file), "--out", str(out)]) == 0, capsys.readouterr().err
+    assert main_status(["convert", str(xdf_file), "--out", str(out)]) == 0, capsys.readouterr().err
     assert Recording.load(out).emg_time_s.size == helix_arrays()["emg_time_s"].size
 
 
@@ -143,7 +127,7 @@ def test_the_figure_colorbar_shows_its_clipping(tmp_path, capsys, monkeypatch, r
         return original(self, mappable, *args, **kwargs)
 
     monkeypatch.setattr(Figure, "colorbar", spy)
-    assert _run(["characterize", str(rec_file), "--plot", str(tmp_path / "p.png")]) == 0
+    assert main_status(["characterize", str(rec_file), "--plot", str(tmp_path / "p.png")]) == 0
     assert seen == ["both"]  # the 2nd-98th percentile scale clips both ends
 
 
@@ -155,12 +139,12 @@ def test_a_shifted_frame_is_warned_about_in_characterize_and_convert(tmp_path, c
     shifted = a["tip_position_m"] + np.array([0.0, 0.0, -0.17])
     path = tmp_path / "shifted.npz"
     recording(tip_position_m=shifted).save(path)
-    assert _run(["characterize", str(path)]) == 0
+    assert main_status(["characterize", str(path)]) == 0
     err = capsys.readouterr().err
     assert "warning: 100% of the tip positions lie outside the device's workspace" in err
     xdf = tmp_path / "shifted.xdf"
     _session(xdf, shifted * 1e3, "mm")
-    assert _run(["convert", str(xdf), "--out", str(tmp_path / "o.npz")]) == 0
+    assert main_status(["convert", str(xdf), "--out", str(tmp_path / "o.npz")]) == 0
     err = capsys.readouterr().err
     assert "warning: 100% of the tip positions lie outside the device's workspace" in err
 
@@ -174,7 +158,7 @@ def test_convert_counts_the_nan_samples_it_leaves_out(tmp_path, capsys) -> None:
     emg[100:110, 2] = np.nan
     xdf = tmp_path / "nan.xdf"
     _session(xdf, a["tip_position_m"] * 1e3, "mm", emg)
-    assert _run(["convert", str(xdf), "--out", str(tmp_path / "o.npz"), "--json"]) == 0
+    assert main_status(["convert", str(xdf), "--out", str(tmp_path / "o.npz"), "--json"]) == 0
     captured = capsys.readouterr()
     doc = json.loads(captured.out)
     assert doc["lost_samples"] == {"emg": 10, "position": 0}
@@ -187,15 +171,15 @@ def test_position_unit_cm_is_accepted(tmp_path, capsys, command) -> None:
     xdf = tmp_path / "cm.xdf"
     _session(xdf, helix_arrays()["tip_position_m"] * 100.0, "")
     extra = ["--out", str(tmp_path / "o.npz")] if command == "convert" else []
-    assert _run([command, str(xdf), "--position-unit", "cm", *extra]) == 0
+    assert main_status([command, str(xdf), "--position-unit", "cm", *extra]) == 0
     assert "cm (argument)" in capsys.readouterr().out
 
 
 def test_metres_labelled_mm_are_refused_by_convert(tmp_path, capsys) -> None:
     xdf = tmp_path / "m_as_mm.xdf"
     _session(xdf, helix_arrays()["tip_position_m"], "mm")
-    code = _run(["convert", str(xdf), "--out", str(tmp_path / "o.npz")])
-    _one_line_error(capsys, code, "of the origin (read as mm)", "(check --position-unit")
+    code = main_status(["convert", str(xdf), "--out", str(tmp_path / "o.npz")])
+    one_line_error(capsys, code, "of the origin (read as mm)", "(check --position-unit")
     assert not (tmp_path / "o.npz").exists()
 
 
@@ -205,9 +189,8 @@ def test_metres_labelled_mm_are_refused_by_convert(tmp_path, capsys) -> None:
 def test_characterize_of_a_csv_file_says_what_to_do(tmp_path, capsys) -> None:
     path = tmp_path / "rec.csv"
     path.write_text("time_s,x_m\n0,0\n")
-    _one_line_error(
-        capsys, _run(["characterize", str(path)]), "not an .npz (zip) archive", "rehab-gym convert"
-    )
+    code = main_status(["characterize", str(path)])
+    one_line_error(capsys, code, "not an .npz (zip) archive", "rehab-gym convert")
 
 
 # ---------------------------------------------------------------- 11: each stream's span
@@ -223,7 +206,7 @@ def test_the_samples_row_gives_each_streams_own_span(tmp_path, capsys) -> None:
     )
     path = tmp_path / "devshort.npz"
     recording(**short).save(path)
-    assert _run(["characterize", str(path)]) == 0
+    assert main_status(["characterize", str(path)]) == 0
     row = next(line for line in capsys.readouterr().out.splitlines() if line.startswith("samples"))
     assert "4000 EMG at 200 Hz over 20.0 s, 10000 positions at 1000 Hz over 10.0 s" in row
 
@@ -234,7 +217,7 @@ def test_the_samples_row_gives_each_streams_own_span(tmp_path, capsys) -> None:
 def test_the_default_ts_at_another_emg_rate_is_warned_about_once(tmp_path, capsys) -> None:
     path = tmp_path / "emg1k.npz"
     recording(**helix_arrays(emg_rate=1000.0), emg_rate_hz=1000.0).save(path)
-    assert _run(["characterize", str(path), "--json"]) == 0
+    assert main_status(["characterize", str(path), "--json"]) == 0
     captured = capsys.readouterr()
     expected = (
         "Ts is the default 10 samples, which is 10 ms at this recording's 1000 Hz EMG, not "
@@ -243,13 +226,13 @@ def test_the_default_ts_at_another_emg_rate_is_warned_about_once(tmp_path, capsy
     assert captured.err.count("warning: Ts is the default") == 1
     assert f"warning: {expected}" in captured.err
     assert expected in json.loads(captured.out)["warnings"]
-    assert _run(["characterize", str(path), "--ts", "10"]) == 0
+    assert main_status(["characterize", str(path), "--ts", "10"]) == 0
     assert "Ts is the default" not in capsys.readouterr().err
 
 
 def test_the_default_ts_at_200_hz_is_not_warned_about(capsys, rec_file) -> None:
     assert EMG_RATE == 200.0
-    assert _run(["characterize", str(rec_file)]) == 0
+    assert main_status(["characterize", str(rec_file)]) == 0
     captured = capsys.readouterr()
     assert "Ts = 10 samples (50 ms)" in captured.out and "Ts is the default" not in captured.err
 
@@ -263,6 +246,6 @@ def test_a_jittered_recording_shows_no_gaps(tmp_path, capsys) -> None:
     a["emg_time_s"] = a["emg_time_s"] + rng.uniform(-0.002, 0.002, a["emg_time_s"].size)
     path = tmp_path / "jitter.npz"
     recording(**a).save(path)
-    assert _run(["characterize", str(path)]) == 0
+    assert main_status(["characterize", str(path)]) == 0
     row = next(line for line in capsys.readouterr().out.splitlines() if line.startswith("gaps"))
     assert "EMG no gaps" in row

@@ -12,17 +12,7 @@ import numpy as np
 import pytest
 
 from rehab_gym.envs.rehab_circle_v1 import OBS_FIELDS, RehabCircleV1Env
-
-
-def _decisions_until_the_end(env: RehabCircleV1Env) -> tuple[int, dict]:
-    env.reset(seed=0)
-    action = np.zeros(env.action_space.shape, dtype=np.float32)
-    for n in range(1, 50):
-        _, _, terminated, truncated, info = env.step(action)
-        assert not terminated
-        if truncated:
-            return n, info
-    raise AssertionError("the session did not end")
+from tests.conftest import steps_to_the_end
 
 
 def test_a_session_ends_after_exactly_its_max_episode_steps_even_at_a_tie_of_the_clock() -> None:
@@ -33,7 +23,7 @@ def test_a_session_ends_after_exactly_its_max_episode_steps_even_at_a_tie_of_the
     1e-9 s tolerance stopped after 2 decisions while ``max_decisions`` said 3
     (`_finish_step` 13, `>` for `>=`, now gone with the clock)."""
     env = RehabCircleV1Env(session_s=0.2)
-    n, info = _decisions_until_the_end(env)
+    n, info = steps_to_the_end(env)
     assert (n, env.max_decisions, info["truncation_reason"]) == (2, 2, "session_end")
     clock = env.session.time
     session_s = clock + 1e-9
@@ -44,11 +34,11 @@ def test_a_session_ends_after_exactly_its_max_episode_steps_even_at_a_tie_of_the
     assert session_s - 1e-9 == clock, "no session length lands on the old tolerance's edge"
     tied = RehabCircleV1Env(session_s=session_s)
     assert tied.max_decisions == math.ceil(session_s / 0.1 - 1e-9) == 3
-    n, info = _decisions_until_the_end(tied)
+    n, info = steps_to_the_end(tied)
     assert (n, info["truncation_reason"]) == (3, "session_end")
     for length, decisions in ((0.25, 3), (0.3, 3), (0.1, 1)):
         env = RehabCircleV1Env(session_s=length)
-        assert _decisions_until_the_end(env)[0] == env.max_decisions == decisions
+        assert steps_to_the_end(env)[0] == env.max_decisions == decisions
 
 
 @functools.cache
