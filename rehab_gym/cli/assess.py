@@ -17,6 +17,7 @@ from rehab_gym.cli.common import (
     add_output_arguments,
     check_output_file,
     emit_json,
+    make_parent_folder,
     positive_float,
     seed,
     table,
@@ -48,7 +49,7 @@ def run(args: argparse.Namespace) -> int:
     check_output_file(args.out, "--out", (".npz",))
     patient = get_patient(args.patient)
     rec = run_assessment(patient, seed=args.seed, duration=args.duration, faults=args.faults)
-    args.out.parent.mkdir(parents=True, exist_ok=True)
+    make_parent_folder(args.out)
     rec.save(args.out)
     out = {
         "patient": patient.patient_id,

@@ -24,6 +24,7 @@ from rehab_gym.cli.common import (
     check_output_file,
     check_output_folder,
     emit_json,
+    make_parent_folder,
     positive_float,
     seed,
     warn,
@@ -266,7 +267,7 @@ def run(args: argparse.Namespace) -> int:
 
         from rehab_gym.io_utils import atomic_write_text
 
-        args.out.parent.mkdir(parents=True, exist_ok=True)
+        make_parent_folder(args.out)
         atomic_write_text(args.out, json.dumps(jsonable(result), indent=1, allow_nan=False))
     if args.json:
         emit_json(jsonable(result))

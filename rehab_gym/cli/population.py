@@ -20,6 +20,7 @@ from rehab_gym.cli.common import (
     add_oracle_cache_argument,
     check_output_file,
     emit_json,
+    make_parent_folder,
     table,
 )
 
@@ -73,7 +74,7 @@ def run(args: argparse.Namespace) -> int:
         "simulator": simulator_hash("physics"),
         "command": f"rehab-gym population --patients {args.patients}",
     }
-    args.out.parent.mkdir(parents=True, exist_ok=True)
+    make_parent_folder(args.out)
     atomic_write_text(args.out, json.dumps(result, indent=1))
     if args.json:
         emit_json(result)

@@ -23,6 +23,7 @@ from rehab_gym.cli.common import (
     add_oracle_cache_argument,
     check_output_file,
     emit_json,
+    make_parent_folder,
     seed_list,
     table,
 )
@@ -170,7 +171,7 @@ def run(args: argparse.Namespace) -> int:
                 if v is not None
             },
         )  # fmt: skip
-    args.out.parent.mkdir(parents=True, exist_ok=True)
+    make_parent_folder(args.out)
     atomic_write_text(args.out, json.dumps(result, indent=0))
     if args.json:
         printed = {k: v for k, v in result.items() if k != "model"}

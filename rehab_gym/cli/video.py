@@ -22,6 +22,7 @@ from rehab_gym.cli.common import (
     add_oracle_cache_argument,
     check_output_file,
     emit_json,
+    make_parent_folder,
     positive_float,
     positive_int,
     seed,
@@ -139,7 +140,7 @@ def run(args: argparse.Namespace) -> int:
         n_frames = getattr(env, "unwrapped", env).max_decisions
         if suffix == ".gif":  # encoded from every frame at once, in memory
             _check_gif_fits(n_frames, np.asarray(env.render()).nbytes, args.session)
-        args.out.parent.mkdir(parents=True, exist_ok=True)
+        make_parent_folder(args.out)
         with _FrameSink(args.out, args.fps, n_frames) as sink:
             done, start = False, np.array([True])
             state = None
