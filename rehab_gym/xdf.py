@@ -7,11 +7,13 @@ conversion's details under ``xdf``).
 
 Stream choice. A stream is chosen by name or by type (a name matches first, exactly; a
 type matches case-insensitively). Without a choice, the EMG stream is the numeric stream
-of type ``EMG`` with 8 channels, and the position stream the numeric stream with 3
-channels other than it, or a pose whose x, y, z channels its labels name
-(:func:`position_columns`; ``position_channels`` names them otherwise); when several
-remain, the one whose type is in :data:`POSITION_TYPES` or whose channel labels are x,
-y, z. No EMG stream, a wrong
+of type ``EMG`` with 8 channels, and the position stream the numeric stream other than
+it whose x, y, z channels are known (:func:`position_columns`: by their labels, in any
+order; a 3-channel stream whose labels name no axis in order) or whose type is in
+:data:`POSITION_TYPES` (a pose without labels: ``position_channels`` names its
+channels); a stream of a type in :data:`NOT_POSITION_TYPES` (an armband's accelerometer)
+is chosen only by name. When several remain, the one whose type is in
+:data:`POSITION_TYPES` or whose channel labels are x, y, z. No EMG stream, a wrong
 channel count, an ambiguous choice (the message lists the candidates) and streams that
 do not overlap in time raise :class:`XdfError`, with one line naming the problem.
 
@@ -65,6 +67,7 @@ from rehab_gym.recording import Recording, RecordingError, nonfinite_rows, order
 __all__ = [
     "EMG_TYPE",
     "FRAMES",
+    "NOT_POSITION_TYPES",
     "POSITION_TYPES",
     "POSITION_UNITS",
     "StreamInfo",
@@ -78,6 +81,14 @@ __all__ = [
 EMG_TYPE = "EMG"
 """The XDF stream type of an EMG stream (compared case-insensitively)."""
 POSITION_TYPES = ("position", "mocap", "pose", "position3d")
+#: stream types (lower case) that are not a position whatever their channels (an
+#: armband's or a phone's motion sensors, other biosignals, event markers): never chosen
+#: as the position stream unless named with ``--position-stream``
+NOT_POSITION_TYPES = (
+    "acc", "accel", "accelerometer", "acceleration", "gyr", "gyro", "gyroscope", "imu",
+    "mag", "magnetometer", "orientation", "quaternion", "euler", "emg", "eeg", "exg", "ecg",
+    "eog", "markers",
+)  # fmt: skip
 """Stream types (lower case) that mark a 3-channel stream as positions."""
 POSITION_UNITS: dict[str, float] = {"m": 1.0, "cm": 1e-2, "mm": 1e-3}
 """Position units accepted, with their factor to metres."""
@@ -342,17 +353,16 @@ def _choose_emg(infos: Sequence[StreamInfo], key: str | None) -> StreamInfo:
 
 
 def position_columns(i: StreamInfo) -> tuple[int, int, int] | None:
-    """The channels of stream ``i`` that hold x, y and z, or ``None``: the three of a
-    3-channel stream; of a wider one (a pose: the position and an orientation
-    quaternion), the channels labelled x, y and z (case-insensitive), alone or after a
-    prefix starting ``pos`` (``pos_x``, ``position.x``), a set whose prefix also labels a
-    ``w`` channel being a quaternion's (``qx``, ``qy``, ``qz``, ``qw``). Anything less
-    sure (``acc_x``; a lone ``w`` beside a prefixed set) is for ``--position-channels``."""
-    if i.channel_count == 3:
-        return (0, 1, 2)
+    """The channels of stream ``i`` that hold x, y and z, or ``None``: the channels
+    labelled x, y and z (case-insensitive, in any order), alone or after a prefix starting
+    ``pos`` (``pos_x``, ``position.x``), a set whose prefix also labels a ``w`` channel
+    being a quaternion's (``qx``, ``qy``, ``qz``, ``qw``); of a 3-channel stream whose
+    labels name no axis (none, or ``ch1`` ...), its three channels in order. Anything
+    less sure (``acc_x``; a lone ``w`` beside a prefixed set) is for
+    ``--position-channels``."""
     labels = [x.strip().lower() for x in i.labels]
     if len(labels) != i.channel_count:
-        return None
+        return (0, 1, 2) if i.channel_count == 3 and not any(labels) else None
     found = []
     for prefix in sorted({x[:-1] for x in labels if x and x[-1] in "xyz"}):
         names = [prefix + a for a in "xyz"]
@@ -361,7 +371,11 @@ def position_columns(i: StreamInfo) -> tuple[int, int, int] | None:
         if prefix and (not prefix.startswith("pos") or "w" in labels):
             continue  # acc_x..., or a lone w that may be this set's: not surely a position
         found.append(tuple(labels.index(n) for n in names))
-    return found[0] if len(found) == 1 else None  # type: ignore[return-value]
+    if len(found) == 1:
+        return found[0]  # type: ignore[return-value]
+    if i.channel_count == 3 and not found and not any(x and x[-1] in "xyz" for x in labels):
+        return (0, 1, 2)  # no label names an axis: the channels in order
+    return None
 
 
 def chosen_columns(i: StreamInfo, channels: Sequence[str]) -> tuple[int, int, int]:
@@ -393,7 +407,7 @@ def chosen_columns(i: StreamInfo, channels: Sequence[str]) -> tuple[int, int, in
 
 def _looks_like_position(i: StreamInfo) -> bool:
     labels = tuple(x.lower() for x in i.labels)
-    return i.type.lower() in POSITION_TYPES or labels == ("x", "y", "z")
+    return i.type.lower() in POSITION_TYPES or sorted(labels) == ["x", "y", "z"]
 
 
 def _choose_position(
@@ -406,18 +420,25 @@ def _choose_position(
     if key is not None:
         s = _by_choice(rest, key, "position", "--position-stream")
     else:
+        skipped = [i for i in rest if i.type.strip().lower() in NOT_POSITION_TYPES]
         three = [
             i for i in rest
-            if i.numeric and i.samples >= 2
-            and (i.channel_count == 3 or position_columns(i) is not None
-                 or (channels is not None and i.channel_count > 3))
+            if i.numeric and i.samples >= 2 and i not in skipped
+            and (position_columns(i) is not None or i.type.strip().lower() in POSITION_TYPES
+                 or (channels is not None and i.channel_count >= 3))
         ]  # fmt: skip
         if not three:
-            wide = any(i.numeric and i.channel_count > 3 for i in rest)
+            wide = any(i.numeric and i.channel_count >= 3 for i in rest)
             raise XdfError(
                 f"no position stream (a numeric stream with 3 channels x, y, z, or a pose "
-                f"with channels labelled x, y, z) besides the EMG; streams: {_listing(rest)}; "
-                "choose one with --position-stream NAME"
+                f"with channels labelled x, y, z) besides the EMG; streams: {_listing(rest)}"
+                + (
+                    f" ({', '.join(repr(i.name) for i in skipped)}: of a type that is not a "
+                    "position)"
+                    if skipped
+                    else ""
+                )
+                + "; choose one with --position-stream NAME"
                 + (" and name its x, y, z channels with --position-channels" if wide else "")
             )
         if len(three) > 1:
@@ -602,6 +623,7 @@ def recording_from_xdf(
             "position_channels": [
                 pos.labels[c] if c < len(pos.labels) and pos.labels[c] else str(c + 1) for c in cols
             ],
+            "position_channel_numbers": [c + 1 for c in cols],
             "position_unit": unit,
             "position_unit_from": unit_from,
             "frame": frame,

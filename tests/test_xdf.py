@@ -312,7 +312,12 @@ ERRORS = [
         "EMG stream 'Myo' (type EMG, 4 x float32 at 200 Hz, 400 samples) has 4",
     ),
     ([_emg("Myo A"), _emg("Myo B"), _pos()], (), "ambiguous EMG stream: 2 candidates 'Myo A'"),
-    ([_emg(), _pos("Gyro", "GYR"), _pos("Acc", "ACC")], (), "ambiguous position stream"),
+    ([_emg(), _pos("Left", "Tracker"), _pos("Right", "Tracker")], (), "ambiguous position"),
+    (
+        [_emg(), _pos("Myo IMU", "ACC")],
+        (),
+        "('Myo IMU': of a type that is not a position); choose one with --position-stream",
+    ),
     ([_emg(t0=1000.0), _pos()], (), "do not overlap in time"),
     ([_emg(), _pos(unit="")], (), "declares no usable unit"),
     ([_emg(), _pos()], ("--emg-stream", "Nope"), "no stream named or of type 'Nope'"),
@@ -363,11 +368,49 @@ def test_position_unit_argument_overrides_a_wrong_declaration(tmp_path, capsys) 
 
 
 def test_ambiguous_choice_lists_the_candidates(tmp_path) -> None:
-    path = _file(tmp_path, [_emg(), _pos("Gyro", "GYR"), _pos("Acc", "ACC")])
+    path = _file(tmp_path, [_emg(), _pos("Left", "Tracker"), _pos("Right", "Tracker")])
     with pytest.raises(XdfError) as info:
         recording_from_xdf(path)
-    assert "'Gyro' (type GYR, 3 x double64 at 1000 Hz, 2200 samples)" in str(info.value)
-    assert "'Acc' (type ACC" in str(info.value) and "--position-stream" in str(info.value)
+    assert "'Left' (type Tracker, 3 x double64 at 1000 Hz, 2200 samples)" in str(info.value)
+    assert "'Right' (type Tracker" in str(info.value) and "--position-stream" in str(info.value)
+
+
+def _labelled_session(path: Path, truth: Truth, labels: tuple[str, ...]) -> Path:
+    """``truth`` with its positions (mm) in a 3-channel stream whose channel ``k`` holds
+    the axis ``labels[k]`` names (x, y or z)."""
+    axis = ["xyz".index(lab[-1].lower()) for lab in labels]
+    emg = Stream("Myo", "EMG", "float32", EMG_RATE, truth.emg_time_s, truth.emg_raw,
+                 units=("microvolts",) * 8)  # fmt: skip
+    mm = truth.tip_position_m[:, axis] * 1e3
+    device = Stream("Touch", "Position", "double64", DEVICE_RATE, truth.device_time_s, mm,
+                    labels=labels, units=("mm",) * 3)  # fmt: skip
+    write_xdf(path, [emg, device])
+    return path
+
+
+@pytest.mark.parametrize("labels", [("x", "z", "y"), ("Z", "X", "Y"), ("pos_y", "pos_z", "pos_x")])
+def test_a_3_channel_streams_axes_are_taken_by_their_labels(tmp_path, short, labels, capsys):
+    """The paper's figures list positions as (x, z, y): a stream labelled so is read by
+    its labels, not in channel order (which swapped y and z)."""
+    path = _labelled_session(tmp_path / "xzy.xdf", short, labels)
+    rec = recording_from_xdf(path).recording
+    np.testing.assert_allclose(rec.tip_position_m, short.tip_position_m, atol=1e-12)
+    numbers = [str(labels.index(lab) + 1) for lab in sorted(labels, key=lambda v: v[-1].lower())]
+    out = tmp_path / "xzy.npz"
+    assert main(["convert", str(path), "--out", str(out)]) == 0
+    assert f"x, y, z from channels {', '.join(numbers)} (labelled" in capsys.readouterr().out
+
+
+def test_an_armbands_accelerometer_is_never_taken_for_the_position(tmp_path, short) -> None:
+    """The armband's 3-channel accelerometer (type ACC) beside a pose whose channels are
+    not labelled: the pose is the position stream, and its channels are asked for."""
+    acc = imu(float(short.device_time_s[0]))
+    path = _pose_session(tmp_path / "acc_pose.xdf", short, ("",) * 7, ("mm",) * 7, [acc])
+    with pytest.raises(XdfError, match=r"stream 'Touch' .* has 7 channels .*--position-channels"):
+        recording_from_xdf(path)
+    conv = recording_from_xdf(path, position_channels=["1", "2", "3"])
+    assert conv.position.name == "Touch"
+    np.testing.assert_allclose(conv.recording.tip_position_m, short.tip_position_m, atol=1e-9)
 
 
 def test_not_xdf_and_npz_options(tmp_path, session, capsys) -> None:
@@ -382,7 +425,9 @@ def test_not_xdf_and_npz_options(tmp_path, session, capsys) -> None:
     assert code == 2 and "--frame: for XDF input only" in err
 
 
-def _pose_session(path: Path, truth: Truth, labels: tuple[str, ...], units: tuple[str, ...]):
+def _pose_session(
+    path: Path, truth: Truth, labels: tuple[str, ...], units: tuple[str, ...], before=()
+):
     """``truth`` with its positions (mm) in a 7-channel pose stream: x, y, z where
     ``labels`` puts them (the ROS drivers' PoseStamped as a bridge sends it: the position
     and an orientation quaternion), the quaternion (0, 0, 0, 1) in the other channels."""
@@ -396,7 +441,7 @@ def _pose_session(path: Path, truth: Truth, labels: tuple[str, ...], units: tupl
                  units=("microvolts",) * 8)  # fmt: skip
     device = Stream("Touch", "Pose", "double64", DEVICE_RATE, truth.device_time_s, pose,
                     labels=labels, units=units)  # fmt: skip
-    write_xdf(path, [emg, device])
+    write_xdf(path, [*before, emg, device])
     return path
 
 
@@ -436,7 +481,7 @@ def test_a_pose_without_labels_needs_its_channels_named(tmp_path, short, capsys)
 def _info(labels: tuple[str, ...]):
     from rehab_gym.xdf import StreamInfo
 
-    return StreamInfo(1, "Touch", "Pose", len(labels), "double64", 1000.0, 10, labels, ())
+    return StreamInfo(1, "Touch", "Pose", len(labels) or 3, "double64", 1000.0, 10, labels, ())
 
 
 @pytest.mark.parametrize(
@@ -448,6 +493,12 @@ def _info(labels: tuple[str, ...]):
         (("x", "y", "z", "w", "qx", "qy", "qz"), None),  # whose is the w? ask
         (("qx", "qy", "qz", "w", "x", "y", "z"), None),
         (("acc_x", "acc_y", "acc_z", "temp"), None),  # an IMU is no position
+        (("x", "z", "y"), (0, 2, 1)),  # three channels: by their labels too
+        (("pos_z", "pos_x", "pos_y"), (1, 2, 0)),
+        (("ch1", "ch2", "ch3"), (0, 1, 2)),  # labels that name no axis: in order
+        ((), (0, 1, 2)),  # no labels
+        (("ax", "ay", "az"), None),  # an accelerometer's, by its labels
+        (("x", "y", "w"), None),  # an axis named, but not all three: ask
     ],
 )
 def test_a_pose_gives_its_position_channels_only_when_sure(labels, want) -> None:

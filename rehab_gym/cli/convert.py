@@ -160,9 +160,11 @@ def conversion_rows(conv: XdfConversion) -> list[tuple[str, str]]:
     offsets = xdf["clock_offsets"]
     tr = conv.trimmed
     picked = ""
-    default = [lab or str(c + 1) for c, lab in enumerate(conv.position.labels[:3])]
-    if conv.position.channel_count != 3 or xdf["position_channels"] != default:
-        picked = f"x, y, z from channels {', '.join(xdf['position_channels'])}; "  # a pose
+    numbers = [str(c) for c in xdf["position_channel_numbers"]]
+    if conv.position.channel_count != 3 or numbers != ["1", "2", "3"]:  # a pose, or reordered
+        labels = xdf["position_channels"]
+        named = f" (labelled {', '.join(labels)})" if labels != numbers else ""
+        picked = f"x, y, z from channels {', '.join(numbers)}{named}; "
     rows = [
         ("EMG stream", f"{conv.emg.describe()}, {offsets['emg']} clock offsets"),
         (
