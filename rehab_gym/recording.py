@@ -185,6 +185,23 @@ def _numeric(
     return a
 
 
+#: the sample rates (Hz) a recording's streams may have: from below any EMG armband's or
+#: haptic device's log (the Myo's EMG is 200 Hz, the Touch's servo loop 1 kHz) to above
+#: any research EMG amplifier's; outside them the time stamps are in the wrong unit
+PLAUSIBLE_RATE_HZ = (10.0, 100_000.0)
+
+
+def _unit_hint(rate: float) -> str:
+    """What a rate outside :data:`PLAUSIBLE_RATE_HZ` suggests: times in ms (or us), or
+    a rate or times in another unit ("" inside it)."""
+    lo, hi = PLAUSIBLE_RATE_HZ
+    if rate < lo:
+        return "are the time stamps in milliseconds (or microseconds)? They must be in seconds"
+    if rate > hi:
+        return "is the rate in another unit than Hz, or are the times in minutes or hours?"
+    return ""
+
+
 def _rate(name: str, value: Any) -> float:
     a = np.asarray(value)
     if a.shape != () or a.dtype.kind not in "iuf":
@@ -192,6 +209,12 @@ def _rate(name: str, value: Any) -> float:
     rate = float(a)
     if not np.isfinite(rate) or rate <= 0:
         raise RecordingError(f"{name} must be a positive finite rate (Hz), got {plain(rate)}")
+    lo, hi = PLAUSIBLE_RATE_HZ
+    if not lo <= rate <= hi:
+        raise RecordingError(
+            f"{name} is {rate:g} Hz, outside the {lo:g} Hz .. {hi:g} Hz of any armband or "
+            f"device: {_unit_hint(rate)}"
+        )
     return rate
 
 
@@ -229,9 +252,10 @@ def _check_times(name: str, t: NDArray[np.float64], rate: float, rate_name: str)
         raise RecordingError(f"{name} is {problem}")
     implied = 1.0 / float(np.median(dt))
     if abs(implied / rate - 1.0) > RATE_REL_TOL:
+        hint = _unit_hint(implied)
         raise RecordingError(
             f"{rate_name} is {rate:g} Hz but the median interval of {name} implies "
-            f"{implied:.6g} Hz (tolerance {RATE_REL_TOL:.0%})"
+            f"{implied:.6g} Hz (tolerance {RATE_REL_TOL:.0%})" + (f": {hint}" if hint else "")
         )
 
 

@@ -228,6 +228,22 @@ def test_repeated_time_stamps_say_how_to_give_each_sample_its_own(helix) -> None
     assert "(0.005 s)" in msg
 
 
+@pytest.mark.parametrize(("scale", "unit"), [(1e3, "milliseconds"), (1e6, "microseconds")])
+def test_time_stamps_in_the_wrong_unit_are_named_as_such(scale, unit) -> None:
+    """Times in ms (or us) with the rate of their median interval (0.2 Hz, or 2e-4 Hz):
+    no armband samples so slowly, so the recording is refused naming the unit; with the
+    stream's true rate given, the mismatch names it too."""
+    a = helix_arrays()
+    te, td = a["emg_time_s"] * scale, a["device_time_s"] * scale
+    with pytest.raises(RecordingError, match=f"outside the 10 Hz .. 100000 Hz.*{unit}"):
+        recording(emg_time_s=te, device_time_s=td, emg_rate_hz=1 / np.median(np.diff(te)),
+                  device_rate_hz=1 / np.median(np.diff(td)))  # fmt: skip
+    with pytest.raises(RecordingError, match=f"implies .* Hz .*: are the time stamps in .*{unit}"):
+        recording(emg_time_s=te, device_time_s=td)
+    with pytest.raises(RecordingError, match=r"emg_rate_hz is 200000 Hz, outside .*another unit"):
+        recording(emg_rate_hz=200e3)  # 200 Hz given as mHz
+
+
 def test_a_rate_given_as_an_array_is_shown_plainly(helix) -> None:
     with pytest.raises(RecordingError, match=r"got \[1000\.0\]$"):
         recording(device_rate_hz=np.array([1000.0]))
