@@ -22,7 +22,12 @@ Fit quality is judged by the cross-validated R² over :data:`CV_FOLDS` folds of
 interleaved :data:`CV_BLOCK_S` time blocks: each fold spans the whole trajectory
 (contiguous folds would hold out whole heights of a spiral and test extrapolation), and
 whole blocks keep the filter's correlated neighbours on one side (random rows would leak
-them). :attr:`Characterization.warnings` says, in plain words, when the cross-validated
+them). A held-out row is scored only inside the range the other folds explore
+(:func:`~rehab_gym.effort.interpolated_cv_r2`, our rule): the blocks at a spiral's ends
+would otherwise test the polynomial where the whole fit is never used, and a few such
+rows dominated the score (0.17 for a fit of training R² 0.995); with fewer than
+:data:`CV_MIN_TESTED` of the rows so tested, the fit quality is reported unknown.
+:attr:`Characterization.warnings` says, in plain words, when the cross-validated
 R² is below :data:`POOR_FIT_CV_R2`, the design is ill-conditioned, the critical-point
 search is not proved complete, there is no interior minimum, the minimum lies on the
 explored box's boundary, more than :data:`EXTRAPOLATION_M` from every recorded position,
@@ -89,9 +94,9 @@ from rehab_gym.effort import (
     BoxMinimum,
     CriticalPoint,
     NestedPolynomial,
-    cross_validated_r2,
     find_minimum,
     fit_nested_polynomial,
+    interpolated_cv_r2,
     search_critical_points,
 )
 from rehab_gym.effort.fitting import normalize_degrees
@@ -109,6 +114,9 @@ WARMUP_TS = 5.0
 """Rows dropped at the start, in units of ``ts``: the filter's step response reaches
 ``1 - 6 e^-5`` (96 %) of its final value after ``5 ts``."""
 CV_FOLDS = 5
+CV_MIN_TESTED = 0.5
+"""The least fraction of rows the cross-validation must score (those inside the other
+folds' range); below it the fit quality is unknown."""
 CV_BLOCK_S = 2.0
 """Cross-validation block length (s): long against the filter's memory (``5 ts``, 0.25 s
 at the default), so filter-correlated neighbours rarely straddle training and test."""
@@ -116,7 +124,7 @@ POOR_FIT_CV_R2 = 0.3
 """Below this cross-validated R² the polynomial explains less than 30 % of N_EMG's
 variance out of sample, too little to trust its minimum (our threshold; the paper gives
 none). The simulated default patient's 56 s assessment (``rehab-gym assess --patient
-default``) scores 0.047 and is flagged (training R² 0.534); the slow synthetic helix of
+default``) scores 0.282 and is flagged (training R² 0.534); the slow synthetic helix of
 the tests scores above 0.9."""
 ILL_CONDITIONED = 1e6
 """Condition number of the scaled design above which the fit is called ill-conditioned."""
@@ -437,7 +445,9 @@ class Characterization:
         n_emg_unit: unit of N_EMG (the raw EMG unit; unnormalised kernel).
         training: the training matrix MC used, ``(n, 4)``: x, z, y (m), N_EMG.
         polynomial: the fitted polynomial (its ``fit_report`` holds R², RMS, condition).
-        cv_r2: cross-validated R² (NaN when cross-validation failed).
+        cv_r2: cross-validated R² over the held-out rows inside the other folds' range
+            (NaN when cross-validation failed or scored too few rows).
+        cv_tested_fraction: the fraction of rows the cross-validation scored.
         box_lower: explored box lower corner (m), variable order.
         box_upper: explored box upper corner (m).
         critical_points: every critical point in the box, sorted by value.
@@ -463,6 +473,7 @@ class Characterization:
     training: NDArray[np.float64]
     polynomial: NestedPolynomial
     cv_r2: float
+    cv_tested_fraction: float
     box_lower: NDArray[np.float64]
     box_upper: NDArray[np.float64]
     critical_points: tuple[CriticalPoint, ...]
@@ -487,7 +498,7 @@ def _cv_order(n: int, rate_hz: float) -> NDArray[np.intp]:
 
     The rows are cut into ``CV_FOLDS * m`` consecutive blocks of about
     :data:`CV_BLOCK_S`; block ``b`` goes to fold ``b mod CV_FOLDS``. Sorting by fold
-    makes :func:`~rehab_gym.effort.cross_validated_r2`'s contiguous folds these folds, to
+    makes :func:`~rehab_gym.effort.interpolated_cv_r2`'s contiguous folds these folds, to
     within ``m`` rows at each fold boundary (its chunks are equal to one row).
     """
     m = max(1, round(n / (CV_FOLDS * CV_BLOCK_S * rate_hz)))
@@ -699,9 +710,15 @@ def characterize_matrix(
     notes: list[str] = []
     try:
         order = _cv_order(x.shape[0], rate_hz)
-        cv = cross_validated_r2(x[order], n_emg[order], degree, CV_FOLDS)
+        cv, tested = interpolated_cv_r2(x[order], n_emg[order], degree, CV_FOLDS)
+        if tested < CV_MIN_TESTED:
+            notes.append(
+                f"cross-validation could score only {tested:.0%} of the rows inside the "
+                f"other folds' range (< {CV_MIN_TESTED:.0%}); fit quality unknown"
+            )
+            cv = float("nan")
     except ValueError as err:
-        cv = float("nan")
+        cv, tested = float("nan"), 0.0
         notes.append(f"cross-validation failed ({err}); fit quality unknown")
     lo, hi = x.min(axis=0), x.max(axis=0)
     search = search_critical_points(poly, lo, hi)
@@ -723,6 +740,7 @@ def characterize_matrix(
         training=mc,
         polynomial=poly,
         cv_r2=float(cv),
+        cv_tested_fraction=float(tested),
         box_lower=lo,
         box_upper=hi,
         critical_points=search.points,

@@ -17,6 +17,7 @@ from rehab_gym.effort import (
     RecursiveNestedFit,
     cross_validated_r2,
     fit_nested_polynomial,
+    interpolated_cv_r2,
     load_polynomial,
     polynomial_from_dict,
     polynomial_from_json,
@@ -208,6 +209,39 @@ def test_fit_rejects_wrong_variable_names() -> None:
     x = np.random.default_rng(0).uniform(size=(20, 2))
     with pytest.raises(ValueError, match="need 2 variable names"):
         fit_nested_polynomial(x, x[:, 0], 1, ("x",))
+
+
+def test_interpolated_cv_scores_only_held_out_samples_inside_the_others_range() -> None:
+    """A sweep in x (sorted, as a trajectory records it), contiguous folds: the first
+    and last folds lie outside the others' range and are not scored; the three inside
+    ones are, and their predictions are numpy's own quadratic fits on the other folds.
+    A cubic fitted by a quadratic."""
+    rng = np.random.default_rng(5)
+    x = np.sort(rng.uniform(-1, 1, 200))[:, None]
+    y = 4 * x[:, 0] ** 3 + rng.normal(0, 0.05, 200)
+    r2, tested = interpolated_cv_r2(x, y, 2, folds=5)
+    assert tested == pytest.approx(3 / 5)
+    pred = np.full(200, np.nan)
+    for k in (1, 2, 3):
+        test = np.arange(40 * k, 40 * (k + 1))
+        train = np.setdiff1d(np.arange(200), test)
+        pred[test] = np.polyval(np.polyfit(x[train, 0], y[train], 2), x[test, 0])
+    m = ~np.isnan(pred)
+    manual = 1 - np.sum((y[m] - pred[m]) ** 2) / np.sum((y[m] - y[m].mean()) ** 2)
+    assert r2 == pytest.approx(manual, rel=1e-9)
+    # interleaved samples whose range every training fold spans: all scored, and the
+    # score is the plain cross-validation's
+    xi = np.concatenate([[[-1.0], [1.0], [-1.0], [1.0]], rng.uniform(-1, 1, (196, 1))])
+    xi = xi[[0, 1, *range(4, 102), 2, 3, *range(102, 200)]]  # the ends in both halves
+    yi = 4 * xi[:, 0] ** 3 + rng.normal(0, 0.05, 200)
+    assert interpolated_cv_r2(xi, yi, 2, folds=2) == (
+        pytest.approx(cross_validated_r2(xi, yi, 2, folds=2), rel=1e-12),
+        1.0,
+    )
+    with pytest.raises(ValueError, match="folds"):
+        interpolated_cv_r2(x, y, 2, folds=1)
+    with pytest.raises(ValueError, match="no held-out sample"):
+        interpolated_cv_r2(x[:6], y[:6], 1, folds=2)  # two halves of a sweep
 
 
 def test_cross_validated_r2() -> None:

@@ -153,6 +153,7 @@ def characterization_json(c: Characterization) -> dict[str, Any]:
         "fit": {
             "r2": report.to_dict()["r2"],
             "cv_r2": None if math.isnan(c.cv_r2) else c.cv_r2,
+            "cv_tested_fraction": c.cv_tested_fraction,
             "cv_folds": CV_FOLDS,
             "cv_block_s": CV_BLOCK_S,
             "poor_fit_cv_r2_threshold": POOR_FIT_CV_R2,
@@ -283,7 +284,8 @@ def _human(
         (
             "fit",
             f"R² {report.r2:.3f}, cross-validated R² {c.cv_r2:.3f} "
-            f"({CV_FOLDS} folds of interleaved {CV_BLOCK_S:g} s blocks), "
+            f"({CV_FOLDS} folds of interleaved {CV_BLOCK_S:g} s blocks, "
+            f"{c.cv_tested_fraction:.0%} of the rows inside the other folds' range), "
             f"residual RMS {report.residual_rms:.4g} {c.n_emg_unit}, "
             f"condition number {report.condition_number:.3g}",
         ),

@@ -33,7 +33,11 @@ from rehab_gym.effort.critical_points import (
     search_critical_points,
 )
 from rehab_gym.effort.fit_report import FitReport
-from rehab_gym.effort.fitting import cross_validated_r2, fit_nested_polynomial
+from rehab_gym.effort.fitting import (
+    cross_validated_r2,
+    fit_nested_polynomial,
+    interpolated_cv_r2,
+)
 from rehab_gym.effort.minimum import BoxMinimum, find_minimum
 from rehab_gym.effort.nested_polynomial import NestedPolynomial
 from rehab_gym.effort.rls import RecursiveNestedFit
@@ -63,6 +67,7 @@ __all__ = [
     "find_minimum",
     "fit_nested_polynomial",
     "hessian_uncertainty",
+    "interpolated_cv_r2",
     "leading_principal_minors",
     "list_critical_points",
     "load_polynomial",

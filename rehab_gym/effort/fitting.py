@@ -197,3 +197,45 @@ def cross_validated_r2(
     if np.isnan(r2):
         raise ValueError("y is constant; R² is undefined")
     return r2
+
+
+def interpolated_cv_r2(
+    X: ArrayLike, y: ArrayLike, degree: int | Sequence[int], folds: int = 5
+) -> tuple[float, float]:
+    """Out-of-fold R² over the held-out samples that need no extrapolation, and the
+    fraction of samples so tested (an extension of ours beside :func:`cross_validated_r2`).
+
+    Contiguous folds in sample order, as :func:`cross_validated_r2`'s with ``seed=None``;
+    a held-out sample is predicted, and scored, only where it lies within the range the
+    other folds' samples span in every input. A fit used inside the region its samples
+    explore is so judged there: a fold at an end of the region (a spiral's lowest or
+    highest turn) would otherwise test the polynomial outside the others' region, where
+    it is never used, and a few such samples can dominate the error. The result is
+    ``1 - sum((y - y_oof)^2) / sum((y - mean(y))^2)`` over the tested samples.
+
+    Raises:
+        ValueError: for bad ``folds``, a training fold that cannot be fitted (the message
+            names the fold), no sample inside the others' range, or constant ``y`` there.
+    """
+    x, t = check_samples(X, y)
+    n = x.shape[0]
+    if not isinstance(folds, (int, np.integer)) or not 2 <= folds <= n:
+        raise ValueError(f"folds must be an int in [2, {n}], got {folds!r}")
+    order = np.arange(n)
+    predicted = np.full(n, np.nan)
+    for k, test in enumerate(np.array_split(order, folds)):
+        train = np.setdiff1d(order, test, assume_unique=True)
+        try:
+            poly = fit_nested_polynomial(x[train], t[train], degree)
+        except ValueError as err:
+            raise ValueError(f"fold {k + 1} of {folds}: {err}") from err
+        lo, hi = x[train].min(axis=0), x[train].max(axis=0)
+        inside = test[np.all((x[test] >= lo) & (x[test] <= hi), axis=1)]
+        predicted[inside] = poly(x[inside])
+    tested = ~np.isnan(predicted)
+    if not tested.any():
+        raise ValueError("no held-out sample lies within the other folds' range")
+    r2 = r_squared(t[tested], float(np.sum((t[tested] - predicted[tested]) ** 2)))
+    if np.isnan(r2):
+        raise ValueError("y is constant over the tested samples; R² is undefined")
+    return r2, float(tested.mean())
