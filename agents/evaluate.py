@@ -34,7 +34,9 @@ class EpisodeMetrics:
     episode_return: float
     session_s: float
     failed: bool  # the session ended early: the physics failed
-    truncation_reason: str
+    #: why the session ended (``info["termination_reason"]``: ``"session_end"``, or why
+    #: it failed; "" when a time limit cut it)
+    termination_reason: str
     #: the sensors' faults over the session (``info["faults"]`` summed; None when off)
     faults: dict[str, int] | None = None
 
@@ -98,7 +100,7 @@ def run_episode(
         episode_return=float(np.sum(a["reward"])),
         session_s=float(a["time"][-1]),
         failed=bool(info.get("failed", False)),
-        truncation_reason=str(info.get("truncation_reason", "")),
+        termination_reason=str(info.get("termination_reason", "")),
         faults=faults,
     )
     return metrics, (a if series else {})

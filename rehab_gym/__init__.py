@@ -11,8 +11,8 @@ ENV_ID = "RehabCircle-v0"
 ENV_ID_V1 = "RehabCircle-v1"
 #: decisions in a default session (60 s at 0.1 s). The registrations set no
 #: ``max_episode_steps``: a session ends itself after its own number of decisions, with
-#: ``info["truncation_reason"]`` (a registration limit of 600 cut any longer session at
-#: 60 s, without a reason)
+#: ``terminated`` and ``info["termination_reason"]`` (a registration limit of 600 cut any
+#: longer session at 60 s, without a reason)
 MAX_EPISODE_STEPS = 600
 
 

@@ -264,7 +264,7 @@ def session_effort(env: object, center: ArrayLikeCenter, seed: int) -> tuple[flo
         _, _, terminated, truncated, info = env.step(action)  # type: ignore[attr-defined]
         if info["failed"]:
             raise RuntimeError(
-                f"the oracle's session at {center} failed: {info['truncation_reason']}"
+                f"the oracle's session at {center} failed: {info['termination_reason']}"
             )
         truth += info["effort_truth"]
         n_emg += info["n_emg_mvc"]

@@ -122,15 +122,15 @@ def one_line_error(capsys, code: int, *needles: str) -> str:  # type: ignore[no-
 
 
 def steps_to_the_end(env) -> tuple[int, dict]:  # type: ignore[no-untyped-def]
-    """Reset ``env`` (seed 0) and step it at action 0 until it is truncated: the number
-    of steps and the last info. It must never terminate, and no step before the last
-    may give a ``truncation_reason``."""
+    """Reset ``env`` (seed 0) and step it at action 0 until it terminates: the number
+    of steps and the last info. It must never be truncated (no time limit is given), and
+    no step before the last may give a ``termination_reason``."""
     env.reset(seed=0)
     action = np.zeros(env.action_space.shape, dtype=np.float32)
     for n in range(1, 10_000):
         _, _, terminated, truncated, info = env.step(action)
-        assert not terminated
-        if truncated:
+        assert not truncated
+        if terminated:
             return n, info
-        assert "truncation_reason" not in info
+        assert "termination_reason" not in info
     raise AssertionError("the session did not end")

@@ -147,9 +147,9 @@ def test_the_compiled_environment_is_the_reference_environment() -> None:
         steps = [(obs, 0.0, {})]
         actions = np.random.default_rng(0).uniform(-1, 1, (30, 4)).astype(np.float32)
         for a in actions:
-            obs, reward, _, truncated, info = env.step(a)
+            obs, reward, terminated, _, info = env.step(a)
             steps.append((obs, reward, info))
-        assert truncated
+        assert terminated
         results.append(steps)
     for (o1, r1, i1), (o2, r2, i2) in zip(*results, strict=True):
         np.testing.assert_allclose(o1, o2, rtol=1e-6, atol=1e-6)

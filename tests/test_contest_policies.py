@@ -68,7 +68,8 @@ def play(env, policy) -> np.ndarray:  # type: ignore[no-untyped-def]
     obs, _ = env.reset()
     while True:
         action, _ = policy.predict(obs)
-        obs, _, _, done, info = env.step(action)
+        obs, _, terminated, truncated, info = env.step(action)
+        done = terminated or truncated
         if done:
             return np.asarray(info["center_m"])
 

@@ -143,16 +143,19 @@ def test_each_weight_scales_its_own_independently_measured_term() -> None:
         assert outside[k] == pytest.approx(expected, abs=0.02), k
 
 
-def test_session_ends_by_truncation() -> None:
+def test_session_ends_by_termination() -> None:
+    """The session's end is part of the task (the observation carries its time): a
+    termination, so that no learner bootstraps a value past it; never a truncation."""
     env = RehabCircleEnv(patients="default", session_s=0.5)
     env.reset(seed=0)
     steps = 0
     for _ in range(6):  # bounded: a session that never ends fails, not hangs
-        *_, truncated, _ = env.step(np.zeros(4, np.float32))
+        _, _, terminated, truncated, info = env.step(np.zeros(4, np.float32))
         steps += 1
-        if truncated:
+        assert not truncated
+        if terminated:
             break
-    assert truncated and steps == 5
+    assert terminated and steps == 5 and info["termination_reason"] == "session_end"
 
 
 @pytest.mark.parametrize("bad", [np.array([np.nan, 0, 0, 0]), np.array([0, np.inf, 0, 0])])
@@ -247,13 +250,13 @@ def test_renders_offscreen() -> None:
     env.close()
 
 
-def test_unstable_physics_truncates_with_the_reason() -> None:
+def test_unstable_physics_terminates_with_the_reason() -> None:
     env = RehabCircleEnv(**SHORT)
     env.reset(seed=0)
     env.session.data.qvel[:] = 1e12  # blow the simulation up
     obs, reward, terminated, truncated, info = env.step(np.zeros(4, np.float32))
-    assert truncated and not terminated
-    assert "unstable" in info["truncation_reason"]
+    assert terminated and not truncated
+    assert "unstable" in info["termination_reason"]
     assert np.all(np.isfinite(obs)) and np.isfinite(reward)
 
 

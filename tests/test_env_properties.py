@@ -36,6 +36,6 @@ def test_whole_sessions_stay_finite(actions, seed) -> None:
         assert obs[N_EMG] == pytest.approx(min(info["n_emg_mvc"], OBS_BOUND), rel=1e-6)
         # the reward is the step's terms (not a failure's replacement)
         assert reward == pytest.approx(-sum(getattr(w, k) * v for k, v in terms.items()))
-        assert not terminated and not info.get("failed", False)
-        # the session runs its full length: truncated at the last step only
-        assert truncated == (i == last), info.get("truncation_reason")
+        assert not truncated and not info.get("failed", False)
+        # the session runs its full length: it terminates at the last step only
+        assert terminated == (i == last), info.get("termination_reason")

@@ -32,22 +32,23 @@ def test_registered_without_a_time_limit_the_session_ending_itself() -> None:
 @pytest.mark.parametrize("env_id", ["RehabCircle-v0", "RehabCircle-v1"])
 def test_a_session_longer_than_a_minute_made_by_id_runs_whole(env_id) -> None:
     """``gym.make`` of a 60.3 s session plays its 603 decisions and ends with the
-    session's own reason. A registration limit of 600 decisions cut it at 600 with
-    ``truncated`` True and no ``truncation_reason``, against the documented rule that
-    ``truncated`` is True exactly when there is one."""
+    session's own reason (a termination). A registration limit of 600 decisions cut
+    it at 600, truncated, with no reason."""
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", ".*RehabCircle-v0 is out of date")
         env = gym.make(env_id, patients="default", session_s=60.3)
     n, info = steps_to_the_end(env)
-    assert (n, info["truncation_reason"]) == (603, "session_end")
+    assert (n, info["termination_reason"]) == (603, "session_end")
 
 
 def test_a_time_limit_given_to_make_still_truncates_there() -> None:
     """A user's own ``max_episode_steps`` is gymnasium's ``TimeLimit``, as for any id."""
     env = gym.make("RehabCircle-v1", max_episode_steps=3, **SHORT)
     assert env.spec.max_episode_steps == 3
-    n, info = steps_to_the_end(env)
-    assert n == 3 and "truncation_reason" not in info
+    env.reset(seed=0)
+    ends = [env.step(np.zeros(3, np.float32))[2:] for _ in range(3)]
+    assert [(term, trunc) for term, trunc, _ in ends] == [(False, False)] * 2 + [(False, True)]
+    assert "termination_reason" not in ends[-1][2]
 
 
 def test_both_check_envs_pass_without_warnings() -> None:
@@ -88,16 +89,16 @@ def test_the_radius_is_the_prescription_and_the_target_never_leaves_the_box() ->
         steps += 1
         # extreme and out-of-range actions, switching often: the worst case for the box
         action = rng.choice([-3.0, -1.0, 1.0, 3.0], size=3).astype(np.float32)
-        _, _, _, truncated, info = env.step(action)
+        _, _, terminated, _, info = env.step(action)
         assert info["radius_m"] == 0.05
         assert info["outside_box_fraction"] == 0.0
         c = np.asarray(info["center_m"])
         assert np.all(c >= [-0.02 - 1e-12, -0.06 - 1e-12, -0.02 - 1e-12])
         assert np.all(c <= [0.02 + 1e-12, 0.07 + 1e-12, 0.015 + 1e-12])
-        if truncated:
-            assert info["truncation_reason"] == "session_end"
+        if terminated:
+            assert info["termination_reason"] == "session_end"
             break
-    assert truncated and steps == 40
+    assert terminated and steps == 40
 
 
 def test_the_reward_never_uses_the_ground_truth(monkeypatch) -> None:

@@ -1,5 +1,6 @@
 """Failures never pay: unreachable circles cannot be commanded, a failed step costs at
-least the worst completed step for every step left, and ``truncated`` says so."""
+least the worst completed step for every step left, and ``terminated`` says so (the
+cost already charges the future, so nothing is bootstrapped past it)."""
 
 from __future__ import annotations
 
@@ -62,8 +63,8 @@ def test_a_failure_costs_at_least_the_worst_step_for_every_step_left(monkeypatch
         rewards.append(r)
         if terminated or truncated:
             break
-    assert len(rewards) == 11 and truncated and not terminated
-    assert info["failed"] and "UnstableSimulation" in info["truncation_reason"]
+    assert len(rewards) == 11 and terminated and not truncated
+    assert info["failed"] and "UnstableSimulation" in info["termination_reason"]
     worst = -min(rewards[:10])
     left = 30 - 10  # the failed step and the 19 it cut short
     assert rewards[-1] <= -worst * left
@@ -74,18 +75,18 @@ def test_a_failure_at_the_first_step_costs_at_least_the_floor(monkeypatch) -> No
     env = RehabCircleV1Env(patients="default", session_s=3.0)
     _fail_at(monkeypatch, 1)
     env.reset(seed=0)
-    _, r, _, truncated, info = env.step(np.zeros(3, np.float32))
+    _, r, terminated, _, info = env.step(np.zeros(3, np.float32))
     w = RewardWeights()
     floor = (
         w.n_emg_mvc * FAILURE_TERM_FLOOR["n_emg_mvc"] + w.tracking * FAILURE_TERM_FLOOR["tracking"]
     )
-    assert truncated and info["failed"]
+    assert terminated and info["failed"]
     assert r <= -floor * 30
     assert np.isfinite(r)
 
 
-def test_truncated_whenever_info_has_a_reason(monkeypatch) -> None:
-    """A non-finite reward (here forced) ends the episode: truncated, with the reason."""
+def test_terminated_whenever_info_has_a_reason(monkeypatch) -> None:
+    """A non-finite reward (here forced) ends the episode: terminated, with the reason."""
     import rehab_gym.envs.session_env as session_env
 
     def nan_terms(*args, **kwargs):  # type: ignore[no-untyped-def]
@@ -93,23 +94,23 @@ def test_truncated_whenever_info_has_a_reason(monkeypatch) -> None:
 
     env = RehabCircleV1Env(patients="default", session_s=1.0)
     env.reset(seed=0)
-    _, r, _, truncated, info = env.step(np.zeros(3, np.float32))
-    assert not truncated and "truncation_reason" not in info
+    _, r, terminated, _, info = env.step(np.zeros(3, np.float32))
+    assert not terminated and "termination_reason" not in info
     monkeypatch.setattr(session_env, "reward_terms", nan_terms)
-    _, r, _, truncated, info = env.step(np.zeros(3, np.float32))
-    assert truncated and info["truncation_reason"] == "non-finite reward"
+    _, r, terminated, truncated, info = env.step(np.zeros(3, np.float32))
+    assert terminated and not truncated and info["termination_reason"] == "non-finite reward"
     assert np.isfinite(r) and r < 0
 
 
-def test_a_normal_end_says_session_end_and_only_the_last_step_truncates() -> None:
+def test_a_normal_end_says_session_end_and_only_the_last_step_terminates() -> None:
     env = RehabCircleEnv(patients="default", session_s=1.0)
     env.reset(seed=0)
     flags = []
     for _ in range(10):
-        *_, truncated, info = env.step(np.zeros(4, np.float32))
-        flags.append((truncated, info.get("truncation_reason")))
-    assert flags[:-1] == [(False, None)] * 9
-    assert flags[-1] == (True, "session_end")
+        _, _, terminated, truncated, info = env.step(np.zeros(4, np.float32))
+        flags.append((terminated, truncated, info.get("termination_reason")))
+    assert flags[:-1] == [(False, False, None)] * 9
+    assert flags[-1] == (True, False, "session_end")
 
 
 def test_a_patient_who_cannot_reach_the_commandable_region_is_refused() -> None:

@@ -137,12 +137,12 @@ def test_a_decision_whose_packets_all_vanished_keeps_the_last_readings() -> None
     a = np.zeros(3, np.float32)
     for _ in range(5):
         before, *_ = env.step(a)
-    obs, reward, _, truncated, info = env.step(a)
+    obs, reward, terminated, _, info = env.step(a)
     emg = np.r_[12:20, 29]  # the 8 channels and N_EMG
     assert np.array_equal(obs[emg], before[emg])
     assert np.all(obs[MASK][:8] == 0.0) and obs[MASK][8] == 1.0
     assert info["faults"]["lost_emg_packets"] == 20
-    assert math.isfinite(reward) and not truncated
+    assert math.isfinite(reward) and not terminated
     after, *_ = env.step(a)
     assert np.all(after[MASK] == 1.0) and not np.array_equal(after[emg], obs[emg])
 
@@ -204,7 +204,8 @@ def test_presets_fault_every_kind_and_never_leak_a_nan(report) -> None:
         done = False
         for _ in range(200):  # 200 decisions; bounded, so a session that never ends fails
             a = rng.uniform(-1, 1, 3).astype(np.float32)
-            obs, reward, _, done, info = env.step(a)
+            obs, reward, terminated, truncated, info = env.step(a)
+            done = terminated or truncated
             *_, plain_info = plain.step(a)
             assert np.isfinite(obs).all() and math.isfinite(reward) and not info["failed"]
             assert info["effort_truth"] == plain_info["effort_truth"]
@@ -288,9 +289,9 @@ def test_the_reference_session_with_faults_is_the_compiled_one() -> None:
         env = _plan_env(_every_kind, compiled=compiled)
         steps = []
         for a in np.random.default_rng(0).uniform(-1, 1, (20, 3)).astype(np.float32):
-            obs, reward, _, truncated, info = env.step(a)
+            obs, reward, terminated, _, info = env.step(a)
             steps.append((obs, reward, info["faults"]))
-        assert truncated
+        assert terminated
         runs.append(steps)
     for (o1, r1, f1), (o2, r2, f2) in zip(*runs, strict=True):
         np.testing.assert_allclose(o1, o2, rtol=1e-6, atol=1e-6)

@@ -39,7 +39,7 @@ def _metrics(patient_id: str, name: str, seed: int) -> EpisodeMetrics:
         radius_m=0.05, final_radius_m=0.05, final_center_m=(0.0, 0.003, 0.004),
         time_outside_box_s=0.0, peak_force_n=4.0, saturation_s=0.0,
         episode_return=-100 * e, session_s=60.0, failed=name == "esc",
-        truncation_reason="session_end",
+        termination_reason="session_end",
     )  # fmt: skip
 
 

@@ -272,12 +272,12 @@ def test_a_failure_the_interval_reports_without_raising_ends_the_session(kind, r
     env = RehabCircleV1Env(patients="default", session_s=1.0)
     env.reset(seed=0)
     action = np.zeros(3, np.float32)
-    _, r0, _, truncated, info = env.step(action)
-    assert not truncated and not info["failed"]
+    _, r0, terminated, _, info = env.step(action)
+    assert not terminated and not info["failed"]
     _quiet_failure(env, kind)
     _, r, terminated, truncated, info = env.step(action)
-    assert truncated and not terminated and info["failed"]
-    assert info["truncation_reason"] == reason
+    assert terminated and not truncated and info["failed"]
+    assert info["termination_reason"] == reason
     assert r <= 9 * r0  # charged for itself and the 8 steps it cut short
     env.close()
 
@@ -299,10 +299,11 @@ def test_one_warning_is_enough_and_it_is_named() -> None:
         return summary
 
     env.session.run_interval = one_badctrl
-    *_, truncated, info = env.step(np.zeros(3, np.float32))
-    assert truncated
+    _, _, terminated, _, info = env.step(np.zeros(3, np.float32))
+    assert terminated
     assert (
-        info["truncation_reason"] == "MuJoCo warning mjWARN_BADCTRL: the simulation became unstable"
+        info["termination_reason"]
+        == "MuJoCo warning mjWARN_BADCTRL: the simulation became unstable"
     )
     env.close()
 
@@ -315,12 +316,12 @@ def test_a_failure_in_the_last_interval_keeps_its_reason() -> None:
     env.reset(seed=0)
     action = np.zeros(3, np.float32)
     for _ in range(9):
-        *_, truncated, info = env.step(action)
-        assert not truncated
+        _, _, terminated, _, info = env.step(action)
+        assert not terminated
     _quiet_failure(env, "non_finite")
-    *_, truncated, info = env.step(action)
+    _, _, terminated, _, info = env.step(action)
     assert info["session_time_s"] == pytest.approx(1.0)
-    assert truncated and info["truncation_reason"] == "physics diverged (non-finite state)"
+    assert terminated and info["termination_reason"] == "physics diverged (non-finite state)"
     env.close()
 
 
@@ -370,8 +371,8 @@ def test_a_failure_is_charged_the_worst_step_for_each_step_it_cut_short(monkeypa
     worst = -min(rewards)
     assert worst > floor  # the costly step is the one charged
     _quiet_failure(env, "non_finite")
-    _, r, _, truncated, info = env.step(action)
-    assert truncated and info["failed"]
+    _, r, terminated, _, info = env.step(action)
+    assert terminated and info["failed"]
     assert r == pytest.approx(-worst * 8, rel=1e-12)  # decisions 3..10
     env.close()
 
@@ -387,8 +388,8 @@ def test_after_a_failed_interval_the_observed_velocity_is_the_devices() -> None:
         env.step(np.array([0.5, 0.2, -0.3], np.float32))
 
     _raise_in_every_interval(env)
-    obs, _, _, truncated, info = env.step(np.zeros(3, np.float32))
-    assert truncated and info["failed"]
+    obs, _, terminated, _, info = env.step(np.zeros(3, np.float32))
+    assert terminated and info["failed"]
     velocity = env.session.device.tip_velocity
     assert np.abs(velocity).max() > 0.05  # moving: zeros would be wrong
     np.testing.assert_allclose(obs[3:6], velocity, rtol=1e-6)

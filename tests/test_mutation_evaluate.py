@@ -67,7 +67,7 @@ class _Recorder:
 
 
 def test_the_metrics_are_the_scripts_means_sums_and_maxima() -> None:
-    env, policy = _ScriptedEnv(last={"truncation_reason": "session_end"}), _Recorder()
+    env, policy = _ScriptedEnv(last={"termination_reason": "session_end"}), _Recorder()
     m, series = run_episode(env, policy, seed=11, name="scripted", series=True)
     assert env.seeds == [11]
     assert (m.policy, m.patient, m.seed) == ("scripted", "p-7", 11)
@@ -84,7 +84,7 @@ def test_the_metrics_are_the_scripts_means_sums_and_maxima() -> None:
     assert m.saturation_s == pytest.approx(1.5 * DT, rel=1e-12)
     assert m.episode_return == pytest.approx(-4.0, rel=1e-12)
     assert m.session_s == pytest.approx(3 * DT)
-    assert m.failed is False and m.truncation_reason == "session_end" and m.faults is None
+    assert m.failed is False and m.termination_reason == "session_end" and m.faults is None
     assert isinstance(m.tracking_rmse_xyz_mm, tuple) and isinstance(m.final_center_m, tuple)
     # the series: one row per decision, in order
     np.testing.assert_array_equal(series["effort_truth"], [0.02, 0.04, 0.03])
@@ -124,13 +124,13 @@ def test_faults_are_summed_over_the_session_and_a_failure_is_kept() -> None:
         {},
         {"faults": {"packets_lost": 3, "dropouts": np.int64(4)}},
     ]
-    env = _ScriptedEnv(extra=extra, last={"failed": True, "truncation_reason": "physics"})
+    env = _ScriptedEnv(extra=extra, last={"failed": True, "termination_reason": "physics"})
     m, _ = run_episode(env, _Recorder(), 0)
     assert m.faults == {"packets_lost": 5, "stuck": 1, "dropouts": 4}
     assert all(type(v) is int for v in m.faults.values())
-    assert m.failed is True and m.truncation_reason == "physics"
+    assert m.failed is True and m.termination_reason == "physics"
     m, _ = run_episode(_ScriptedEnv(), _Recorder(), 0)
-    assert m.truncation_reason == "" and m.failed is False
+    assert m.termination_reason == "" and m.failed is False
     m, _ = run_episode(_ScriptedEnv(extra=[{"faults": {}}, {}, {}]), _Recorder(), 0)
     assert m.faults == {}  # faults on, none drawn: an empty count, not None
 

@@ -24,7 +24,7 @@ def test_a_session_ends_after_exactly_its_max_episode_steps_even_at_a_tie_of_the
     (`_finish_step` 13, `>` for `>=`, now gone with the clock)."""
     env = RehabCircleV1Env(session_s=0.2)
     n, info = steps_to_the_end(env)
-    assert (n, env.max_decisions, info["truncation_reason"]) == (2, 2, "session_end")
+    assert (n, env.max_decisions, info["termination_reason"]) == (2, 2, "session_end")
     clock = env.session.time
     session_s = clock + 1e-9
     for _ in range(1000):  # land exactly on the old tolerance's edge
@@ -35,7 +35,7 @@ def test_a_session_ends_after_exactly_its_max_episode_steps_even_at_a_tie_of_the
     tied = RehabCircleV1Env(session_s=session_s)
     assert tied.max_decisions == math.ceil(session_s / 0.1 - 1e-9) == 3
     n, info = steps_to_the_end(tied)
-    assert (n, info["truncation_reason"]) == (3, "session_end")
+    assert (n, info["termination_reason"]) == (3, "session_end")
     for length, decisions in ((0.25, 3), (0.3, 3), (0.1, 1)):
         env = RehabCircleV1Env(session_s=length)
         assert steps_to_the_end(env)[0] == env.max_decisions == decisions
@@ -70,11 +70,11 @@ def test_a_long_session_ends_on_its_count_of_decisions_whatever_the_clock_says()
     action = np.zeros(env.action_space.shape, dtype=np.float32)
     ends = []
     for _ in range(5):  # bounded: the session has 3 decisions
-        *_, truncated, info = env.step(action)
-        ends.append(truncated)
-        if truncated:
+        _, _, terminated, _, info = env.step(action)
+        ends.append(terminated)
+        if terminated:
             break
-    assert ends == [False, False, True] and info["truncation_reason"] == "session_end"
+    assert ends == [False, False, True] and info["termination_reason"] == "session_end"
 
 
 def test_a_failure_is_charged_the_decisions_left_by_count_whatever_the_clock_says(
@@ -97,7 +97,7 @@ def test_a_failure_is_charged_the_decisions_left_by_count_whatever_the_clock_say
     on_time, info = last_failed(0.0)
     assert info["failed"]
     lagging, info = last_failed(_clock_lag_of_a_600_s_session())
-    assert info["failed"] and "UnstableSimulation" in info["truncation_reason"]
+    assert info["failed"] and "UnstableSimulation" in info["termination_reason"]
     assert lagging == pytest.approx(on_time, rel=1e-6)
 
 

@@ -368,7 +368,7 @@ def test_a_failed_session_is_an_error_naming_the_centre_and_the_reason(monkeypat
 
     def failing(action):  # type: ignore[no-untyped-def]
         calls["n"] += 1
-        info = {"failed": calls["n"] == 2, "truncation_reason": "physics diverged"}
+        info = {"failed": calls["n"] == 2, "termination_reason": "physics diverged"}
         return None, 0.0, False, False, {**info, "effort_truth": 1.0, "n_emg_mvc": 1.0}
 
     monkeypatch.setattr(env, "step", failing)

@@ -507,7 +507,8 @@ def test_on_the_real_env_it_probes_then_holds_one_of_its_two_centres() -> None:
     while not done:
         action, _ = policy.predict(obs)
         assert env.action_space.contains(action)
-        obs, _, _, done, info = env.step(action)
+        obs, _, terminated, truncated, info = env.step(action)
+        done = terminated or truncated
     ep = policy.last_episode
     assert len(ep.dwells) == 2 and ep.phase == "hold"
     assert np.allclose(info["center_m"], min(ep.dwells, key=lambda d: d.n_emg).center)

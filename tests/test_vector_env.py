@@ -89,7 +89,7 @@ def _compare_with_sync(env_id: str, mode: str, kw: dict) -> None:
             assert np.array_equal(x, y)
             assert x.dtype == y.dtype
         _same_infos(r1[4], r2[4])
-        ends += int(r1[3].sum())
+        ends += int(r1[2].sum())  # sessions end by terminating
     assert ends >= 6  # every environment's episode ended at least twice
     batched.close()
     sync.close()
@@ -356,9 +356,9 @@ def test_a_first_call_that_fails_before_posting_still_hands_over_the_shares(
     monkeypatch.setattr(handover, "post_and_run", refuse)
     venv = RehabCircleVectorEnv(2, env_class=RehabCircleV1Env, threads=2, **KW)
     venv.reset(seed=0)
-    _, _, _, truncated, info = _step_within(venv, np.zeros((2, 3), np.float32))
-    assert list(truncated) == [True, False]
-    assert info["truncation_reason"][0] == "simulation failed: TypeError: no matching definition"
+    _, _, terminated, _, info = _step_within(venv, np.zeros((2, 3), np.float32))
+    assert list(terminated) == [True, False]
+    assert info["termination_reason"][0] == "simulation failed: TypeError: no matching definition"
     assert venv.envs[1].session.time == pytest.approx(0.1)
     venv.close()
 
@@ -544,8 +544,8 @@ def test_disabled_autoreset_resets_only_the_masked_environments() -> None:
     venv.reset(seed=0)
     a = np.zeros((2, 3), np.float32)
     venv.step(a)
-    _, _, _, truncated, _ = venv.step(a)
-    assert truncated.all()
+    _, _, terminated, _, _ = venv.step(a)
+    assert terminated.all()
     with pytest.raises(RuntimeError, match="reset_mask"):
         venv.step(a)
     time_before = venv.envs[1].session.time
@@ -579,7 +579,7 @@ def test_a_bad_action_for_one_environment_moves_none_of_them() -> None:
 def test_a_diverging_session_on_a_thread_ends_alone_and_is_charged() -> None:
     """Physics made to diverge in one environment (huge servo gains) while the others run
     on other threads: MuJoCo's warning is caught in compiled code, that environment
-    truncates with its reason and a failure cost, the others go on, and it resets."""
+    terminates with its reason and a failure cost, the others go on, and it resets."""
     venv = RehabCircleVectorEnv(3, env_class=RehabCircleV1Env, threads=2,
                                 patients="default", session_s=2.0)  # fmt: skip
     venv.reset(seed=0)
@@ -589,8 +589,8 @@ def test_a_diverging_session_on_a_thread_ends_alone_and_is_charged() -> None:
     model.actuator_gainprm[:, 0] *= 1e6
     model.actuator_biasprm[:, 1] *= 1e6
     obs, reward, terminated, truncated, info = venv.step(a)
-    assert list(truncated) == [False, True, False] and not terminated.any()
-    assert "unstable" in info["truncation_reason"][1] and list(info["_truncation_reason"]) == [
+    assert list(terminated) == [False, True, False] and not truncated.any()
+    assert "unstable" in info["termination_reason"][1] and list(info["_termination_reason"]) == [
         False, True, False,
     ]  # fmt: skip
     assert reward[1] < 19 * min(ok)  # at least the worst step for each of the 19 cut short
@@ -623,17 +623,17 @@ def test_an_error_of_one_compiled_interval_ends_that_session_alone_as_a_single_e
     a = np.zeros((3, 3), np.float32)
     venv.step(a)
     failing.append(venv.envs[1].session._buffers(venv.envs[1].ticks_per_decision).initial)
-    _, reward, _, truncated, info = venv.step(a)
-    assert list(truncated) == [False, True, False]
-    assert info["truncation_reason"][1] == reason and list(info["failed"]) == [False, True, False]
+    _, reward, terminated, _, info = venv.step(a)
+    assert list(terminated) == [False, True, False]
+    assert info["termination_reason"][1] == reason and list(info["failed"]) == [False, True, False]
     assert venv.envs[0].session.time == venv.envs[2].session.time == pytest.approx(0.2)
     single = gym.make("RehabCircle-v1", **KW)
     single.reset(seed=1)  # the batch's second environment
     single.step(a[0])
     env = single.unwrapped
     failing[0] = env.session._buffers(env.ticks_per_decision).initial
-    _, r, _, cut, one = single.step(a[0])
-    assert cut and one["truncation_reason"] == reason and r == reward[1]
+    _, r, ended, _, one = single.step(a[0])
+    assert ended and one["termination_reason"] == reason and r == reward[1]
     venv.close()
 
 

@@ -99,16 +99,16 @@ class RehabCircleEnv(TherapySessionEnv):
     with the tip on its first point.
 
     ## Episode End
-    * Termination: never (a session has no failure state).
-    * Truncation: after ``ceil(session_s / decision_s - 1e-9)`` decisions, counted (the
+    * Termination: after ``ceil(session_s / decision_s - 1e-9)`` decisions, counted (the
       last may run past ``session_s`` when ``decision_s`` does not divide it;
-      ``info["truncation_reason"] == "session_end"``; 600 decisions by default; the
+      ``info["termination_reason"] == "session_end"``; 600 decisions by default; the
       registration sets no ``max_episode_steps``, so any ``session_s`` runs whole), or
-      at once if the physics fails
-      (``info["truncation_reason"]`` says why, ``info["failed"]`` is True; observations
-      stay finite). ``truncated`` is True exactly when ``info`` has a
-      ``truncation_reason``, unless a ``max_episode_steps`` given to ``gym.make`` or
-      ``make_vec`` cuts the episode (gymnasium's ``TimeLimit``, which gives no reason).
+      at once if the physics fails (``info["termination_reason"]`` says why,
+      ``info["failed"]`` is True; observations stay finite). ``terminated`` is True
+      exactly when ``info`` has a ``termination_reason``. The session's end is part of
+      the task (the observation carries its time), so nothing is left to bootstrap.
+    * Truncation: only by a ``max_episode_steps`` given to ``gym.make`` or
+      ``make_vec`` (gymnasium's ``TimeLimit``, which gives no reason).
 
     ## Arguments
     | argument | default | description |
@@ -129,6 +129,10 @@ class RehabCircleEnv(TherapySessionEnv):
     | ``faults`` | ``None`` | sensor faults: ``None``/``"off"``, ``"mild"``, ``"moderate"``, ``"severe"`` or a ``SensorFaults`` (``rehab_gym.faults``); on, a validity mask of 9 entries goes before the observation's last three (``env.obs_fields`` names them) |
 
     ## Version History
+    * v0 (this release): a session's end and a failure are terminations
+      (``terminated=True``, ``info["termination_reason"]``), no longer truncations
+      (``info["truncation_reason"]``), whose value SB3 bootstrapped; the sessions, the
+      rewards and the observations are unchanged.
     * v0 (0.2): bug fixes: every commandable circle is in reach (the radius cap above);
       a failure costs at least the worst completed step per step left, and sets
       ``truncated``; ``info["truncation_reason"] = "session_end"`` at a normal end;

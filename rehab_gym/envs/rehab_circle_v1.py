@@ -89,16 +89,16 @@ class RehabCircleV1Env(TherapySessionEnv):
     first point.
 
     ## Episode End
-    * Termination: never (a session has no failure state).
-    * Truncation: after ``ceil(session_s / decision_s - 1e-9)`` decisions, counted (the
+    * Termination: after ``ceil(session_s / decision_s - 1e-9)`` decisions, counted (the
       last may run past ``session_s`` when ``decision_s`` does not divide it;
-      ``info["truncation_reason"] == "session_end"``; 600 decisions by default; the
+      ``info["termination_reason"] == "session_end"``; 600 decisions by default; the
       registration sets no ``max_episode_steps``, so any ``session_s`` runs whole), or
-      at once if the physics fails
-      (``info["truncation_reason"]`` says why, ``info["failed"]`` is True; observations
-      stay finite). ``truncated`` is True exactly when ``info`` has a
-      ``truncation_reason``, unless a ``max_episode_steps`` given to ``gym.make`` or
-      ``make_vec`` cuts the episode (gymnasium's ``TimeLimit``, which gives no reason).
+      at once if the physics fails (``info["termination_reason"]`` says why,
+      ``info["failed"]`` is True; observations stay finite). ``terminated`` is True
+      exactly when ``info`` has a ``termination_reason``. The session's end is part of
+      the task (the observation carries its time), so nothing is left to bootstrap.
+    * Truncation: only by a ``max_episode_steps`` given to ``gym.make`` or
+      ``make_vec`` (gymnasium's ``TimeLimit``, which gives no reason).
 
     ## Arguments
     | argument | default | description |
@@ -116,6 +116,10 @@ class RehabCircleV1Env(TherapySessionEnv):
     | ``faults`` | ``None`` | sensor faults: ``None``/``"off"``, ``"mild"``, ``"moderate"``, ``"severe"`` or a ``SensorFaults`` (``rehab_gym.faults``); on, a validity mask of 9 entries goes before the observation's last three (``env.obs_fields`` names them) |
 
     ## Version History
+    * v1 (this release): a session's end and a failure are terminations
+      (``terminated=True``, ``info["termination_reason"]``), no longer truncations
+      (``info["truncation_reason"]``), whose value SB3 bootstrapped; the sessions, the
+      rewards and the observations are unchanged.
     * v1: the radius is the prescription and the action the centre only (mapped onto
       the centres whose whole circle lies in Table 4's box); the reward has no range or
       box terms (neither can be violated). Same session, patients and observation as

@@ -9,10 +9,17 @@ documents them in its class docstring.
 Failures never pay. Every commandable circle is in reach by construction (the action
 maps keep it within :data:`~rehab_gym.task.action_map.REACH_MARGIN_M` of Table 4's box,
 and a patient who cannot reach that region is refused at reset). A failure that remains
-(the physics diverging) ends the episode with ``truncated=True``, the reason in
-``info["truncation_reason"]``, ``info["failed"] = True`` and a reward of
+(the physics diverging) ends the episode with ``terminated=True``, the reason in
+``info["termination_reason"]``, ``info["failed"] = True`` and a reward of
 :func:`~rehab_gym.task.reward.failure_cost`: no less than the worst completed step's
 cost for every step cut short.
+
+Both ends of a session are terminations, not truncations: the session's length is part
+of the task (the observation carries the session's time), and nothing follows its last
+decision, so there is no future return to estimate; a failure's cost already charges
+every step it cut short. (Earlier releases made both truncations, so that SB3 added an
+estimated value of the last observation to the last reward, and to a failure's cost.)
+``truncated`` is gymnasium's ``TimeLimit``'s alone, when a ``max_episode_steps`` is given.
 """
 
 from __future__ import annotations
@@ -54,7 +61,7 @@ OBS_BOUND = 10.0
 #: (the patient's delayed and planned times), where a moving circle extrapolates by
 #: at most (0.02 m/s + 0.01 m/s) x 0.07 s, about 2 mm
 REACH_SLACK_M = 0.005
-#: ``info["truncation_reason"]`` of a session that ran its full length
+#: ``info["termination_reason"]`` of a session that ran its full length
 SESSION_END = "session_end"
 #: the patient's control and EMG tick (s)
 TICK_S = 0.005
@@ -150,7 +157,7 @@ def run_job(job: IntervalJob) -> tuple[int, bool, int, int] | Exception:
 
 
 def _failed(exc: Exception) -> str:
-    """Why an interval failed, for ``info["truncation_reason"]``."""
+    """Why an interval failed, for ``info["termination_reason"]``."""
     return f"simulation failed: {type(exc).__name__}: {exc}"
 
 
@@ -483,10 +490,10 @@ class TherapySessionEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         obs, reward, info = self._score(summary, reason)
         # the session ends after its whole number of decisions, counted, not read off the
         # accumulated physics time, so it ends exactly after ``max_decisions``
-        if "truncation_reason" not in info and self._n_decisions >= self.max_decisions:
-            info["truncation_reason"] = SESSION_END
-        truncated = "truncation_reason" in info
-        return obs, reward, False, truncated, info
+        if "termination_reason" not in info and self._n_decisions >= self.max_decisions:
+            info["termination_reason"] = SESSION_END
+        terminated = "termination_reason" in info
+        return obs, reward, terminated, False, info
 
     def _score(self, summary: IntervalSummary, reason: str | None):  # type: ignore[no-untyped-def]
         assert self.command is not None and self.session is not None
@@ -558,7 +565,7 @@ class TherapySessionEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         if fault_counts is not None:
             info["faults"] = fault_counts
         if reason is not None:
-            info["truncation_reason"] = reason
+            info["termination_reason"] = reason
         return obs, float(reward), info
 
     def _observation(self) -> NDArray[np.float32]:

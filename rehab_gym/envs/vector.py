@@ -589,7 +589,7 @@ class NumericInfo(gym.vector.VectorWrapper):  # type: ignore[misc]
       become arrays of shape ``(num_envs, length)``, NaN in the rows the mask leaves out;
     * dictionaries (``reward_terms``, with faults ``faults``) are flattened to
       ``{key}_{entry}`` keys (``reward_terms_n_emg_mvc``), each with its own mask;
-    * anything else (text: ``patient``, ``truncation_reason``) is left out;
+    * anything else (text: ``patient``, ``termination_reason``) is left out;
     * ``final_obs`` stays as it is and ``final_info`` (``autoreset_mode`` ``SameStep``)
       is made numeric the same way, kept whole under its own key.
 
