@@ -176,3 +176,32 @@ def test_action_shape_and_finiteness_are_checked() -> None:
         env.step(np.zeros(4, np.float32))
     with pytest.raises(ValueError, match="finite"):
         env.step(np.array([np.nan, 0, 0], np.float32))
+
+
+@pytest.mark.parametrize("batched", [False, True])
+def test_sb3_bootstraps_past_a_users_time_limit_only(batched) -> None:
+    """SB3 adds an estimated future value where ``info["TimeLimit.truncated"]`` is True.
+    The session's own end (its length is part of the task) and a failure must not get
+    one; a ``max_episode_steps`` the user gives, shorter than the session, must. Read off
+    SB3's own ``DummyVecEnv`` of ``gym.make`` environments and off the batch's adapter."""
+    from stable_baselines3.common.env_util import make_vec_env
+
+    from rehab_gym.agents.vec_env import BatchedVecEnv
+
+    def flag_at_the_end(limit: int | None) -> tuple[int, bool]:
+        kw = {"patients": "default", "session_s": 0.5}
+        if batched:
+            venv = BatchedVecEnv.make(RehabCircleV1Env, 1, max_episode_steps=limit, **kw)
+        else:
+            extra = {} if limit is None else {"max_episode_steps": limit}
+            venv = make_vec_env("RehabCircle-v1", n_envs=1, env_kwargs={**kw, **extra})
+        venv.reset()
+        for n in range(1, 20):
+            _, _, dones, infos = venv.step(np.zeros((1, 3), np.float32))
+            if dones[0]:
+                venv.close()
+                return n, infos[0]["TimeLimit.truncated"]
+        raise AssertionError("the session did not end")
+
+    assert flag_at_the_end(None) == (5, False)  # the session's end: nothing to bootstrap
+    assert flag_at_the_end(3) == (3, True)  # the user's time limit: a truncation
