@@ -44,10 +44,11 @@ shifts the weight of the samples before it by less than ``ts / 2`` (the kernel p
 is never interpolated or filled in across a gap. A row is kept only where the device
 stream covers its time
 (:meth:`~rehab_gym.recording.Recording.emg_position_coverage`); device gaps cost rows
-but never restart the filter. :func:`characterize` refuses a recording only when fewer
-rows are left than the polynomial has coefficients, and says how many were left and
-where the others went (:class:`DataUse`); it warns when gaps cost more than
-:data:`GAP_LOSS_WARN` of the EMG samples.
+but never restart the filter. For its gaps, :func:`characterize` refuses a recording
+only when fewer rows are left than the polynomial has coefficients, and says how many
+were left and where the others went (:class:`DataUse`); it warns when gaps cost more
+than :data:`GAP_LOSS_WARN` of the EMG samples. (It also refuses a recording that does
+not explore a fitted dimension, :data:`MIN_SPREAD_M`, and one whose N_EMG is constant.)
 
 Saturated channels (our rule). A channel that reads one value at its rail for
 :data:`SATURATED_RUN_S` or longer (10 samples at 200 Hz; a rail: a magnitude at least
