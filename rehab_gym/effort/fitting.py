@@ -155,6 +155,35 @@ def fit_nested_polynomial(
     return NestedPolynomial(coefficients, variables, fit_report=report)
 
 
+def _out_of_fold(
+    x: NDArray[np.float64],
+    t: NDArray[np.float64],
+    degree: int | Sequence[int],
+    folds: int,
+    order: NDArray[np.intp],
+    *,
+    within_range: bool,
+) -> NDArray[np.float64]:
+    """Each sample's prediction by the fit on the other folds (contiguous chunks of
+    ``order``); with ``within_range``, only the samples inside the range the other
+    folds span in every input, NaN elsewhere."""
+    n = x.shape[0]
+    if not isinstance(folds, (int, np.integer)) or not 2 <= folds <= n:
+        raise ValueError(f"folds must be an int in [2, {n}], got {folds!r}")
+    predicted = np.full(n, np.nan)
+    for k, test in enumerate(np.array_split(order, folds)):
+        train = np.setdiff1d(order, test, assume_unique=True)
+        try:
+            poly = fit_nested_polynomial(x[train], t[train], degree)
+        except ValueError as err:
+            raise ValueError(f"fold {k + 1} of {folds}: {err}") from err
+        if within_range:
+            lo, hi = x[train].min(axis=0), x[train].max(axis=0)
+            test = test[np.all((x[test] >= lo) & (x[test] <= hi), axis=1)]
+        predicted[test] = poly(x[test])
+    return predicted
+
+
 def cross_validated_r2(
     X: ArrayLike,
     y: ArrayLike,
@@ -182,17 +211,8 @@ def cross_validated_r2(
     """
     x, t = check_samples(X, y)
     n = x.shape[0]
-    if not isinstance(folds, (int, np.integer)) or not 2 <= folds <= n:
-        raise ValueError(f"folds must be an int in [2, {n}], got {folds!r}")
     order = np.arange(n) if seed is None else np.random.default_rng(seed).permutation(n)
-    predicted = np.empty(n)
-    for k, test in enumerate(np.array_split(order, folds)):
-        train = np.setdiff1d(order, test, assume_unique=True)
-        try:
-            poly = fit_nested_polynomial(x[train], t[train], degree)
-        except ValueError as err:
-            raise ValueError(f"fold {k + 1} of {folds}: {err}") from err
-        predicted[test] = poly(x[test])
+    predicted = _out_of_fold(x, t, degree, folds, order, within_range=False)
     r2 = r_squared(t, float(np.sum((t - predicted) ** 2)))
     if np.isnan(r2):
         raise ValueError("y is constant; R² is undefined")
@@ -218,20 +238,7 @@ def interpolated_cv_r2(
             names the fold), no sample inside the others' range, or constant ``y`` there.
     """
     x, t = check_samples(X, y)
-    n = x.shape[0]
-    if not isinstance(folds, (int, np.integer)) or not 2 <= folds <= n:
-        raise ValueError(f"folds must be an int in [2, {n}], got {folds!r}")
-    order = np.arange(n)
-    predicted = np.full(n, np.nan)
-    for k, test in enumerate(np.array_split(order, folds)):
-        train = np.setdiff1d(order, test, assume_unique=True)
-        try:
-            poly = fit_nested_polynomial(x[train], t[train], degree)
-        except ValueError as err:
-            raise ValueError(f"fold {k + 1} of {folds}: {err}") from err
-        lo, hi = x[train].min(axis=0), x[train].max(axis=0)
-        inside = test[np.all((x[test] >= lo) & (x[test] <= hi), axis=1)]
-        predicted[inside] = poly(x[inside])
+    predicted = _out_of_fold(x, t, degree, folds, np.arange(x.shape[0]), within_range=True)
     tested = ~np.isnan(predicted)
     if not tested.any():
         raise ValueError("no held-out sample lies within the other folds' range")
