@@ -195,17 +195,21 @@ def test_threads_do_not_change_the_sessions() -> None:
         _same_infos(i, j)
 
 
-_POST_AND_RUN = handover.post_and_run  # the original (a test may record more than one batch)
+_RUN_IN_TURN = handover.run_in_turn  # the original (a test may record more than one batch)
 
 
 def _record_threads(
-    venv: RehabCircleVectorEnv, monkeypatch, delay_s: float = 0.0, fail: dict | None = None
+    venv: RehabCircleVectorEnv,
+    monkeypatch,
+    delay_s: dict | None = None,
+    fail: dict | None = None,
 ) -> dict:
     """Make each environment's compiled call note, once it has run, the thread that ran
-    it (after ``delay_s`` of sleep first); ``fail`` maps an environment to the exception
-    its call raises instead. The calls are ``run_job`` of an interval's job, and the
-    calling thread's first, which posts the workers' shares
-    (:func:`rehab_gym.compiled.handover.post_and_run`, which takes the job's arguments)."""
+    it; ``delay_s`` maps an environment to seconds its call sleeps first (out of its
+    thread's turn at Python, as a long interval is), ``fail`` to the exception its call
+    raises then, instead of running. The calls are ``run_job`` of an interval's job on
+    one thread, and :func:`rehab_gym.compiled.handover.run_in_turn` (which takes the
+    job's arguments) on the batch's threads."""
     import threading
     import time
 
@@ -216,13 +220,18 @@ def _record_threads(
         for i, env in enumerate(venv.envs)
     }
     ran: dict[int, int] = {}
-    inner_job, inner_post = session_env.run_job, _POST_AND_RUN  # the originals
+    inner_job = session_env.run_job
 
-    def noted(args, call):  # type: ignore[no-untyped-def]
+    def noted(args, call, turn=None, slot=0):  # type: ignore[no-untyped-def]
         i = owner[id(args[1])]  # run_interval's ``initial``
+        if delay_s and i in delay_s:
+            if turn is not None:
+                turn[slot] = 0
+            time.sleep(delay_s[i])
+            if turn is not None:
+                turn[slot] = 1
         if fail and i in fail:
             raise fail[i]
-        time.sleep(delay_s)
         out = call()
         ran[i] = threading.get_ident()
         return out
@@ -230,59 +239,85 @@ def _record_threads(
     def run_job(job):  # type: ignore[no-untyped-def]
         return noted(job.args, lambda: inner_job(job))
 
-    def post_and_run(flags, value, *args):  # type: ignore[no-untyped-def]
-        return noted(args, lambda: inner_post(flags, value, *args))
+    def run_in_turn(turn, slot, turns, *args):  # type: ignore[no-untyped-def]
+        return noted(args, lambda: _RUN_IN_TURN(turn, slot, turns, *args), turn, slot)
 
     monkeypatch.setattr(vector, "run_job", run_job)
-    monkeypatch.setattr(vector.handover, "post_and_run", post_and_run)
+    monkeypatch.setattr(vector.handover, "run_in_turn", run_in_turn)
     return ran
 
 
-def test_the_calling_thread_runs_the_first_share_and_one_worker_the_rest(monkeypatch) -> None:
-    """4 environments on 2 threads: 0 and 1 on the thread that steps, 2 and 3 together on
-    a worker; 1 thread: all on the calling thread; 5 on 3 threads: shares of 1, 2, 2, the
-    first on the calling thread."""
+def test_each_environment_runs_on_one_of_the_batchs_threads(monkeypatch) -> None:
+    """4 environments on 2 threads, 5 on 3: every environment's interval runs once, on
+    the calling thread or one of the workers, and every thread of the batch takes part;
+    1 thread: all on the calling thread."""
     import threading
 
-    for n, threads, shares in ((4, 2, [0, 0, 1, 1]), (4, 1, [0] * 4), (5, 3, [0, 1, 1, 2, 2])):
+    for n, threads in ((4, 2), (5, 3), (4, 1)):
         venv = RehabCircleVectorEnv(n, env_class=RehabCircleV1Env, threads=threads, **KW)
         venv.reset(seed=0)
-        ran = _record_threads(venv, monkeypatch)
+        ran = _record_threads(venv, monkeypatch, delay_s={i: 0.05 for i in range(n)})
         venv.step(np.zeros((n, 3), np.float32))
-        here = threading.get_ident()
-        assert [ran[i] != here for i in range(n)] == [s > 0 for s in shares]
-        for i in range(n):  # a share on one thread (a worker may take two shares in turn)
-            assert all(ran[j] == ran[i] for j in range(n) if shares[j] == shares[i])
+        workers = {t.ident for t in venv._workers.threads} if threads > 1 else set()
+        assert sorted(ran) == list(range(n))
+        assert set(ran.values()) == {threading.get_ident()} | workers
+        assert [e.session.time for e in venv.envs] == pytest.approx([0.1] * n)
         venv.close()
 
 
-def test_an_error_in_the_calling_threads_share_waits_for_the_others(monkeypatch) -> None:
-    """No environment is left mid-interval: when the calling thread's share raises, the
-    step still waits for the worker's share before the error reaches the caller."""
+def test_a_thread_held_by_a_long_interval_leaves_the_rest_to_the_others(monkeypatch) -> None:
+    """The step's environments form one queue: while one thread runs a long interval
+    (environment 0's, 0.5 s), the other thread takes every other environment (fixed
+    shares of two and two would leave one to the held thread), and the sessions are
+    those of one thread."""
+    actions = np.zeros((4, 3), np.float32)
+    venv = RehabCircleVectorEnv(4, env_class=RehabCircleV1Env, threads=2, **KW)
+    venv.reset(seed=0)
+    ran = _record_threads(venv, monkeypatch, delay_s={0: 0.5})
+    got = venv.step_each(actions)
+    venv.close()
+    assert ran[1] == ran[2] == ran[3] != ran[0]
+    monkeypatch.undo()
+    _same_steps(got, _on_one_thread(4, lambda v: v.step_each(actions)))
+
+
+@pytest.mark.parametrize("failing", [0, 1])
+def test_an_error_on_any_thread_reaches_the_caller_after_every_thread(monkeypatch, failing) -> None:
+    """No environment is left mid-interval: when one environment's compiled call raises
+    (a ``BaseException``, which ``run_job`` passes on), the step still waits for the
+    other environment's interval, on the other thread, before the error reaches the
+    caller."""
     venv = RehabCircleVectorEnv(2, env_class=RehabCircleV1Env, threads=2, **KW)
     venv.reset(seed=0)
-    ran = _record_threads(venv, monkeypatch, delay_s=0.3, fail={0: KeyboardInterrupt()})
-    with pytest.raises(KeyboardInterrupt):
+    other = 1 - failing
+    ran = _record_threads(
+        venv,
+        monkeypatch,
+        delay_s={failing: 0.05, other: 0.3},
+        fail={failing: _Interrupt("it failed")},
+    )
+    with pytest.raises(_Interrupt, match="it failed"):
         venv.step(np.zeros((2, 3), np.float32))
-    assert 1 in ran  # the worker's environment had finished its interval
+    assert other in ran  # the other environment had finished its interval
+    venv.close()
+
+
+def test_after_an_error_no_environment_is_begun(monkeypatch) -> None:
+    """4 environments on 2 threads, environment 0's call failing after 0.05 s and 1's
+    taking 0.3 s: the error stops the queue, so 2 and 3 are not begun (their sessions
+    have not moved) and the error reaches the caller."""
+    venv = RehabCircleVectorEnv(4, env_class=RehabCircleV1Env, threads=2, **KW)
+    venv.reset(seed=0)
+    _record_threads(venv, monkeypatch, delay_s={0: 0.05, 1: 0.3}, fail={0: KeyboardInterrupt()})
+    with pytest.raises(KeyboardInterrupt):
+        venv.step(np.zeros((4, 3), np.float32))
+    assert [e.session.time for e in venv.envs] == pytest.approx([0.0, 0.1, 0.0, 0.0])
     venv.close()
 
 
 class _Interrupt(BaseException):
     """What reaches the caller from a compiled call: ``run_job`` returns an ``Exception``
     for the environment to end its session on, but passes anything else on."""
-
-
-def test_an_error_in_a_workers_share_reaches_the_caller_after_every_share(monkeypatch) -> None:
-    venv = RehabCircleVectorEnv(2, env_class=RehabCircleV1Env, threads=2, **KW)
-    venv.reset(seed=0)
-    ran = _record_threads(
-        venv, monkeypatch, delay_s=0.3, fail={1: _Interrupt("the worker's share failed")}
-    )
-    with pytest.raises(_Interrupt, match="worker's share"):
-        venv.step(np.zeros((2, 3), np.float32))
-    assert 0 in ran  # the calling thread's environment had finished its interval
-    venv.close()
 
 
 def _step_within(venv: RehabCircleVectorEnv, actions: np.ndarray, timeout_s: float = 30.0):
@@ -343,19 +378,22 @@ def test_a_worker_woken_for_a_step_is_marked_awake_again(monkeypatch) -> None:
     venv.close()  # the spinning worker sees the stop and ends
 
 
-def test_a_first_call_that_fails_before_posting_still_hands_over_the_shares(
-    monkeypatch,
-) -> None:
-    """The calling thread's first compiled call posts the workers' shares; if it raises
-    before it could (as a call with arguments numba cannot type would), the shares are
-    posted anyway: the step returns, that session fails alone, the others go on."""
+def test_a_compiled_call_numba_refuses_fails_that_session_alone(monkeypatch) -> None:
+    """A call numba refuses before it runs (as one with arguments it cannot type would)
+    ends that session with the error, on whichever thread ran it; the step returns and
+    the other session goes on."""
+    inner = handover.run_in_turn
 
-    def refuse(flags, value, *args):  # type: ignore[no-untyped-def]
-        raise TypeError("no matching definition")
-
-    monkeypatch.setattr(handover, "post_and_run", refuse)
     venv = RehabCircleVectorEnv(2, env_class=RehabCircleV1Env, threads=2, **KW)
     venv.reset(seed=0)
+    refused = id(venv.envs[0].session._buffers(venv.envs[0].ticks_per_decision).initial)
+
+    def refuse(turn, slot, turns, *args):  # type: ignore[no-untyped-def]
+        if id(args[1]) == refused:  # run_interval's ``initial``
+            raise TypeError("no matching definition")
+        return inner(turn, slot, turns, *args)
+
+    monkeypatch.setattr(handover, "run_in_turn", refuse)
     _, _, terminated, _, info = _step_within(venv, np.zeros((2, 3), np.float32))
     assert list(terminated) == [True, False]
     assert info["termination_reason"][0] == "simulation failed: TypeError: no matching definition"
@@ -385,18 +423,26 @@ def test_closing_or_dropping_a_batch_stops_its_threads() -> None:
 
 def _slow_job(venv: RehabCircleVectorEnv, monkeypatch, slow: int, wait) -> None:  # type: ignore[no-untyped-def]
     """Make environment ``slow``'s compiled call run ``wait()`` first (on the thread that
-    runs it); the other calls are unchanged."""
+    runs it, out of its turn at Python); the other calls are unchanged."""
     from rehab_gym.envs import session_env, vector
 
     target = id(venv.envs[slow].session._buffers(venv.envs[slow].ticks_per_decision).initial)
-    inner = session_env.run_job
+    inner_job, inner_turn = session_env.run_job, _RUN_IN_TURN
 
     def run_job(job):  # type: ignore[no-untyped-def]
         if id(job.args[1]) == target:  # run_interval's ``initial``
             wait()
-        return inner(job)
+        return inner_job(job)
+
+    def run_in_turn(turn, slot, turns, *args):  # type: ignore[no-untyped-def]
+        if id(args[1]) == target:
+            turn[slot] = 0
+            wait()
+            turn[slot] = 1
+        return inner_turn(turn, slot, turns, *args)
 
     monkeypatch.setattr(vector, "run_job", run_job)
+    monkeypatch.setattr(vector.handover, "run_in_turn", run_in_turn)
 
 
 def _on_one_thread(n: int, step):  # type: ignore[no-untyped-def]
@@ -448,31 +494,39 @@ def test_a_step_waits_for_every_worker_not_only_the_first(monkeypatch) -> None:
 
 
 def test_the_calling_thread_says_it_sleeps_so_a_worker_wakes_it(monkeypatch) -> None:
-    """A worker's share that outlasts the calling thread's spinning finds the calling
+    """A worker's interval that outlasts the calling thread's spinning finds the calling
     thread marked asleep (the worker then wakes it, rather than the calling thread
-    polling); once the step has returned the mark is gone."""
+    polling); once the step has returned the mark is gone. (The calling thread's own
+    call lasts 0.2 s, so that the worker takes the other environment.)"""
     import time
 
     venv = RehabCircleVectorEnv(2, env_class=RehabCircleV1Env, threads=2, **KW)
     venv.reset(seed=0)
     seen: list[bool] = []
 
-    def until_the_caller_sleeps() -> None:
-        deadline = time.monotonic() + 10.0
-        while not venv._workers.caller_asleep and time.monotonic() < deadline:
-            time.sleep(0.005)
-        seen.append(venv._workers.caller_asleep)
+    def until_the_caller_sleeps(turn, slot, turns, *args):  # type: ignore[no-untyped-def]
+        turn[slot] = 0
+        if slot == 0:
+            time.sleep(0.2)
+        else:  # a worker's call
+            deadline = time.monotonic() + 10.0
+            while not venv._workers.caller_asleep and time.monotonic() < deadline:
+                time.sleep(0.005)
+            seen.append(venv._workers.caller_asleep)
+        turn[slot] = 1
+        return _RUN_IN_TURN(turn, slot, turns, *args)
 
-    _slow_job(venv, monkeypatch, 1, until_the_caller_sleeps)
+    monkeypatch.setattr(handover, "run_in_turn", until_the_caller_sleeps)
     _step_within(venv, np.zeros((2, 3), np.float32))
     assert seen == [True]
     assert venv._workers.caller_asleep is False
     venv.close()
 
 
-def test_fewer_intervals_than_threads_leave_the_last_worker_idle() -> None:
-    """Two of three environments stepped on three threads: two shares, the second worker
-    given none; the two steps are those of one thread."""
+def test_fewer_environments_than_threads_leave_a_worker_idle() -> None:
+    """Two of three environments stepped on three threads: the batch has its two
+    workers, one of which finds nothing left to take; the two steps are those of one
+    thread."""
     actions = np.zeros((2, 3), np.float32)
     venv = RehabCircleVectorEnv(3, env_class=RehabCircleV1Env, threads=3, **KW)
     venv.reset(seed=0)
@@ -608,7 +662,7 @@ def test_an_error_of_one_compiled_interval_ends_that_session_alone_as_a_single_e
     reason the same environment made with ``gym.make`` gives, and the others go on."""
     from rehab_gym.compiled import session_loop
 
-    inner = session_loop.run_interval
+    inner, inner_turn = session_loop.run_interval, handover.run_in_turn
     failing: list = []  # the ``initial`` array of the interval whose call raises
 
     def raise_for_one(*args):  # type: ignore[no-untyped-def]
@@ -616,7 +670,14 @@ def test_an_error_of_one_compiled_interval_ends_that_session_alone_as_a_single_e
             raise ZeroDivisionError("division by zero")
         return inner(*args)
 
-    monkeypatch.setattr(session_loop, "run_interval", raise_for_one)
+    def raise_for_one_in_turn(turn, slot, turns, *args):  # type: ignore[no-untyped-def]
+        if failing and args[1] is failing[0]:
+            turn[slot] = 0  # as the call would, before it raised
+            raise ZeroDivisionError("division by zero")
+        return inner_turn(turn, slot, turns, *args)
+
+    monkeypatch.setattr(session_loop, "run_interval", raise_for_one)  # one environment's
+    monkeypatch.setattr(handover, "run_in_turn", raise_for_one_in_turn)  # the batch's
     reason = "simulation failed: ZeroDivisionError: division by zero"
     venv = RehabCircleVectorEnv(3, env_class=RehabCircleV1Env, threads=2, **KW)
     venv.reset(seed=0)

@@ -32,6 +32,7 @@ TorchRL's ``GymWrapper`` through :class:`NumericInfo`, which leaves a vector env
 
 from __future__ import annotations
 
+import itertools
 import os
 import sys
 import threading
@@ -213,52 +214,21 @@ class RehabCircleVectorEnv(gym.vector.VectorEnv):  # type: ignore[misc]
         envs = [self.envs[i] for i in idx]
         for env, a in zip(envs, actions, strict=True):
             env._check_action(a)  # raises before anything has changed
-        paths = [env._begin_step(a) for env, a in zip(envs, actions, strict=True)]
-        ran = self._run_intervals(envs, paths)
+        items = list(zip(envs, actions, strict=True))
+        if min(self.threads, len(items)) <= 1:
+            results = [_whole_step(env, a) for env, a in items]
+        else:
+            if self._workers is None:
+                self._workers = _Workers(self.threads - 1)
+                weakref.finalize(self, self._workers.stop)  # a batch nobody closed
+            results = self._workers.run(items)
         out = []
-        for i, env, (summary, reason) in zip(idx, envs, ran, strict=True):
-            obs, reward, terminated, truncated, info = env._finish_step(summary, reason)
+        for i, (obs, reward, terminated, truncated, info) in zip(idx, results, strict=True):
             self._elapsed[i] += 1
             if self.max_episode_steps is not None and self._elapsed[i] >= self.max_episode_steps:
                 truncated = True
             out.append((obs, reward, terminated, truncated, info))
         return out
-
-    def _run_intervals(self, envs: list[TherapySessionEnv], paths: list[Any]) -> list[Any]:
-        """Every environment's interval along its path, in order (each one's
-        ``_simulate``, in its three parts). The calling thread does every part that runs
-        Python, first and last (each environment's :meth:`~TherapySessionEnv._start_interval`,
-        then its :meth:`~TherapySessionEnv._end_interval`); in between, the compiled calls,
-        which hold no GIL once numba has read their arguments, run in :attr:`threads`
-        contiguous shares, the first on the calling thread and each other on a worker
-        (:class:`_Workers`). A worker so runs hardly any Python and seldom waits for the
-        GIL while the calling thread runs its share. (Finishing the calling thread's share while the
-        workers still run gave the same rate as this, in an interleaved A/B: README,
-        *Performance*.)"""
-        started = [env._start_interval(path) for env, path in zip(envs, paths, strict=True)]
-        which = [k for k, (job, _) in enumerate(started) if job is not None]
-        jobs = [started[k][0] for k in which]
-        ran = self._run_jobs(jobs)
-        out = [result for _, result in started]
-        for k, job, result in zip(which, jobs, ran, strict=True):
-            out[k] = envs[k]._end_interval(job, result)
-        return out
-
-    def _run_jobs(self, jobs: list[Any]) -> list[Any]:
-        """:func:`~rehab_gym.envs.session_env.run_job` of each of ``jobs``, in order, in
-        :attr:`threads` contiguous shares (the first on the calling thread, each other on
-        a worker of :class:`_Workers`)."""
-        shares = min(self.threads, len(jobs))
-        if shares <= 1:
-            return _run_all(jobs)
-        ends = [len(jobs) * (k + 1) // shares for k in range(shares)]
-        starts = [0, *ends[:-1]]
-        if self._workers is None:
-            self._workers = _Workers(self.threads - 1)
-            weakref.finalize(self, self._workers.stop)  # a batch nobody closed
-        return self._workers.run(
-            jobs[: ends[0]], [jobs[a:b] for a, b in zip(starts[1:], ends[1:], strict=True)]
-        )
 
     # -- gymnasium's vector API -------------------------------------------------------
     def reset(
@@ -435,29 +405,65 @@ class RehabCircleVectorEnv(gym.vector.VectorEnv):  # type: ignore[misc]
         return state
 
 
-#: how many turns (about 0.5 µs each here) a waiting thread spins before it sleeps: a few
-#: milliseconds, longer than a policy's forward pass between two steps, shorter than
-#: anything a user would notice on a core that is otherwise idle
+#: how many turns (about 0.5 µs each here) a waiting thread spins before it sleeps (or,
+#: waiting for its turn at Python, before it waits at the GIL): a few milliseconds, longer
+#: than a policy's forward pass between two steps, shorter than anything a user would
+#: notice on a core that is otherwise idle
 SPIN_TURNS = 10_000
 
 
-class _Workers:
-    """``n`` worker threads, each running its share of a step's compiled calls.
+def _whole_step(
+    env: TherapySessionEnv,
+    action: NDArray[np.floating],
+    turn: NDArray[np.int64] | None = None,
+    slot: int = 0,
+) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
+    """``env.step(action)`` in its parts (the action checked already): with ``turn``,
+    the compiled interval runs as thread ``slot`` of a batch's threads, which takes its
+    turn at Python again before it returns (:func:`rehab_gym.compiled.handover.run_in_turn`)."""
+    path = env._begin_step(action)
+    job, result = env._start_interval(path)
+    if job is not None:
+        ran = run_job(job) if turn is None else _run_in_turn(job, turn, slot)
+        result = env._end_interval(job, ran)
+    return env._finish_step(*result)
 
-    A worker waits for its share spinning without the GIL
-    (:func:`~rehab_gym.compiled.handover.wait_change`, yielding the core at every turn)
-    and sleeps on a condition once it has spun :data:`SPIN_TURNS` turns in vain; the
-    thread that steps waits for the workers' results the same way. ``go[k]`` and
-    ``done[k]`` hold the number of the step worker ``k`` was last given and last
-    finished (``-1`` in ``go``: stop). The threads hold no reference to the batch:
+
+def _run_in_turn(job: Any, turn: NDArray[np.int64], slot: int) -> Any:
+    """:func:`~rehab_gym.envs.session_env.run_job` of ``job`` by thread ``slot``, out of
+    its turn at Python while it runs."""
+    try:
+        return handover.run_in_turn(turn, slot, SPIN_TURNS, *job.args)
+    except Exception as exc:  # as run_job returns it
+        turn[slot] = 1  # back in Python (a call numba refused never left it)
+        return exc
+
+
+class _Workers:
+    """``n`` worker threads that, with the thread that steps, run a step's environments.
+
+    The step's environments form one queue. Each thread takes the next one, runs its
+    whole step (:func:`_whole_step`: its Python, its compiled interval, its Python
+    again) and takes the next, until none is left, so a thread whose core is slower
+    takes fewer. A thread takes its turn at Python only while no other is in it
+    (:mod:`rehab_gym.compiled.handover`): while one runs an environment's Python, the
+    others run their compiled intervals, and none sleeps at the GIL.
+
+    Between steps a worker spins without the GIL for :data:`SPIN_TURNS` turns, then
+    sleeps on a condition; the thread that steps waits for the workers the same way.
+    ``go[k]`` and ``done[k]`` hold the number of the step worker ``k`` was last given and
+    last finished (``-1`` in ``go``: stop). The threads hold no reference to the batch:
     its ``close`` stops them, and so does its collection when nobody closed it."""
 
     def __init__(self, n: int) -> None:
+        self.turn = np.zeros(n + 1, np.int64)  # slot 0: the thread that steps
         self.go = np.zeros(n, np.int64)
         self.done = np.zeros(n, np.int64)
         self.step = 0
-        self.shares: list[list[Any]] = [[] for _ in range(n)]
-        self.results: list[list[Any] | BaseException] = [[] for _ in range(n)]
+        self.items: list[tuple[TherapySessionEnv, NDArray[np.floating]]] = []
+        self.results: list[Any] = []
+        self.tickets = itertools.count()
+        self.error: BaseException | None = None
         self.cond = threading.Condition()
         self.asleep = [False] * n
         self.caller_asleep = False
@@ -468,51 +474,45 @@ class _Workers:
         for thread in self.threads:
             thread.start()
 
-    def run(self, own: list[Any], shares: list[list[Any]]) -> list[Any]:
-        """``run_job`` of each of ``own`` on the calling thread and of each of
-        ``shares[k]`` on worker ``k``: every result, in order. No share is left
-        running when this returns or raises; a worker's ``BaseException`` is raised
-        here once every share is done."""
+    def run(self, items: list[tuple[TherapySessionEnv, NDArray[np.floating]]]) -> list[Any]:
+        """The step of each environment of ``items`` with its action, in order (each
+        one's five returns). No environment is left mid-step when this returns or
+        raises; the first error of any thread is raised here once every thread is done,
+        and no environment is begun after it."""
         self.step += 1
         step = self.step
-        for k in range(len(self.threads)):
-            self.shares[k] = shares[k] if k < len(shares) else []
-        posted = False
-        if any(self.asleep):  # wake the sleepers now: they need the GIL, then the core
-            self._post(step)
-            posted = True
-        ran: list[Any] = []
-        try:
-            for job in own:
-                if posted:
-                    ran.append(run_job(job))
-                    continue
-                # the first call posts the shares once it has let go of the GIL, so
-                # the workers find it free
-                try:
-                    ran.append(handover.post_and_run(self.go, step, *job.args))
-                except Exception as exc:  # as run_job returns it
-                    ran.append(exc)
-                finally:
-                    posted = True
-                    if self.go[0] != step:  # the call failed before it posted
-                        self._post(step)
-                    else:
-                        self._wake_sleepers()  # one may have fallen asleep just before
-        finally:
-            if not posted:
-                self._post(step)
-            self._wait(step)
-        for k in range(len(shares)):
-            result, self.results[k] = self.results[k], []
-            if isinstance(result, BaseException):
-                raise result
-            ran.extend(result)
-        return ran
-
-    def _post(self, step: int) -> None:
+        self.items, self.results = items, [None] * len(items)
+        self.tickets, self.error = itertools.count(), None
+        self.turn[0] = 1  # this thread is in Python
         self.go[:] = step
         self._wake_sleepers()
+        try:
+            self.take(0)
+        except BaseException as exc:
+            self.fail(exc)
+        finally:
+            self._wait(step)
+        results, error = self.results, self.error
+        self.items, self.results, self.error = [], [], None
+        if error is not None:
+            raise error
+        return results
+
+    def take(self, slot: int) -> None:
+        """Thread ``slot``'s part of the step: the next environment of the queue, until
+        none is left (or a thread failed). ``next`` of one shared ``itertools.count``
+        hands each environment to one thread alone, even if two meet at the GIL."""
+        items, results = self.items, self.results
+        for i in self.tickets:
+            if i >= len(items) or self.error is not None:
+                return
+            env, action = items[i]
+            results[i] = _whole_step(env, action, self.turn, slot)
+
+    def fail(self, exc: BaseException) -> None:
+        """Note the step's first error (the rest stop taking environments)."""
+        if self.error is None:
+            self.error = exc
 
     def _wake_sleepers(self) -> None:
         if any(self.asleep):
@@ -520,25 +520,29 @@ class _Workers:
                 self.cond.notify_all()
 
     def _wait(self, step: int) -> None:
-        """Until every worker has finished ``step``."""
-        for k, thread in enumerate(self.threads):
-            if handover.wait_change(self.done, k, step - 1, SPIN_TURNS):
-                continue
-            with self.cond:
-                self.caller_asleep = True
-                try:
+        """Until every worker has finished ``step``: spinning out of Python, then, after
+        :data:`SPIN_TURNS` turns, asleep on the condition (a worker then wakes it)."""
+        if handover.await_workers(self.turn, self.done, step, SPIN_TURNS):
+            return
+        with self.cond:
+            self.caller_asleep = True
+            self.turn[0] = 0  # asleep: out of Python
+            try:
+                for k, thread in enumerate(self.threads):
                     while self.done[k] != step:
                         if not thread.is_alive():  # it cannot be: _serve catches all
                             raise RuntimeError(f"the batch's worker {thread.name} stopped")
                         self.cond.wait(0.1)
-                finally:
-                    self.caller_asleep = False
+            finally:
+                self.turn[0] = 1
+                self.caller_asleep = False
 
     def stop(self) -> None:
-        """Stop the threads (after their current share). At the interpreter's exit it
+        """Stop the threads (after their current step). At the interpreter's exit it
         does not wait for them: daemon threads may then never end."""
         with self.cond:
             self.go[:] = -1
+            self.turn[0] = 0  # the workers' turn at Python, to see the stop, is theirs
             self.cond.notify_all()
         if sys.is_finalizing():
             return
@@ -548,33 +552,32 @@ class _Workers:
 
 
 def _serve(workers: _Workers, k: int) -> None:
-    """Worker ``k``'s loop: wait for a step, run its share, note it done."""
-    seen = 0
+    """Worker ``k``'s loop (slot ``k + 1`` of the turns): wait for a step and the turn at
+    Python, take its part of the step (:meth:`_Workers.take`), note it done."""
+    seen = finished = 0
     while True:
-        if not handover.wait_change(workers.go, k, seen, SPIN_TURNS):
+        if not handover.serve(workers.turn, workers.go, workers.done, k, finished, seen,
+                              SPIN_TURNS):  # fmt: skip
             with workers.cond:
                 workers.asleep[k] = True
                 while workers.go[k] == seen:
                     workers.cond.wait()
                 workers.asleep[k] = False
+            handover.take_turn(workers.turn, k + 1, SPIN_TURNS)
         step = int(workers.go[k])
         if step < 0:
+            workers.turn[k + 1] = 0
             return
         seen = step
         try:
-            workers.results[k] = _run_all(workers.shares[k])
-        except BaseException as exc:  # raised on the calling thread, after every share
-            workers.results[k] = exc
-        workers.shares[k] = []
-        workers.done[k] = step
-        if workers.caller_asleep:
+            workers.take(k + 1)
+        except BaseException as exc:  # raised on the stepping thread, after every thread
+            workers.fail(exc)
+        finished = step
+        if workers.caller_asleep:  # (else it is set out of Python, by serve)
             with workers.cond:
+                workers.done[k] = step
                 workers.cond.notify_all()
-
-
-def _run_all(jobs: list[Any]) -> list[Any]:
-    """:func:`~rehab_gym.envs.session_env.run_job` of each of ``jobs``, one after the other."""
-    return [run_job(job) for job in jobs]
 
 
 class NumericInfo(gym.vector.VectorWrapper):  # type: ignore[misc]
