@@ -225,6 +225,32 @@ def _two_rollouts(session_s: float) -> tuple[Callable[[], None], Callable[[], No
 #: the batch sizes :func:`batched` measures
 BATCH_SIZES = (1, 2, 4, 8)
 
+#: at most this many of the cores available are timed one by one (:func:`_core_speeds`)
+MAX_CORES_TIMED = 8
+
+
+def _core_speeds(run: Callable[[], None]) -> list[float] | None:
+    """``run()``'s speed (1 / wall time) with the calling thread on each core available
+    in turn (at most :data:`MAX_CORES_TIMED`), its affinity restored after; ``None``
+    where a thread's cores cannot be chosen (not Linux) or there is one core. The cores
+    of a shared virtual machine need not be equally fast, and two threads can do no
+    more than the sum of their two cores' speeds."""
+    import os
+
+    if not hasattr(os, "sched_setaffinity"):
+        return None
+    mask = os.sched_getaffinity(0)
+    if len(mask) < 2:
+        return None
+    speeds = []
+    try:
+        for core in sorted(mask)[:MAX_CORES_TIMED]:
+            os.sched_setaffinity(0, {core})
+            speeds.append(1.0 / _timed(run, 1)[0])
+    finally:
+        os.sched_setaffinity(0, mask)
+    return speeds
+
 
 def batched(session_s: float, repeats: int) -> dict[str, Any]:
     """The batched vector env (:mod:`rehab_gym.envs.vector`) at :data:`BATCH_SIZES`
@@ -236,7 +262,10 @@ def batched(session_s: float, repeats: int) -> dict[str, Any]:
     (one environment's / the cores), 1 when 8 sessions use every core fully.
     ``physics_two_threads_speedup`` is what the machine gives bare physics on two
     threads (:func:`_two_rollouts`), measured in the same repetitions: the ceiling
-    ``batched_speedup_2`` is to be read against."""
+    ``batched_speedup_2`` is to be read against. ``slowest_core_speed`` is the same bare
+    physics on one thread pinned to each core in turn, the slowest core's speed over the
+    fastest's (``None`` where cores cannot be chosen): two threads give at most 1 plus
+    it (:func:`_core_speeds`)."""
     from rehab_gym.envs.rehab_circle_v0 import RehabCircleEnv
     from rehab_gym.envs.vector import RehabCircleVectorEnv, available_cores
 
@@ -270,16 +299,21 @@ def batched(session_s: float, repeats: int) -> dict[str, Any]:
     rates: dict[int, list[float]] = {n: [] for n in BATCH_SIZES}
     one: list[float] = []
     ceiling: list[float] = []
+    slowest: list[float] = []
     for _ in range(repeats):
         one.append(steps / _timed(run_single, 1)[0])
         for n in BATCH_SIZES:
             rates[n].append(n * steps / _timed(lambda n=n: run_batch(n), 1)[0])
         ceiling.append(_timed(serial, 1)[0] / _timed(threaded, 1)[0])
+        speeds = _core_speeds(serial)
+        if speeds is not None:
+            slowest.append(min(speeds) / max(speeds))
     for venv in batches.values():
         venv.close()
     cores = available_cores()
     return {
         "physics_two_threads_speedup": _stat(ceiling),
+        "slowest_core_speed": _stat(slowest) if slowest else None,
         "cores": cores,
         "threads": {str(n): batches[n].threads for n in BATCH_SIZES},
         "session_s": session_s,

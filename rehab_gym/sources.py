@@ -38,8 +38,7 @@ SIMULATOR_SOURCES = {
 NOT_DECIDING = {
     "envs/vector.py": "the batch of environments: the ground truth is searched on single "
     "environments, and the batch gives their sessions bit for bit (tests/test_vector_env.py)",
-    "compiled/handover.py": "the batch's hand-over of its compiled calls to its threads "
-    "(envs/vector.py)",
+    "compiled/handover.py": "the batch's threads taking turns at Python (envs/vector.py)",
 }
 
 

@@ -1,46 +1,53 @@
 """How the batched vector env spends a step on threads, and what its scheduling buys.
 
     .venv/bin/python scripts/bench_batch_schedule.py [--repeats 7]
-    .venv/bin/python scripts/bench_batch_schedule.py --pool-only train --config C ...
+    .venv/bin/python scripts/bench_batch_schedule.py --fixed-shares train --config C ...
     .venv/bin/python scripts/bench_batch_schedule.py --pooled-shares train --config C ...
 
 Two measurements, on ``RehabCircle-v0`` sessions of 10 s under the fixed circle (the
 same as ``rehab-gym bench``'s batched figures), printed, never asserted:
 
-1. **The scheduling, A/B/C.** The batched env as it is (the calling thread runs every
-   part that runs Python and the first share of the compiled calls, a worker each
-   other share's, handed over by spinning flags: :mod:`rehab_gym.compiled.handover`)
-   against two earlier schedulings: the same shares handed to a
-   ``ThreadPoolExecutor`` whose workers sleep on a lock between steps (the previous
-   release's), and every interval, Python and compiled, handed to a pool of
-   ``threads`` workers while the calling thread waits (three releases back). They run
-   interleaved with one environment in each repetition, their order rotating, at
-   N = 2, 4 and 8. The earlier schedulings are rebuilt here, in subclasses; the
-   package no longer has them.
+1. **The scheduling, A/B/C.** The batched env as it is (one queue of the step's
+   environments, each thread taking the next and running its whole step, taking turns
+   at Python: :mod:`rehab_gym.compiled.handover`) against two earlier schedulings, which
+   both run every part that runs Python on the calling thread, every environment's
+   path and draws first and every summary and score last, and the compiled calls in
+   between in fixed contiguous shares, the first on the calling thread: the previous
+   release's, which hands the other shares to workers that wait spinning on flags
+   without the GIL ("fixed shares"), and the one of two releases back, which submits
+   them to a ``ThreadPoolExecutor`` whose workers sleep on a lock between steps
+   ("pooled shares"). They run interleaved with one environment in each repetition,
+   their order rotating, at N = 2, 4 and 8. The earlier schedulings are rebuilt here,
+   in subclasses; the package no longer has them.
 2. **The parts of a step at N = 2**, medians over the steps of 3 sessions: when each
    part (planning the path, the interval before its compiled call, the call, the
    interval after it, scoring) starts and ends, and on which thread. Beside them the
    same parts of one environment alone.
 
-With ``--pool-only`` (or ``--pooled-shares``) it runs the ``rehab-gym`` command that
+With ``--fixed-shares`` (or ``--pooled-shares``) it runs the ``rehab-gym`` command that
 follows (``train ...``) with that earlier scheduling instead, for the training figure's
-comparison. Only in this
-process: with ``--backend ray`` or ``--vec-env subproc`` it would not apply, so those
-are refused.
+comparison. Only in this process: with ``--backend ray`` or ``--vec-env subproc`` it
+would not apply, so those are refused.
 """
 
 from __future__ import annotations
 
 import argparse
 import statistics
+import sys
+import threading
 import time
+import weakref
 from concurrent.futures import ThreadPoolExecutor, wait
 from typing import Any
 
 import numpy as np
+from numba import njit, types
 
+from rehab_gym.compiled.session_loop import run_interval
 from rehab_gym.envs.rehab_circle_v0 import RehabCircleEnv
-from rehab_gym.envs.vector import RehabCircleVectorEnv, _run_all
+from rehab_gym.envs.session_env import run_job
+from rehab_gym.envs.vector import SPIN_TURNS, RehabCircleVectorEnv
 
 ACTION = np.array([0.0, 0.0, 0.0, 1 / 3], np.float32)  # the prescription, at the origin
 KW: dict[str, Any] = {"patients": "default", "session_s": 10.0}
@@ -48,21 +55,67 @@ STEPS = 100
 
 
 _CLOSE_EXTRAS = RehabCircleVectorEnv.close_extras
+_yield_core = types.ExternalFunction("sched_yield", types.intc())
 
 
-class PoolOnly(RehabCircleVectorEnv):
-    """The scheduling of three releases back: every interval to a pool of ``threads``
-    workers."""
+@njit(cache=True, nogil=True)
+def _wait_change(flags, k, old, turns):  # type: ignore[no-untyped-def]
+    """The previous release's wait: spin while ``flags[k] == old`` (False after ``turns``)."""
+    n = 0
+    while flags[k] == old:
+        _yield_core()
+        n += 1
+        if n >= turns:
+            return False
+    return True
 
-    def _executor(self) -> ThreadPoolExecutor:
-        if getattr(self, "_pool", None) is None:
-            self._pool = ThreadPoolExecutor(self.threads, thread_name_prefix="rehab_gym")
-        return self._pool
 
-    def _run_intervals(self, envs: list, paths: list) -> list:  # type: ignore[type-arg]
-        if self.threads == 1 or len(envs) < 2:
-            return [e._simulate(p) for e, p in zip(envs, paths, strict=True)]
-        return list(self._executor().map(lambda e, p: e._simulate(p), envs, paths))
+@njit(cache=True, nogil=True)
+def _post_and_run(flags, value, plan, initial, ticks, finish):  # type: ignore[no-untyped-def]
+    """The previous release's post: the workers' go, then the calling thread's first call."""
+    flags[:] = value
+    return run_interval(plan, initial, ticks, finish)
+
+
+def _run_all(jobs: list[Any]) -> list[Any]:
+    return [run_job(job) for job in jobs]
+
+
+class _PartsFirst(RehabCircleVectorEnv):
+    """The earlier schedulings' step: every environment's path and interval start on the
+    calling thread, the compiled calls in contiguous shares (:meth:`_run_jobs`), then
+    every interval's end and score on the calling thread."""
+
+    def step_each(self, actions: Any, which: list[int] | None = None) -> list[Any]:
+        idx = list(range(self.num_envs)) if which is None else list(which)
+        envs = [self.envs[i] for i in idx]
+        for env, a in zip(envs, actions, strict=True):
+            env._check_action(a)
+        paths = [env._begin_step(a) for env, a in zip(envs, actions, strict=True)]
+        started = [env._start_interval(path) for env, path in zip(envs, paths, strict=True)]
+        have = [k for k, (job, _) in enumerate(started) if job is not None]
+        jobs = [started[k][0] for k in have]
+        ran = self._run_jobs(jobs)
+        ends = [result for _, result in started]
+        for k, job, result in zip(have, jobs, ran, strict=True):
+            ends[k] = envs[k]._end_interval(job, result)
+        out = []
+        for i, env, (summary, reason) in zip(idx, envs, ends, strict=True):
+            obs, reward, terminated, truncated, info = env._finish_step(summary, reason)
+            self._elapsed[i] += 1
+            if self.max_episode_steps is not None and self._elapsed[i] >= self.max_episode_steps:
+                truncated = True
+            out.append((obs, reward, terminated, truncated, info))
+        return out
+
+    def _shares(self, jobs: list[Any]) -> list[list[Any]]:
+        shares = min(self.threads, len(jobs))
+        ends = [len(jobs) * (k + 1) // shares for k in range(shares)]
+        starts = [0, *ends[:-1]]
+        return [jobs[a:b] for a, b in zip(starts, ends, strict=True)]
+
+    def _run_jobs(self, jobs: list[Any]) -> list[Any]:
+        raise NotImplementedError
 
     def close_extras(self, **kwargs: Any) -> None:
         pool = getattr(self, "_pool", None)
@@ -72,34 +125,172 @@ class PoolOnly(RehabCircleVectorEnv):
         _CLOSE_EXTRAS(self, **kwargs)  # the batch's own (it may be patched: main())
 
 
-class PooledShares(PoolOnly):
-    """The previous release's: the same shares as now, the calling thread's first, each
-    other share submitted to a ``ThreadPoolExecutor`` of ``threads - 1`` workers, which
-    sleep on a lock until a share comes."""
+class FixedShares(_PartsFirst):
+    """The previous release's: the other shares to workers that wait for them spinning on
+    flags without the GIL, posted from inside the calling thread's first compiled call."""
 
-    def _executor(self) -> ThreadPoolExecutor:
+    def _run_jobs(self, jobs: list[Any]) -> list[Any]:
+        if min(self.threads, len(jobs)) <= 1:
+            return _run_all(jobs)
+        own, *others = self._shares(jobs)
+        if self._workers is None:
+            self._workers = _FixedWorkers(self.threads - 1)  # type: ignore[assignment]
+            weakref.finalize(self, self._workers.stop)
+        return self._workers.run(own, others)  # type: ignore[no-any-return,call-arg,arg-type]
+
+
+class PooledShares(_PartsFirst):
+    """Two releases back: the other shares submitted to a ``ThreadPoolExecutor`` of
+    ``threads - 1`` workers, which sleep on a lock until a share comes."""
+
+    def _run_jobs(self, jobs: list[Any]) -> list[Any]:
+        if min(self.threads, len(jobs)) <= 1:
+            return _run_all(jobs)
         if getattr(self, "_pool", None) is None:
             self._pool = ThreadPoolExecutor(self.threads - 1, thread_name_prefix="rehab_gym")
-        return self._pool
-
-    _run_intervals = RehabCircleVectorEnv._run_intervals
-
-    def _run_jobs(self, jobs: list) -> list:  # type: ignore[type-arg]
-        shares = min(self.threads, len(jobs))
-        if shares <= 1:
-            return _run_all(jobs)
-        ends = [len(jobs) * (k + 1) // shares for k in range(shares)]
-        starts = [0, *ends[:-1]]
+        own, *shares = self._shares(jobs)
         others = []
         try:
-            for a, b in zip(starts[1:], ends[1:], strict=True):
-                others.append(self._executor().submit(_run_all, jobs[a:b]))
-            ran = _run_all(jobs[: ends[0]])
+            for share in shares:
+                others.append(self._pool.submit(_run_all, share))
+            ran = _run_all(own)
         finally:
             wait(others)
         for share in others:
             ran.extend(share.result())
         return ran
+
+
+#: the previous release's workers (``rehab_gym.envs.vector`` of that release)
+class _FixedWorkers:
+    """``n`` worker threads, each running its share of a step's compiled calls.
+
+    A worker waits for its share spinning without the GIL
+    (:func:`~rehab_gym.compiled.handover.wait_change`, yielding the core at every turn)
+    and sleeps on a condition once it has spun :data:`SPIN_TURNS` turns in vain; the
+    thread that steps waits for the workers' results the same way. ``go[k]`` and
+    ``done[k]`` hold the number of the step worker ``k`` was last given and last
+    finished (``-1`` in ``go``: stop). The threads hold no reference to the batch:
+    its ``close`` stops them, and so does its collection when nobody closed it."""
+
+    def __init__(self, n: int) -> None:
+        self.go = np.zeros(n, np.int64)
+        self.done = np.zeros(n, np.int64)
+        self.step = 0
+        self.shares: list[list[Any]] = [[] for _ in range(n)]
+        self.results: list[list[Any] | BaseException] = [[] for _ in range(n)]
+        self.cond = threading.Condition()
+        self.asleep = [False] * n
+        self.caller_asleep = False
+        self.threads = [
+            threading.Thread(target=_serve, args=(self, k), name=f"rehab_gym_{k + 1}", daemon=True)
+            for k in range(n)
+        ]
+        for thread in self.threads:
+            thread.start()
+
+    def run(self, own: list[Any], shares: list[list[Any]]) -> list[Any]:
+        """``run_job`` of each of ``own`` on the calling thread and of each of
+        ``shares[k]`` on worker ``k``: every result, in order. No share is left
+        running when this returns or raises; a worker's ``BaseException`` is raised
+        here once every share is done."""
+        self.step += 1
+        step = self.step
+        for k in range(len(self.threads)):
+            self.shares[k] = shares[k] if k < len(shares) else []
+        posted = False
+        if any(self.asleep):  # wake the sleepers now: they need the GIL, then the core
+            self._post(step)
+            posted = True
+        ran: list[Any] = []
+        try:
+            for job in own:
+                if posted:
+                    ran.append(run_job(job))
+                    continue
+                # the first call posts the shares once it has let go of the GIL, so
+                # the workers find it free
+                try:
+                    ran.append(_post_and_run(self.go, step, *job.args))
+                except Exception as exc:  # as run_job returns it
+                    ran.append(exc)
+                finally:
+                    posted = True
+                    if self.go[0] != step:  # the call failed before it posted
+                        self._post(step)
+                    else:
+                        self._wake_sleepers()  # one may have fallen asleep just before
+        finally:
+            if not posted:
+                self._post(step)
+            self._wait(step)
+        for k in range(len(shares)):
+            result, self.results[k] = self.results[k], []
+            if isinstance(result, BaseException):
+                raise result
+            ran.extend(result)
+        return ran
+
+    def _post(self, step: int) -> None:
+        self.go[:] = step
+        self._wake_sleepers()
+
+    def _wake_sleepers(self) -> None:
+        if any(self.asleep):
+            with self.cond:
+                self.cond.notify_all()
+
+    def _wait(self, step: int) -> None:
+        """Until every worker has finished ``step``."""
+        for k, thread in enumerate(self.threads):
+            if _wait_change(self.done, k, step - 1, SPIN_TURNS):
+                continue
+            with self.cond:
+                self.caller_asleep = True
+                try:
+                    while self.done[k] != step:
+                        if not thread.is_alive():  # it cannot be: _serve catches all
+                            raise RuntimeError(f"the batch's worker {thread.name} stopped")
+                        self.cond.wait(0.1)
+                finally:
+                    self.caller_asleep = False
+
+    def stop(self) -> None:
+        """Stop the threads (after their current share). At the interpreter's exit it
+        does not wait for them: daemon threads may then never end."""
+        with self.cond:
+            self.go[:] = -1
+            self.cond.notify_all()
+        if sys.is_finalizing():
+            return
+        for thread in self.threads:
+            if thread is not threading.current_thread():
+                thread.join()
+
+
+def _serve(workers: _FixedWorkers, k: int) -> None:
+    """Worker ``k``'s loop: wait for a step, run its share, note it done."""
+    seen = 0
+    while True:
+        if not _wait_change(workers.go, k, seen, SPIN_TURNS):
+            with workers.cond:
+                workers.asleep[k] = True
+                while workers.go[k] == seen:
+                    workers.cond.wait()
+                workers.asleep[k] = False
+        step = int(workers.go[k])
+        if step < 0:
+            return
+        seen = step
+        try:
+            workers.results[k] = _run_all(workers.shares[k])
+        except BaseException as exc:  # raised on the calling thread, after every share
+            workers.results[k] = exc
+        workers.shares[k] = []
+        workers.done[k] = step
+        if workers.caller_asleep:
+            with workers.cond:
+                workers.cond.notify_all()
 
 
 def _rate_batch(venv: RehabCircleVectorEnv) -> float:
@@ -121,7 +312,11 @@ def _rate_one(env: RehabCircleEnv) -> float:
 
 def scheduling(repeats: int) -> None:
     one = RehabCircleEnv(**KW)
-    kinds = {"now": RehabCircleVectorEnv, "pooled shares": PooledShares, "pool only": PoolOnly}
+    kinds = {
+        "now": RehabCircleVectorEnv,
+        "fixed shares": FixedShares,
+        "pooled shares": PooledShares,
+    }
     for n in (2, 4, 8):
         venvs = {
             name: cls(n, env_class=RehabCircleEnv, autoreset_mode="SameStep", **KW)
@@ -168,7 +363,7 @@ def parts() -> None:
         "planning the path": (TherapySessionEnv, "_begin_step"),
         "scoring": (TherapySessionEnv, "_finish_step"),
         "the compiled call": (session_loop, "run_interval"),
-        "the compiled call that posts the shares": (handover, "post_and_run"),
+        "the compiled call, in its turn": (handover, "run_in_turn"),
     }
     saved = {name: getattr(owner, attr) for name, (owner, attr) in hooked.items()}
 
@@ -223,15 +418,15 @@ def main() -> int:
     parser.add_argument("--repeats", type=int, default=7)
     earlier = parser.add_mutually_exclusive_group()
     earlier.add_argument(
-        "--pool-only", nargs=argparse.REMAINDER, metavar="COMMAND",
-        help="run `rehab-gym COMMAND` with the scheduling of three releases back",
+        "--fixed-shares", nargs=argparse.REMAINDER, metavar="COMMAND",
+        help="run `rehab-gym COMMAND` with the previous release's scheduling",
     )  # fmt: skip
     earlier.add_argument(
         "--pooled-shares", nargs=argparse.REMAINDER, metavar="COMMAND",
-        help="run `rehab-gym COMMAND` with the previous release's scheduling",
+        help="run `rehab-gym COMMAND` with the scheduling of two releases back",
     )  # fmt: skip
     args = parser.parse_args()
-    for command, cls in ((args.pool_only, PoolOnly), (args.pooled_shares, PooledShares)):
+    for command, cls in ((args.fixed_shares, FixedShares), (args.pooled_shares, PooledShares)):
         if command is None:
             continue
         from rehab_gym.cli import main as cli
@@ -239,7 +434,7 @@ def main() -> int:
         if {"--backend", "--vec-env"} & {a.split("=")[0] for a in command}:
             parser.error("the earlier schedulings run here, with the batched env: "
                          "no --backend, --vec-env")  # fmt: skip
-        for name in ("_executor", "_run_intervals", "_run_jobs", "close_extras"):
+        for name in ("step_each", "_shares", "_run_jobs", "close_extras"):
             setattr(RehabCircleVectorEnv, name, getattr(cls, name))
         return cli(command)
     scheduling(args.repeats)

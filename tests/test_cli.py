@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -110,6 +111,11 @@ def test_bench_quick_smoke(capsys) -> None:
     cores = batched["cores"]
     assert batched["threads"] == {str(n): min(n, cores) for n in (1, 2, 4, 8)}
     assert out["peak_memory_one_env_mb"] > 0
+    if cores >= 2 and hasattr(os, "sched_setaffinity"):  # a speed over the fastest's
+        assert batched["slowest_core_speed"]["max"] <= 1.0
+    else:
+        assert batched["slowest_core_speed"] is None
+        figures.pop(".batched.slowest_core_speed")
     # every number is finite and positive, and each spread is ordered
     numbers = {p: v for p, v in figures.items() if not isinstance(v, bool | str)}
     bad = {p: v for p, v in numbers.items() if not (isinstance(v, int | float) and v > 0)}
@@ -119,6 +125,23 @@ def test_bench_quick_smoke(capsys) -> None:
     for p in spreads:
         assert numbers[f"{p}.min"] <= numbers[f"{p}.median"] <= numbers[f"{p}.max"], p
     assert out["physics_limit"]["physics_steps"] == 5000 and out["environment"]["env_steps"] == 50
+
+
+@pytest.mark.skipif(
+    not hasattr(os, "sched_setaffinity") or len(os.sched_getaffinity(0)) < 2,
+    reason="needs a thread's cores to be choosable, and two of them",
+)
+def test_the_bench_times_each_core_on_that_core_alone() -> None:
+    """``_core_speeds`` runs its function once per core available, the thread on that
+    core alone each time, in order, and gives the thread its cores back after."""
+    from rehab_gym.bench import MAX_CORES_TIMED, _core_speeds
+
+    before = os.sched_getaffinity(0)
+    seen: list[set[int]] = []
+    speeds = _core_speeds(lambda: seen.append(os.sched_getaffinity(0)))
+    assert seen == [{c} for c in sorted(before)[:MAX_CORES_TIMED]]
+    assert speeds is not None and len(speeds) == len(seen) and min(speeds) > 0
+    assert os.sched_getaffinity(0) == before
 
 
 @pytest.mark.parametrize("suffix", [".gif", ".mp4"])

@@ -73,6 +73,12 @@ def run(args: argparse.Namespace) -> int:
             _fmt(r["batched"]["physics_two_threads_speedup"], "", 1.0, 2),
         ),
         (
+            "  bare physics, slowest core / fastest core",
+            "cores not choosable here"
+            if r["batched"]["slowest_core_speed"] is None
+            else _fmt(r["batched"]["slowest_core_speed"], "", 1.0, 2),
+        ),
+        (
             f"per-env cost, N = 8 / (one env / {r['batched']['cores']} cores)",
             _fmt(r["batched"]["per_env_cost_ratio_8"], "", 1.0, 2),
         ),

@@ -5,8 +5,8 @@ numba caches the machine code next to the sources, so only the first use on a ma
 compiles (30 to 50 s on a 2-core machine; :data:`~rehab_gym.compiled.cache.COMPILING_MESSAGE`
 says so on stderr) and later processes load it in about 2 s. This runs one decision of
 each environment version (and one with sensor faults, whose per-tick channel gains are
-a second compiled form), one of a batch of two on two threads (the workers' hand-over,
-:mod:`rehab_gym.compiled.handover`) and one logged tick of a session, which reaches every
+a second compiled form), one of a batch of two on two threads (the threads' turns at
+Python, :mod:`rehab_gym.compiled.handover`) and one logged tick of a session, which reaches every
 compiled function.
 """
 

@@ -3,18 +3,21 @@
 ``gym.make_vec("RehabCircle-v1", num_envs=N, vectorization_mode="vector_entry_point")``
 (and the same for v0) builds a :class:`RehabCircleVectorEnv`: ``N`` environments in one
 process, each with its own patients' scenes (its own ``MjModel``/``MjData``) and its
-own generator. A step does, for every environment, what its ``step`` does, in parts:
-checking the action and planning the interval's path, and the interval's random draws
-(Python, on the calling thread); the decision interval itself (one compiled call,
-which holds no GIL but while numba reads its arguments, so the environments'
-intervals run at the same time on ``threads`` threads); then the interval's summary and
-its score (Python, on the calling thread). No subprocesses, no pickling, no pipes. The
-workers wait for their shares spinning without the GIL for a few milliseconds after
-each step, then sleep (:class:`_Workers`, :mod:`rehab_gym.compiled.handover`).
+own generator. A step checks every action, then runs the environments' steps on
+``threads`` threads, the calling one among them: the step's environments form one queue,
+and each thread takes the next one and runs its whole step (its Python: the path, the
+interval's random draws, then the summary and the score; and between them its decision
+interval, one compiled call, which holds no GIL once numba has read its arguments), then
+takes the next, until none is left. A thread takes its turn at Python only while no
+other thread is in it, waiting for it spinning in compiled code without the GIL, so
+while one thread runs an environment's Python the others run their intervals, none
+sleeps at the GIL, and a slower core simply takes fewer environments
+(:class:`_Workers`, :mod:`rehab_gym.compiled.handover`). No subprocesses, no pickling,
+no pipes. Between steps the workers spin for a few milliseconds, then sleep.
 
 The same seeds give the same sessions as ``N`` single environments made with
 ``gym.make`` (bit for bit: the parts are ``step``'s own, and each environment draws only
-from its own generator). Seeding and autoreset follow
+from its own generator, whichever thread runs it). Seeding and autoreset follow
 Gymnasium 1.x's vector conventions, as :class:`gymnasium.vector.SyncVectorEnv` does:
 ``reset(seed=s)`` seeds environment ``i`` with ``s + i``; ``autoreset_mode`` is
 ``NextStep`` (default: the step after an episode's end resets that environment and
