@@ -165,8 +165,8 @@ class PooledShares(_PartsFirst):
 class _FixedWorkers:
     """``n`` worker threads, each running its share of a step's compiled calls.
 
-    A worker waits for its share spinning without the GIL
-    (:func:`~rehab_gym.compiled.handover.wait_change`, yielding the core at every turn)
+    A worker waits for its share spinning without the GIL (:func:`_wait_change`,
+    yielding the core at every turn)
     and sleeps on a condition once it has spun :data:`SPIN_TURNS` turns in vain; the
     thread that steps waits for the workers' results the same way. ``go[k]`` and
     ``done[k]`` hold the number of the step worker ``k`` was last given and last
