@@ -20,6 +20,10 @@
 #   --timeout-multiplier M
 #                        a mutant's CPU-time limit is (its tests' measured time + 1 s) x M x 2
 #                        (default: mutmut's 15; a hanging mutant then holds a worker that long)
+#   --wall-limit S       every test's wall-clock limit in seconds (default 120): a mutant whose
+#                        test outlives it ends its run, stack on stderr (tests/conftest.py), and
+#                        counts as killed. A mutant that makes a thread wait forever sleeps
+#                        without using CPU, so mutmut's own limit (on CPU time) never ends it
 #
 # It works on a copy of the tree in $MUTATION_DIR (default build/mutation/, ignored by git),
 # so the working tree is never mutated and edits made meanwhile do not disturb a run. The
@@ -39,6 +43,7 @@ fresh=0
 run=1
 only=""
 timeout_multiplier=""
+wall_limit=120
 modules=()
 while (($#)); do
     case "$1" in
@@ -49,7 +54,8 @@ while (($#)); do
         --no-run) run=0; shift ;;
         --only) only="$2"; shift 2 ;;
         --timeout-multiplier) timeout_multiplier="$2"; shift 2 ;;
-        -h|--help) sed -n '2,30p' "$0"; exit 0 ;;
+        --wall-limit) wall_limit="$2"; shift 2 ;;
+        -h|--help) sed -n '2,32p' "$0"; exit 0 ;;
         -*) echo "unknown option $1" >&2; exit 2 ;;
         *) modules+=("$1"); shift ;;
     esac
@@ -110,7 +116,7 @@ find "$work" -path "$work/mutants" -prune -o -name __pycache__ -type d -prune -e
 cd "$work"
 if ((run)); then
     # shellcheck disable=SC2086  # $only: a list of names
-    MUJOCO_GL="${MUJOCO_GL:-egl}" nice -n 15 "$venv_bin/mutmut" run --max-children "$jobs" $only \
+    MUJOCO_GL="${MUJOCO_GL:-egl}" REHAB_GYM_TEST_WALL_LIMIT_S="$wall_limit" nice -n 15 "$venv_bin/mutmut" run --max-children "$jobs" $only \
         >"$work/run.log" 2>&1 || { tr '\r' '\n' <"$work/run.log" | tail -40; exit 1; }
 fi
 "$venv_bin/mutmut" results --all true >"$work/results.txt" 2>/dev/null

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import faulthandler
 import os
+import shutil
+import tempfile
 from pathlib import Path
 
 # headless offscreen rendering; must be set before MuJoCo is imported
@@ -12,6 +15,81 @@ import numpy as np
 import pytest
 
 from rehab_gym.device.physics import DevicePhysics
+
+#: a test still running after this many seconds of wall-clock time stops the whole run,
+#: with every thread's stack on stderr: a hand-over between threads that is lost would
+#: otherwise hang it, asleep, where a limit on CPU time (mutmut's) never ends it. A test
+#: may ask for a tighter limit (``@pytest.mark.wall_limit(seconds)``); the environment
+#: variable ``REHAB_GYM_TEST_WALL_LIMIT_S`` caps every limit (``scripts/mutation.sh``).
+WALL_LIMIT_S = 1800.0
+
+
+def wall_limit_s(marked: float | None) -> float:
+    """The wall-clock limit of a test marked with ``marked`` seconds (``None``: not
+    marked), under the cap ``REHAB_GYM_TEST_WALL_LIMIT_S`` when set."""
+    limit = WALL_LIMIT_S if marked is None else float(marked)
+    cap = os.environ.get("REHAB_GYM_TEST_WALL_LIMIT_S")
+    if cap:
+        try:
+            capped = float(cap)
+        except ValueError:
+            raise pytest.UsageError(
+                f"REHAB_GYM_TEST_WALL_LIMIT_S must be a number of seconds, got {cap!r}"
+            ) from None
+        if not capped > 0:
+            raise pytest.UsageError(f"REHAB_GYM_TEST_WALL_LIMIT_S must be > 0, got {cap!r}")
+        limit = min(limit, capped)
+    return limit
+
+
+#: a copy of the run's own stderr, which the test's captured output does not swallow
+_STDERR = pytest.StashKey[int]()
+
+
+#: the folder SB3's logger makes for a model that learns with no log folder of its own
+#: (``SB3_LOGDIR``; otherwise a new ``SB3-<time>`` folder in the temp dir at every
+#: ``learn``), made for the run and removed after it
+_SB3_LOGDIR = pytest.StashKey[str]()
+
+
+def pytest_configure(config):  # type: ignore[no-untyped-def]
+    wall_limit_s(None)  # a cap that is not a number stops the run before its first test
+    if "SB3_LOGDIR" not in os.environ:  # read by SB3 in this process and in subprocesses
+        config.stash[_SB3_LOGDIR] = os.environ["SB3_LOGDIR"] = tempfile.mkdtemp(
+            prefix="rehab_gym_tests_sb3_"
+        )
+    capture = config.pluginmanager.getplugin("capturemanager")
+    if capture is not None:  # its capture has begun: stderr is itself again while suspended
+        capture.suspend_global_capture()
+    try:
+        config.stash[_STDERR] = os.dup(2)
+    finally:
+        if capture is not None:
+            capture.resume_global_capture()
+
+
+def pytest_unconfigure(config):  # type: ignore[no-untyped-def]
+    logs = config.stash.get(_SB3_LOGDIR, None)
+    if logs is not None:
+        shutil.rmtree(logs, ignore_errors=True)
+        if os.environ.get("SB3_LOGDIR") == logs:
+            del os.environ["SB3_LOGDIR"]
+    fd = config.stash.get(_STDERR, None)
+    if fd is not None:
+        faulthandler.cancel_dump_traceback_later()
+        os.close(fd)
+
+
+@pytest.fixture(autouse=True)
+def _wall_limit(request):  # type: ignore[no-untyped-def]
+    marker = request.node.get_closest_marker("wall_limit")
+    faulthandler.dump_traceback_later(
+        wall_limit_s(marker.args[0] if marker else None),
+        exit=True,
+        file=request.config.stash[_STDERR],
+    )
+    yield
+    faulthandler.cancel_dump_traceback_later()
 
 
 @pytest.fixture

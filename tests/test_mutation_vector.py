@@ -12,6 +12,8 @@ from rehab_gym.envs import vector
 from rehab_gym.envs.rehab_circle_v1 import RehabCircleV1Env
 from rehab_gym.envs.vector import RehabCircleVectorEnv
 
+pytestmark = pytest.mark.wall_limit(300)  # as tests/test_vector_env.py's
+
 KW = {"patients": "default", "session_s": 1.0}
 
 

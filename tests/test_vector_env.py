@@ -19,6 +19,9 @@ from rehab_gym.envs.rehab_circle_v0 import RehabCircleEnv
 from rehab_gym.envs.rehab_circle_v1 import RehabCircleV1Env
 from rehab_gym.envs.vector import RehabCircleVectorEnv
 
+#: a lost hand-over between the batch's threads fails its test in minutes, not never
+pytestmark = pytest.mark.wall_limit(300)
+
 AutoresetMode = pytest.importorskip("gymnasium.vector").AutoresetMode
 KW = {"patients": "train", "session_s": 0.5}  # 5 decisions: episodes end within a test
 
