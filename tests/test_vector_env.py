@@ -506,6 +506,7 @@ def test_the_calling_thread_says_it_sleeps_so_a_worker_wakes_it(monkeypatch) -> 
     venv = RehabCircleVectorEnv(2, env_class=RehabCircleV1Env, threads=2, **KW)
     venv.reset(seed=0)
     seen: list[bool] = []
+    slot_of_caller: list[int] = []
 
     def until_the_caller_sleeps(turn, slot, turns, *args):  # type: ignore[no-untyped-def]
         turn[slot] = 0
@@ -516,14 +517,92 @@ def test_the_calling_thread_says_it_sleeps_so_a_worker_wakes_it(monkeypatch) -> 
             while not venv._workers.caller_asleep and time.monotonic() < deadline:
                 time.sleep(0.005)
             seen.append(venv._workers.caller_asleep)
+            slot_of_caller.append(int(turn[0]))
         turn[slot] = 1
         return _RUN_IN_TURN(turn, slot, turns, *args)
 
     monkeypatch.setattr(handover, "run_in_turn", until_the_caller_sleeps)
     _step_within(venv, np.zeros((2, 3), np.float32))
     assert seen == [True]
+    # asleep, the calling thread is out of Python: a worker's turn does not wait for it
+    assert slot_of_caller == [0]
     assert venv._workers.caller_asleep is False
     venv.close()
+
+
+def _own_slot() -> int:
+    """The slot of the turns at Python of the thread that calls this: worker ``k``'s
+    thread is named ``rehab_gym_{k + 1}`` and has slot ``k + 1``; the stepping thread
+    has slot 0."""
+    import threading
+
+    name = threading.current_thread().name
+    return int(name.rsplit("_", 1)[1]) if name.startswith("rehab_gym_") else 0
+
+
+def test_each_thread_runs_its_python_in_its_own_turn(monkeypatch) -> None:
+    """While a thread runs an environment's Python (the path before the interval, the
+    score after it), its own slot of the turns is set, so that another thread's turn
+    waits for it, and its compiled calls run as that slot: in a first step, and in a
+    step after the workers fell asleep (each, woken, takes its turn again). 6
+    environments on 3 threads, every thread taking part in both steps."""
+    import time
+
+    from rehab_gym.envs import vector
+
+    venv = RehabCircleVectorEnv(6, env_class=RehabCircleV1Env, threads=3, **KW)
+    venv.reset(seed=0)
+    in_python: list[tuple[int, int]] = []  # (own slot, that slot's value)
+    ran_as: list[tuple[int, int]] = []  # (own slot, the slot its compiled call ran as)
+    begin, finish = RehabCircleV1Env._begin_step, RehabCircleV1Env._finish_step
+
+    def noted(inner):  # type: ignore[no-untyped-def]
+        def part(env, *args):  # type: ignore[no-untyped-def]
+            own = _own_slot()
+            in_python.append((own, int(venv._workers.turn[own])))
+            return inner(env, *args)
+
+        return part
+
+    def run_in_turn(turn, slot, turns, *args):  # type: ignore[no-untyped-def]
+        ran_as.append((_own_slot(), slot))
+        time.sleep(0.02)  # a longer interval, so that every thread takes some
+        return _RUN_IN_TURN(turn, slot, turns, *args)
+
+    monkeypatch.setattr(RehabCircleV1Env, "_begin_step", noted(begin))
+    monkeypatch.setattr(RehabCircleV1Env, "_finish_step", noted(finish))
+    monkeypatch.setattr(vector.handover, "run_in_turn", run_in_turn)
+    for step in range(2):
+        if step:
+            deadline = time.monotonic() + 10.0
+            while not all(venv._workers.asleep) and time.monotonic() < deadline:
+                time.sleep(0.01)
+            assert all(venv._workers.asleep)
+        in_python.clear()
+        ran_as.clear()
+        venv.step(np.zeros((6, 3), np.float32))
+        assert len(in_python) == 12 and len(ran_as) == 6
+        assert {own for own, _ in ran_as} == {0, 1, 2}
+        assert in_python == [(own, 1) for own, _ in in_python]
+        assert ran_as == [(own, own) for own, _ in ran_as]
+    venv.close()
+
+
+def test_closing_a_batch_raises_nothing_on_its_threads(monkeypatch) -> None:
+    """Each worker, told to stop, clears its slot and ends without an exception (one
+    would go to ``threading.excepthook``, and the worker end with it)."""
+    import threading
+
+    raised: list[BaseException | None] = []
+    monkeypatch.setattr(threading, "excepthook", lambda args: raised.append(args.exc_value))
+    venv = RehabCircleVectorEnv(3, env_class=RehabCircleV1Env, threads=3, **KW)
+    venv.reset(seed=0)
+    venv.step(np.zeros((3, 3), np.float32))
+    workers = venv._workers
+    venv.close()
+    assert not any(t.is_alive() for t in workers.threads)
+    assert raised == []
+    assert list(workers.turn[1:]) == [0, 0]
 
 
 def test_fewer_environments_than_threads_leave_a_worker_idle() -> None:
