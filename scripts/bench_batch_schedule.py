@@ -4,7 +4,7 @@
     .venv/bin/python scripts/bench_batch_schedule.py --fixed-shares train --config C ...
     .venv/bin/python scripts/bench_batch_schedule.py --pooled-shares train --config C ...
 
-Two measurements, on ``RehabCircle-v0`` sessions of 10 s under the fixed circle (the
+Three measurements, on ``RehabCircle-v0`` sessions of 10 s under the fixed circle (the
 same as ``rehab-gym bench``'s batched figures), printed, never asserted:
 
 1. **The scheduling, A/B/C.** The batched env as it is (one queue of the step's
@@ -23,6 +23,14 @@ same as ``rehab-gym bench``'s batched figures), printed, never asserted:
    part (planning the path, the interval before its compiled call, the call, the
    interval after it, scoring) starts and ends, and on which thread. Beside them the
    same parts of one environment alone.
+3. **Where the threads' time goes at N = 2 and 8** (``--accounts``: this alone): per
+   step, each thread's time in the environments' Python (planning the path, the
+   interval's job and summary, scoring), in the compiled calls (with the wait for the
+   turn at Python after each) and the rest (idle, the queue, the batch's own Python),
+   against N times one environment's own, so that the per-environment cost is split
+   into its causes: the compiled calls slower together than alone (the machine's cores
+   shared, the waits for the turn), the Python slower, and the rest (the batch's own
+   Python, which one thread runs while the others wait, and idle time).
 
 With ``--fixed-shares`` (or ``--pooled-shares``) it runs the ``rehab-gym`` command that
 follows (``train ...``) with that earlier scheduling instead, for the training figure's
@@ -413,9 +421,110 @@ def parts() -> None:
             print(f"  {k:62s} {v * 1e6:7.0f}")
 
 
+#: the parts of an environment's step that run Python around its compiled call, in a
+#: batch and alone alike: planning the path, the interval's job (the path's preparation
+#: and the draws), its summary, and scoring
+_PYTHON_PARTS = (
+    ("TherapySessionEnv", "_begin_step"), ("CoupledSession", "interval_job"),
+    ("CoupledSession", "interval_summary"), ("TherapySessionEnv", "_finish_step"),
+)  # fmt: skip
+
+
+def accounts(n: int = 8, threads: int = 2, sessions: int = 3) -> None:
+    """Medians over the steps of ``sessions`` sessions of one environment alone and of a
+    batch of ``n`` on ``threads`` threads: each thread's time per step in Python, in the
+    compiled calls and the rest, and the batch's excess over ``n`` environments' own
+    time split into those (section 3 of the module's docstring). The medians of the
+    parts need not add up to the median step."""
+    from rehab_gym.compiled import handover, session_loop
+    from rehab_gym.envs.session_env import TherapySessionEnv
+    from rehab_gym.session import CoupledSession
+
+    clock = time.perf_counter
+    spent: dict[tuple[int, str], float] = {}  # (thread, kind): seconds in this step
+
+    def timed(kind: str, inner: Any) -> Any:
+        def call(*args, **kwargs):  # type: ignore[no-untyped-def]
+            t = clock()
+            try:
+                return inner(*args, **kwargs)
+            finally:
+                key = (threading.get_ident(), kind)
+                spent[key] = spent.get(key, 0.0) + clock() - t
+
+        return call
+
+    owners = {"TherapySessionEnv": TherapySessionEnv, "CoupledSession": CoupledSession}
+    hooked = [(owners[owner], name, "python") for owner, name in _PYTHON_PARTS]
+    hooked += [(session_loop, "run_interval", "compiled"), (handover, "run_in_turn", "compiled")]
+    saved = [getattr(owner, attr) for owner, attr, _ in hooked]
+
+    def steps(run_step: Any, reset: Any) -> list[dict[str, Any]]:
+        rows = []
+        for _ in range(sessions):
+            reset()
+            for _ in range(STEPS - 1):
+                spent.clear()
+                t0 = clock()
+                run_step()
+                rows.append({"wall": clock() - t0, "spent": dict(spent)})
+        return rows
+
+    for (owner, attr, kind), inner in zip(hooked, saved, strict=True):
+        setattr(owner, attr, timed(kind, inner))
+    try:
+        env = RehabCircleEnv(**KW)
+        alone = steps(lambda: env.step(ACTION), lambda: env.reset(seed=0))
+        venv = RehabCircleVectorEnv(n, env_class=RehabCircleEnv, threads=threads, **KW)
+        actions = np.repeat(ACTION[None], n, axis=0)
+        batch = steps(lambda: venv.step(actions), lambda: venv.reset(seed=0))
+        venv.close()
+    finally:
+        for (owner, attr, _), inner in zip(hooked, saved, strict=True):
+            setattr(owner, attr, inner)
+
+    def med(values: Any) -> float:
+        return statistics.median(values) * 1e6
+
+    one = {k: med(sum(v for (_, kk), v in r["spent"].items() if kk == k) for r in alone)
+           for k in ("python", "compiled")}  # fmt: skip
+    one["wall"] = med(r["wall"] for r in alone)
+    one["rest"] = one["wall"] - one["python"] - one["compiled"]
+    print(f"one environment alone, median us per step: step {one['wall']:.0f}, "
+          f"Python {one['python']:.0f}, compiled {one['compiled']:.0f}, "
+          f"rest {one['rest']:.0f}")  # fmt: skip
+    wall = med(r["wall"] for r in batch)
+    print(f"N = {n} on {threads} threads, median us per step: step {wall:.0f}; per-env cost "
+          f"{wall / (n * one['wall'] / threads):.3f} x one env's / {threads} threads")  # fmt: skip
+    idents = sorted(
+        {t for r in batch for (t, _) in r["spent"]}, key=lambda t: t != threading.get_ident()
+    )
+    totals = {"python": 0.0, "compiled": 0.0, "rest": 0.0}
+    for k, ident in enumerate(idents):
+        name = "calling thread" if k == 0 else f"worker {k}"
+        got = {kind: med(r["spent"].get((ident, kind), 0.0) for r in batch)
+               for kind in ("python", "compiled")}  # fmt: skip
+        rest = med(r["wall"] - r["spent"].get((ident, "python"), 0.0)
+                   - r["spent"].get((ident, "compiled"), 0.0) for r in batch)  # fmt: skip
+        for kind, v in (*got.items(), ("rest", rest)):
+            totals[kind] += v
+        print(f"  {name:15s} Python {got['python']:6.0f}  compiled {got['compiled']:6.0f}  "
+              f"rest {rest:6.0f}")  # fmt: skip
+    excess = threads * wall - n * one["wall"]
+    print(f"  the threads' time, {threads} x step = {threads * wall:.0f}, less {n} x one "
+          f"environment's step = {excess:+.0f} us:")  # fmt: skip
+    for kind in ("compiled", "python", "rest"):
+        print(f"    {kind:9s} {totals[kind]:7.0f} against {n} x {one[kind]:.0f} = "
+              f"{n * one[kind]:.0f}: {totals[kind] - n * one[kind]:+.0f}")  # fmt: skip
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--repeats", type=int, default=7)
+    parser.add_argument(
+        "--accounts", action="store_true",
+        help="only section 3: where the threads' time goes at N = 2 and 8",
+    )  # fmt: skip
     earlier = parser.add_mutually_exclusive_group()
     earlier.add_argument(
         "--fixed-shares", nargs=argparse.REMAINDER, metavar="COMMAND",
@@ -437,8 +546,11 @@ def main() -> int:
         for name in ("step_each", "_shares", "_run_jobs", "close_extras"):
             setattr(RehabCircleVectorEnv, name, getattr(cls, name))
         return cli(command)
-    scheduling(args.repeats)
-    parts()
+    if not args.accounts:
+        scheduling(args.repeats)
+        parts()
+    for n in (2, 8):
+        accounts(n)
     return 0
 
 
