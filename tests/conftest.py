@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import faulthandler
 import os
-import shutil
-import tempfile
 from pathlib import Path
 
 # headless offscreen rendering; must be set before MuJoCo is imported
@@ -46,18 +44,8 @@ def wall_limit_s(marked: float | None) -> float:
 _STDERR = pytest.StashKey[int]()
 
 
-#: the folder SB3's logger makes for a model that learns with no log folder of its own
-#: (``SB3_LOGDIR``; otherwise a new ``SB3-<time>`` folder in the temp dir at every
-#: ``learn``), made for the run and removed after it
-_SB3_LOGDIR = pytest.StashKey[str]()
-
-
 def pytest_configure(config):  # type: ignore[no-untyped-def]
     wall_limit_s(None)  # a cap that is not a number stops the run before its first test
-    if "SB3_LOGDIR" not in os.environ:  # read by SB3 in this process and in subprocesses
-        config.stash[_SB3_LOGDIR] = os.environ["SB3_LOGDIR"] = tempfile.mkdtemp(
-            prefix="rehab_gym_tests_sb3_"
-        )
     capture = config.pluginmanager.getplugin("capturemanager")
     if capture is not None:  # its capture has begun: stderr is itself again while suspended
         capture.suspend_global_capture()
@@ -69,15 +57,27 @@ def pytest_configure(config):  # type: ignore[no-untyped-def]
 
 
 def pytest_unconfigure(config):  # type: ignore[no-untyped-def]
-    logs = config.stash.get(_SB3_LOGDIR, None)
-    if logs is not None:
-        shutil.rmtree(logs, ignore_errors=True)
-        if os.environ.get("SB3_LOGDIR") == logs:
-            del os.environ["SB3_LOGDIR"]
     fd = config.stash.get(_STDERR, None)
     if fd is not None:
         faulthandler.cancel_dump_traceback_later()
         os.close(fd)
+
+
+@pytest.fixture(autouse=True, scope="session")
+def _sb3_logdir(tmp_path_factory):  # type: ignore[no-untyped-def]
+    """The folder SB3's logger makes for a model that learns with no log folder of its
+    own (``SB3_LOGDIR``, read in this process and in subprocesses; otherwise a new
+    ``SB3-<time>`` folder in the temp dir at every ``learn``): one in the run's own
+    temporary folder, which pytest removes with its old runs' (even after a run that a
+    wall-clock limit ended)."""
+    if "SB3_LOGDIR" in os.environ:  # the user's own
+        yield
+        return
+    os.environ["SB3_LOGDIR"] = str(tmp_path_factory.mktemp("sb3_logs"))
+    try:
+        yield
+    finally:
+        os.environ.pop("SB3_LOGDIR", None)
 
 
 @pytest.fixture(autouse=True)

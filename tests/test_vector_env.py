@@ -566,7 +566,7 @@ def test_each_thread_runs_its_python_in_its_own_turn(monkeypatch) -> None:
 
     def run_in_turn(turn, slot, turns, *args):  # type: ignore[no-untyped-def]
         ran_as.append((_own_slot(), slot))
-        time.sleep(0.02)  # a longer interval, so that every thread takes some
+        time.sleep(0.05)  # a longer interval, so that every thread takes some
         return _RUN_IN_TURN(turn, slot, turns, *args)
 
     monkeypatch.setattr(RehabCircleV1Env, "_begin_step", noted(begin))
