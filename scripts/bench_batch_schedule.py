@@ -41,11 +41,13 @@ would not apply, so those are refused.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import statistics
 import sys
 import threading
 import time
 import weakref
+from collections.abc import Iterator
 from concurrent.futures import ThreadPoolExecutor, wait
 from typing import Any
 
@@ -354,6 +356,20 @@ def scheduling(repeats: int) -> None:
             venv.close()
 
 
+@contextlib.contextmanager
+def _wrapped(targets: list[tuple[Any, str, str]], wrap: Any) -> Iterator[None]:
+    """Inside the block each ``(owner, attribute, label)`` of ``targets`` is
+    ``wrap(label, original)``; after it, however it ends, the original again."""
+    saved = [getattr(owner, attr) for owner, attr, _ in targets]
+    for (owner, attr, label), inner in zip(targets, saved, strict=True):
+        setattr(owner, attr, wrap(label, inner))
+    try:
+        yield
+    finally:
+        for (owner, attr, _), inner in zip(targets, saved, strict=True):
+            setattr(owner, attr, inner)
+
+
 def parts() -> None:
     """When each part of a step begins and ends, on which thread, relative to the step's
     start (medians over 3 sessions): one environment alone, and the batch of 2."""
@@ -365,15 +381,14 @@ def parts() -> None:
     clock = time.perf_counter
     events: list[tuple[str, bool, float, float]] = []  # part, on a worker, start, end
     here = threading.get_ident()
-    hooked = {
-        "interval, before the compiled call": (TherapySessionEnv, "_start_interval"),
-        "interval, after it": (TherapySessionEnv, "_end_interval"),
-        "planning the path": (TherapySessionEnv, "_begin_step"),
-        "scoring": (TherapySessionEnv, "_finish_step"),
-        "the compiled call": (session_loop, "run_interval"),
-        "the compiled call, in its turn": (handover, "run_in_turn"),
-    }
-    saved = {name: getattr(owner, attr) for name, (owner, attr) in hooked.items()}
+    hooked = [
+        (TherapySessionEnv, "_start_interval", "interval, before the compiled call"),
+        (TherapySessionEnv, "_end_interval", "interval, after it"),
+        (TherapySessionEnv, "_begin_step", "planning the path"),
+        (TherapySessionEnv, "_finish_step", "scoring"),
+        (session_loop, "run_interval", "the compiled call"),
+        (handover, "run_in_turn", "the compiled call, in its turn"),
+    ]
 
     def timed(name: str, inner: Any) -> Any:
         def call(*args, **kwargs):  # type: ignore[no-untyped-def]
@@ -403,18 +418,13 @@ def parts() -> None:
         keys = [k for k in rows[0] if all(k in r for r in rows)]
         return {k: statistics.median(r[k] for r in rows) for k in keys}
 
-    for name, (owner, attr) in hooked.items():
-        setattr(owner, attr, timed(name, saved[name]))
-    try:
+    with _wrapped(hooked, timed):
         env = RehabCircleEnv(**KW)
         alone = table(lambda: env.step(ACTION), lambda: env.reset(seed=0))
         venv = RehabCircleVectorEnv(2, env_class=RehabCircleEnv, threads=2, **KW)
         actions = np.repeat(ACTION[None], 2, axis=0)
         batch = table(lambda: venv.step(actions), lambda: venv.reset(seed=0))
         venv.close()
-    finally:
-        for name, (owner, attr) in hooked.items():
-            setattr(owner, attr, saved[name])
     for title, medians in (("one environment alone", alone), ("N = 2 on 2 threads", batch)):
         print(f"{title}, median us from the step's start:")
         for k, v in sorted(medians.items(), key=lambda kv: kv[1]):
@@ -430,16 +440,27 @@ _PYTHON_PARTS = (
 )  # fmt: skip
 
 
+def account_targets() -> list[tuple[Any, str, str]]:
+    """What :func:`accounts` times, as ``(owner, attribute, kind)``: the
+    :data:`_PYTHON_PARTS` (kind ``python``), and the compiled call alone and in its turn
+    (kind ``compiled``)."""
+    from rehab_gym.compiled import handover, session_loop
+    from rehab_gym.envs.session_env import TherapySessionEnv
+    from rehab_gym.session import CoupledSession
+
+    owners = {"TherapySessionEnv": TherapySessionEnv, "CoupledSession": CoupledSession}
+    return [(owners[owner], name, "python") for owner, name in _PYTHON_PARTS] + [
+        (session_loop, "run_interval", "compiled"),
+        (handover, "run_in_turn", "compiled"),
+    ]
+
+
 def accounts(n: int = 8, threads: int = 2, sessions: int = 3) -> None:
     """Medians over the steps of ``sessions`` sessions of one environment alone and of a
     batch of ``n`` on ``threads`` threads: each thread's time per step in Python, in the
     compiled calls and the rest, and the batch's excess over ``n`` environments' own
     time split into those (section 3 of the module's docstring). The medians of the
     parts need not add up to the median step."""
-    from rehab_gym.compiled import handover, session_loop
-    from rehab_gym.envs.session_env import TherapySessionEnv
-    from rehab_gym.session import CoupledSession
-
     clock = time.perf_counter
     spent: dict[tuple[int, str], float] = {}  # (thread, kind): seconds in this step
 
@@ -454,11 +475,6 @@ def accounts(n: int = 8, threads: int = 2, sessions: int = 3) -> None:
 
         return call
 
-    owners = {"TherapySessionEnv": TherapySessionEnv, "CoupledSession": CoupledSession}
-    hooked = [(owners[owner], name, "python") for owner, name in _PYTHON_PARTS]
-    hooked += [(session_loop, "run_interval", "compiled"), (handover, "run_in_turn", "compiled")]
-    saved = [getattr(owner, attr) for owner, attr, _ in hooked]
-
     def steps(run_step: Any, reset: Any) -> list[dict[str, Any]]:
         rows = []
         for _ in range(sessions):
@@ -470,18 +486,13 @@ def accounts(n: int = 8, threads: int = 2, sessions: int = 3) -> None:
                 rows.append({"wall": clock() - t0, "spent": dict(spent)})
         return rows
 
-    for (owner, attr, kind), inner in zip(hooked, saved, strict=True):
-        setattr(owner, attr, timed(kind, inner))
-    try:
+    with _wrapped(account_targets(), timed):
         env = RehabCircleEnv(**KW)
         alone = steps(lambda: env.step(ACTION), lambda: env.reset(seed=0))
         venv = RehabCircleVectorEnv(n, env_class=RehabCircleEnv, threads=threads, **KW)
         actions = np.repeat(ACTION[None], n, axis=0)
         batch = steps(lambda: venv.step(actions), lambda: venv.reset(seed=0))
         venv.close()
-    finally:
-        for (owner, attr, _), inner in zip(hooked, saved, strict=True):
-            setattr(owner, attr, inner)
 
     def med(values: Any) -> float:
         return statistics.median(values) * 1e6

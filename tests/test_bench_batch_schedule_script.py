@@ -22,15 +22,7 @@ pytestmark = pytest.mark.wall_limit(300)  # the batch's threads, as tests/test_v
 
 
 def _hooked():  # type: ignore[no-untyped-def]
-    from rehab_gym.compiled import handover, session_loop
-    from rehab_gym.envs.session_env import TherapySessionEnv
-    from rehab_gym.session import CoupledSession
-
-    owners = {"TherapySessionEnv": TherapySessionEnv, "CoupledSession": CoupledSession}
-    return [getattr(owners[o], name) for o, name in schedule._PYTHON_PARTS] + [
-        session_loop.run_interval,
-        handover.run_in_turn,
-    ]
+    return [getattr(owner, attr) for owner, attr, _ in schedule.account_targets()]
 
 
 def test_the_accounts_name_every_thread_and_leave_the_package_unpatched(monkeypatch, capsys):
